@@ -1,0 +1,164 @@
+"""Demonstration recorder: raw CDR from the graph into rosbag2 MCAP bags.
+
+Services (relative to the node, default /recorder/...):
+  start (dmp_hfpc_msgs/StartRecording), stop (dmp_hfpc_msgs/StopRecording).
+
+Subscriptions are `raw=True`, so each message is stored as the bytes that came
+over the wire; the bag format lives in dmp_hfpc.bag.  SIGINT and SIGTERM finish
+the open bag before the process exits.
+"""
+from __future__ import annotations
+
+from datetime import datetime
+from pathlib import Path
+
+import rclpy
+from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.validate_topic_name import validate_topic_name
+
+from dmp_hfpc.bag import BagError, BagWriter, make_typestore, register_msg_dir, reliable_qos
+from dmp_hfpc_msgs.srv import StartRecording, StopRecording
+
+
+class Recorder(Node):
+    def __init__(self) -> None:
+        super().__init__("recorder")
+        self.declare_parameter("topics", ["/joint_states", "/ft_sensor/wrench",
+                                          "/ft_sensor/wrench_filtered"])
+        self.declare_parameter("output_dir", "bags")
+        self.declare_parameter("queue_depth", 1000)
+        self.declare_parameter("discovery_period", 0.1)
+        self._depth = int(self.get_parameter("queue_depth").value)
+        self._typestore = make_typestore()
+        self._bag: BagWriter | None = None
+        self._wanted: list[str] = []
+        self._subscriptions: dict[str, object] = {}
+        self.create_service(StartRecording, "~/start", self._on_start)
+        self.create_service(StopRecording, "~/stop", self._on_stop)
+        self.create_timer(float(self.get_parameter("discovery_period").value), self._discover)
+
+    # -- services ---------------------------------------------------------
+    def _on_start(self, request: StartRecording.Request, response: StartRecording.Response):
+        if self._bag is not None:
+            response.success, response.message = False, (
+                f"already recording into {self._bag.path}; call stop first")
+            return response
+        topics = list(request.topics) or list(self.get_parameter("topics").value)
+        for topic in topics:
+            try:
+                validate_topic_name(topic)
+            except Exception as exc:  # rclpy raises its own InvalidTopicNameException
+                response.success, response.message = False, f"bad topic name {topic!r}: {exc}"
+                return response
+        path = Path(request.bag_path) if request.bag_path else (
+            Path(str(self.get_parameter("output_dir").value))
+            / datetime.now().strftime("demo_%Y%m%d_%H%M%S"))
+        try:
+            self._bag = BagWriter(path, self._typestore)
+        except (BagError, OSError) as exc:
+            response.success, response.message = False, f"cannot create bag: {exc}"
+            return response
+        self._wanted = topics
+        self._discover()
+        pending = [t for t in topics if t not in self._subscriptions]
+        response.success = True
+        response.bag_path = str(path)
+        response.message = f"recording {len(topics)} topic(s) into {path}" + (
+            f"; waiting for {', '.join(pending)} to appear" if pending else "")
+        self.get_logger().info(response.message)
+        return response
+
+    def _on_stop(self, request: StopRecording.Request, response: StopRecording.Response):
+        if self._bag is None:
+            response.success, response.message = False, "not recording"
+            return response
+        bag = self._finish()
+        counts = bag.counts
+        response.success = True
+        response.bag_path = str(bag.path)
+        response.topics = list(counts)
+        response.message_counts = [counts[t] for t in counts]
+        info = bag.metadata()
+        response.duration = info["duration"]["nanoseconds"] * 1e-9
+        missing = [t for t in self._wanted if counts.get(t, 0) == 0]
+        response.message = f"wrote {sum(counts.values())} messages to {bag.path}" + (
+            f"; no messages on {', '.join(missing)}" if missing else "")
+        self.get_logger().info(response.message)
+        return response
+
+    # -- recording --------------------------------------------------------
+    def _discover(self) -> None:
+        if self._bag is None:
+            return
+        advertised = dict(self.get_topic_names_and_types())
+        for topic in self._wanted:
+            if topic in self._subscriptions or topic not in advertised:
+                continue
+            msgtype = advertised[topic][0]
+            if not self._ensure_type(msgtype):
+                self.get_logger().error(f"cannot record {topic}: no definition of {msgtype}")
+                self._subscriptions[topic] = None
+                continue
+            self._bag.add_topic(topic, msgtype, [reliable_qos(self._depth)])
+            qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=self._depth,
+                             reliability=ReliabilityPolicy.RELIABLE)
+            msg_class = _import_message(msgtype)
+            self._subscriptions[topic] = self.create_subscription(
+                msg_class, topic, lambda data, t=topic: self._store(t, data), qos, raw=True)
+
+    def _ensure_type(self, msgtype: str) -> bool:
+        if msgtype in self._typestore.fielddefs:
+            return True
+        package = msgtype.split("/")[0]
+        try:
+            register_msg_dir(self._typestore, package,
+                             Path(get_package_share_directory(package)) / "msg")
+        except (PackageNotFoundError, ValueError):
+            return False
+        return msgtype in self._typestore.fielddefs
+
+    def _store(self, topic: str, data: bytes) -> None:
+        bag = self._bag
+        if bag is not None and not bag.closed:
+            bag.write(topic, self.get_clock().now().nanoseconds, data)
+
+    def _finish(self) -> BagWriter:
+        bag, self._bag = self._bag, None
+        for sub in self._subscriptions.values():
+            if sub is not None:
+                self.destroy_subscription(sub)
+        self._subscriptions.clear()
+        bag.close()
+        return bag
+
+    def shutdown(self) -> None:
+        """Finish an open bag; called on SIGINT/SIGTERM."""
+        if self._bag is not None:
+            bag = self._finish()
+            print(f"[recorder] finished {bag.path} on shutdown: {bag.counts}", flush=True)
+
+
+def _import_message(msgtype: str):
+    package, kind, name = msgtype.split("/")
+    module = __import__(f"{package}.{kind}", fromlist=[name])
+    return getattr(module, name)
+
+
+def main(args: list[str] | None = None) -> None:
+    rclpy.init(args=args)
+    node = Recorder()
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()
