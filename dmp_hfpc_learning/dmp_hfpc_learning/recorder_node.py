@@ -35,7 +35,7 @@ class Recorder(Node):
         self._typestore = make_typestore()
         self._bag: BagWriter | None = None
         self._wanted: list[str] = []
-        self._subscriptions: dict[str, object] = {}
+        self._recorded: dict[str, object] = {}
         self.create_service(StartRecording, "~/start", self._on_start)
         self.create_service(StopRecording, "~/stop", self._on_stop)
         self.create_timer(float(self.get_parameter("discovery_period").value), self._discover)
@@ -63,7 +63,7 @@ class Recorder(Node):
             return response
         self._wanted = topics
         self._discover()
-        pending = [t for t in topics if t not in self._subscriptions]
+        pending = [t for t in topics if t not in self._recorded]
         response.success = True
         response.bag_path = str(path)
         response.message = f"recording {len(topics)} topic(s) into {path}" + (
@@ -95,18 +95,18 @@ class Recorder(Node):
             return
         advertised = dict(self.get_topic_names_and_types())
         for topic in self._wanted:
-            if topic in self._subscriptions or topic not in advertised:
+            if topic in self._recorded or topic not in advertised:
                 continue
             msgtype = advertised[topic][0]
             if not self._ensure_type(msgtype):
                 self.get_logger().error(f"cannot record {topic}: no definition of {msgtype}")
-                self._subscriptions[topic] = None
+                self._recorded[topic] = None
                 continue
             self._bag.add_topic(topic, msgtype, [reliable_qos(self._depth)])
             qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=self._depth,
                              reliability=ReliabilityPolicy.RELIABLE)
             msg_class = _import_message(msgtype)
-            self._subscriptions[topic] = self.create_subscription(
+            self._recorded[topic] = self.create_subscription(
                 msg_class, topic, lambda data, t=topic: self._store(t, data), qos, raw=True)
 
     def _ensure_type(self, msgtype: str) -> bool:
@@ -127,10 +127,10 @@ class Recorder(Node):
 
     def _finish(self) -> BagWriter:
         bag, self._bag = self._bag, None
-        for sub in self._subscriptions.values():
+        for sub in self._recorded.values():
             if sub is not None:
                 self.destroy_subscription(sub)
-        self._subscriptions.clear()
+        self._recorded.clear()
         bag.close()
         return bag
 

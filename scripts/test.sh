@@ -1,0 +1,12 @@
+#!/usr/bin/env bash
+# Set everything up (scripts/setup.sh) and run the whole test suite.
+# Extra arguments go to pytest, e.g. scripts/test.sh -k bag -x
+set -uo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+bash "$ROOT/scripts/setup.sh" || exit 1
+source "$ROOT/scripts/env.sh"
+cd "$ROOT"
+python -m pytest -ra "$@"
+rc=$?
+if [ $rc = 5 ]; then echo "test.sh: pytest collected no tests; that is a failure" >&2; exit 1; fi
+exit $rc

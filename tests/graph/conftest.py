@@ -1,0 +1,86 @@
+"""Fixtures that start real ROS nodes as separate processes."""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+HELPERS = Path(__file__).parent / "helpers"
+
+
+class NodeProcess:
+    """A node in its own process, output kept in a log file for failure reports."""
+
+    def __init__(self, cmd: list[str], log: Path, cwd: Path | None = None):
+        self.cmd, self.log_path = cmd, log
+        self._log = log.open("w")
+        self.proc = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT,
+                                     cwd=cwd, start_new_session=True)
+
+    def output(self) -> str:
+        self._log.flush()
+        return self.log_path.read_text()
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def stop(self, sig: int = signal.SIGINT, timeout: float = 10.0) -> int:
+        if self.alive():
+            self.proc.send_signal(sig)
+            try:
+                self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+                self.proc.wait()
+        self._log.close()
+        return self.proc.returncode
+
+
+@pytest.fixture
+def start_node(tmp_path):
+    started: list[NodeProcess] = []
+
+    def start(cmd: list[str], name: str = "node", cwd: Path | None = None) -> NodeProcess:
+        node = NodeProcess(cmd, tmp_path / f"{name}_{len(started)}.log", cwd)
+        started.append(node)
+        return node
+
+    yield start
+    for node in started:
+        node.stop()
+
+
+@pytest.fixture(scope="module")
+def rclpy_node():
+    """An rclpy node in the test process (for clients, publishers, subscribers)."""
+    import rclpy
+    from rclpy.node import Node
+    rclpy.init()
+    node = Node(f"test_client_{os.getpid()}")
+    yield node
+    node.destroy_node()
+    rclpy.shutdown()
+
+
+def call(node, srv_type, name: str, request, wait: float = 20.0, timeout: float = 20.0):
+    """Call a service from the test's node; fail the test if it never answers."""
+    import rclpy
+    client = node.create_client(srv_type, name)
+    try:
+        assert client.wait_for_service(timeout_sec=wait), f"service {name} did not appear"
+        future = client.call_async(request)
+        rclpy.spin_until_future_complete(node, future, timeout_sec=timeout)
+        assert future.done(), f"service {name} did not answer within {timeout} s"
+        return future.result()
+    finally:
+        node.destroy_client(client)
+
+
+def ros2(*args: str, timeout: float = 60.0, **kw) -> subprocess.CompletedProcess:
+    """Run the `ros2` on PATH (real ros2cli or the project's fallback)."""
+    return subprocess.run(["ros2", *args], capture_output=True, text=True, timeout=timeout, **kw)
