@@ -1,0 +1,185 @@
+"""Cartesian (unit-quaternion) DMP (paper eq. 10-11, after Ude et al. 2014).
+
+    tau * deta/dt = alpha_v delta(q, g) - beta_v eta - alpha_v delta(q0, g) s + alpha_v f(s)   (10)
+    tau * dq/dt   = 1/2 eta * q                                                                  (11)
+    delta(q1, q2) = 2 log(q2 * conj(q1))
+
+eta = tau * omega, with omega the angular velocity in the base frame (rad/s).
+Gains, phase and basis are those of dmp.DMP, shared through DMPParameters.
+
+Quaternion order: (w, x, y, z) everywhere in the core; ROS messages are
+(x, y, z, w) and the nodes convert.  Arrays: quaternions (T, 4) or (4,).
+
+What is written here rather than taken from scipy or Pinocchio, and why:
+quaternion log/exp and the product are a few vectorised lines that must keep
+the sign of the quaternion.  scipy's Rotation canonicalises to w >= 0 (losing
+the double cover that makes rotations beyond 180 degrees and sign-continuous
+demos representable), and Pinocchio's quaternion helpers work one quaternion
+at a time.  scipy is used for conversions to and from rotation matrices.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from .dmp import Basis, DMPParameters, check_demo, derivatives, fit_weights
+
+_EPS = 1e-12
+
+
+def qmul(q1: np.ndarray, q2: np.ndarray) -> np.ndarray:
+    """Hamilton product q1 * q2 of (..., 4) arrays, (w, x, y, z)."""
+    w1, v1 = q1[..., :1], q1[..., 1:]
+    w2, v2 = q2[..., :1], q2[..., 1:]
+    w = w1 * w2 - np.sum(v1 * v2, axis=-1, keepdims=True)
+    v = w1 * v2 + w2 * v1 + np.cross(v1, v2)
+    return np.concatenate([w, v], axis=-1)
+
+
+def qconj(q: np.ndarray) -> np.ndarray:
+    return q * np.array([1.0, -1.0, -1.0, -1.0])
+
+
+def qlog(q: np.ndarray) -> np.ndarray:
+    """log of unit quaternions (..., 4) -> (..., 3), keeping the sign of q.
+
+    For q = (cos a, u sin a), log q = a u with a in [0, pi], so q and -q give
+    rotation vectors 2 a u of angles a and 2 pi - a: the long way round stays
+    representable.
+    """
+    w = np.clip(q[..., 0], -1.0, 1.0)
+    v = q[..., 1:]
+    n = np.linalg.norm(v, axis=-1)
+    angle = np.arctan2(n, w)
+    # angle / n -> 1 / w as n -> 0 (near +identity); near -identity n -> 0 too
+    # but that is a rotation of 2 pi, which no demo here contains.
+    scale = np.where(n > _EPS, angle / np.maximum(n, _EPS), 1.0 / np.where(np.abs(w) > _EPS, w, 1.0))
+    return v * scale[..., None]
+
+
+def qexp(r: np.ndarray) -> np.ndarray:
+    """exp of pure quaternions (..., 3) -> unit quaternions (..., 4)."""
+    a = np.linalg.norm(r, axis=-1)
+    sinc = np.where(a > _EPS, np.sin(a) / np.maximum(a, _EPS), 1.0 - a ** 2 / 6.0)
+    return np.concatenate([np.cos(a)[..., None], r * sinc[..., None]], axis=-1)
+
+
+def qdist(q1: np.ndarray, q2: np.ndarray) -> np.ndarray:
+    """delta(q1, q2) = 2 log(q2 * conj(q1)), (..., 3) rad."""
+    return 2.0 * qlog(qmul(q2, qconj(q1)))
+
+
+def make_continuous(quats: np.ndarray) -> np.ndarray:
+    """Flip signs so consecutive quaternions of a (T, 4) demo lie in one hemisphere."""
+    quats = np.asarray(quats, dtype=float)
+    dots = np.sum(quats[1:] * quats[:-1], axis=1)
+    signs = np.concatenate([[1.0], np.cumprod(np.where(dots < 0.0, -1.0, 1.0))])
+    return quats * signs[:, None]
+
+
+def angle_between(q1: np.ndarray, q2: np.ndarray) -> np.ndarray:
+    """Rotation angle (rad, in [0, pi]) between orientations, sign-agnostic."""
+    d = np.abs(np.sum(q1 * q2, axis=-1))
+    return 2.0 * np.arccos(np.clip(d, -1.0, 1.0))
+
+
+def quat_from_matrix(R: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) rotation matrices -> (..., 4) quaternions (w, x, y, z)."""
+    xyzw = Rotation.from_matrix(R).as_quat()
+    return np.concatenate([xyzw[..., 3:], xyzw[..., :3]], axis=-1)
+
+
+def matrix_from_quat(q: np.ndarray) -> np.ndarray:
+    """(..., 4) quaternions (w, x, y, z) -> (..., 3, 3) rotation matrices."""
+    return Rotation.from_quat(np.concatenate([q[..., 1:], q[..., :1]], axis=-1)).as_matrix()
+
+
+def check_quaternions(quats: np.ndarray, name: str) -> np.ndarray:
+    norms = np.linalg.norm(quats, axis=1)
+    if np.any(np.abs(norms - 1.0) > 1e-3):
+        raise ValueError(f"{name}: quaternions must be unit length (worst norm {norms[np.argmax(np.abs(norms - 1))]:.4f})")
+    return quats / norms[:, None]
+
+
+class QuaternionDMP:
+    """Orientation DMP over one unit quaternion, sharing the DMP phase and basis."""
+
+    def __init__(self, weights: np.ndarray, q0: np.ndarray, goal: np.ndarray, tau: float,
+                 params: DMPParameters = DMPParameters()):
+        self.weights = np.asarray(weights, dtype=float)
+        self.q0 = np.asarray(q0, dtype=float)
+        self.goal = np.asarray(goal, dtype=float)
+        self.tau = float(tau)
+        self.params = params
+        self.basis = Basis(params.n_basis, params.alpha_s)
+        if self.weights.shape != (params.n_basis, 3):
+            raise ValueError(f"weights must be ({params.n_basis}, 3), got {self.weights.shape}")
+
+    @staticmethod
+    def residual_targets(times: np.ndarray, quats: np.ndarray, params: DMPParameters = DMPParameters(),
+                         name: str = "orientation demo") -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(q0, goal, offset (3,), residual (T, 3)) for `fit_weights`; weights = offset + W'.
+
+        Angular velocity and acceleration come from a Savitzky-Golay fit of the
+        sign-continuous quaternion components: omega = 2 (dq/dt * conj(q)).
+        """
+        times, quats = check_demo(times, quats, name)
+        if quats.shape[1] != 4:
+            raise ValueError(f"{name}: quaternions must be (T, 4), got {quats.shape}")
+        quats = make_continuous(check_quaternions(quats, name))
+        smooth, qd, _ = derivatives(times, quats)
+        smooth = smooth / np.linalg.norm(smooth, axis=1, keepdims=True)
+        omega = 2.0 * qmul(qd, qconj(smooth))[:, 1:]
+        _, omega_d, _ = derivatives(times, omega)
+        tau = float(times[-1] - times[0])
+        q0, goal = smooth[0], smooth[-1]
+        d0 = qdist(q0, goal)
+        residual = ((tau ** 2 * omega_d + params.beta_v * tau * omega) / params.alpha_v
+                    - qdist(smooth, goal))
+        return q0, goal, d0, residual
+
+    @classmethod
+    def fit(cls, times: np.ndarray, quats: np.ndarray, params: DMPParameters = DMPParameters(),
+            name: str = "orientation demo") -> "QuaternionDMP":
+        """Learn from times (T,) s and quaternions (T, 4) (w, x, y, z), any signs."""
+        q0, goal, d0, residual = cls.residual_targets(times, quats, params, name)
+        weights = d0 + fit_weights(np.asarray(times, float), residual, params)
+        return cls(weights, q0, goal, float(times[-1] - times[0]), params)
+
+    def forcing(self, s: float | np.ndarray) -> np.ndarray:
+        return self.basis.features(s) @ self.weights
+
+    def step(self, q: np.ndarray, eta: np.ndarray, goal: np.ndarray, s: float, dt: float,
+             tau: float | None = None, q0: np.ndarray | None = None,
+             f: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """One step from (q (4,), eta (3,)); returns (q, eta, omega, omega_dot) in base frame."""
+        tau = self.tau if tau is None else tau
+        q0 = self.q0 if q0 is None else q0
+        f = self.forcing(s) if f is None else f
+        p = self.params
+        eta_d = (p.alpha_v * qdist(q, goal) - p.beta_v * eta
+                 - p.alpha_v * qdist(q0, goal) * s + p.alpha_v * f) / tau
+        eta = eta + eta_d * dt
+        omega = eta / tau
+        q = qmul(qexp(0.5 * omega * dt), q)
+        return q, eta, omega, eta_d / tau
+
+    def rollout(self, dt: float = 1e-3, tau: float | None = None, duration: float | None = None,
+                q0: np.ndarray | None = None, goal: np.ndarray | None = None
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Open loop: times (T,), quaternions (T, 4), angular velocities (T, 3)."""
+        tau = self.tau if tau is None else tau
+        duration = tau if duration is None else duration
+        q = (self.q0 if q0 is None else np.asarray(q0, float)).copy()
+        g = (self.goal if goal is None else np.asarray(goal, float)).copy()
+        q_start, eta = q.copy(), np.zeros(3)
+        n = int(round(duration / dt)) + 1
+        times = np.arange(n) * dt
+        s_all = np.exp(-self.params.alpha_s * times / tau)
+        f_all = self.forcing(s_all)
+        qs, ws = np.empty((n, 4)), np.zeros((n, 3))
+        qs[0] = q
+        for k in range(1, n):
+            q, eta, ws[k], _ = self.step(q, eta, g, s_all[k - 1], dt, tau, q_start, f_all[k - 1])
+            qs[k] = q
+        return times, qs, ws

@@ -1,0 +1,71 @@
+"""The learned constraint frame (Sec. IV-A)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dmp_hfpc.cdmp import QuaternionDMP, angle_between, matrix_from_quat
+from dmp_hfpc.constraint_frame import force_demo, frames_from_forces
+
+DOWN_TOOL = np.array([0.0, 1.0, 0.0, 0.0])   # tool z pointing down (180 deg about x)
+
+
+def _check_right_handed(frames):
+    assert np.allclose(np.einsum("tij,tik->tjk", frames, frames), np.eye(3), atol=1e-9)
+    assert np.allclose(np.linalg.det(frames), 1.0, atol=1e-9)
+
+
+def test_constant_force_gives_constant_frame_along_it():
+    n = 500
+    forces = np.tile([0.0, 0.0, -3.0], (n, 1))      # pressing down into a table
+    frames, valid = frames_from_forces(forces, np.tile(DOWN_TOOL, (n, 1)))
+    assert valid.all()
+    _check_right_handed(frames)
+    assert np.allclose(frames[:, :, 2], [0, 0, -1])
+    assert np.allclose(frames, frames[0])
+    # y follows the tool's y axis when it is orthogonal to the force.
+    tool_y = matrix_from_quat(DOWN_TOOL)[:, 1]
+    assert np.allclose(frames[0][:, 1], tool_y)
+
+
+def test_friction_tilts_z_into_the_motion():
+    n = 200
+    mu = 0.5
+    # Sliding along +x on sandpaper: the tool pushes down and forward (it drags the surface).
+    forces = np.tile([mu * 3.0, 0.0, -3.0], (n, 1))
+    frames, _ = frames_from_forces(forces, np.tile(DOWN_TOOL, (n, 1)))
+    z = frames[0][:, 2]
+    assert np.degrees(np.arctan2(z[0], -z[2])) == pytest.approx(np.degrees(np.arctan(mu)), abs=1e-6)
+    _check_right_handed(frames)
+
+
+def test_frames_stay_continuous_through_no_force_and_parallel_candidate():
+    n = 1000
+    t = np.linspace(0, 1, n)
+    angle = np.pi / 2 * t       # force turns from -z to +y, the tool's y axis
+    forces = 4.0 * np.stack([np.zeros(n), np.sin(angle), -np.cos(angle)], 1)
+    forces[:100] = 0.01        # no contact at first
+    tools = np.tile(DOWN_TOOL, (n, 1))
+    frames, valid = frames_from_forces(forces, tools)
+    assert not valid[:100].any() and valid[100:].all()
+    _check_right_handed(frames)
+    assert np.allclose(frames[:100], frames[100])           # held before the first contact
+    steps = np.degrees(np.arccos(np.clip((np.einsum("tij,tij->t", frames[1:], frames[:-1]) - 1) / 2, -1, 1)))
+    assert steps.max() < 1.0                                # no jump where y_c becomes parallel to z
+    assert np.allclose(frames[-1][:, 2], forces[-1] / 4.0, atol=1e-9)
+
+
+def test_no_force_anywhere_is_an_error():
+    with pytest.raises(ValueError, match="no contact"):
+        frames_from_forces(np.zeros((50, 3)), np.tile(DOWN_TOOL, (50, 1)))
+
+
+def test_learned_frame_cdmp_tracks_a_rotating_force():
+    n = 3000
+    t = np.arange(n) * 1e-3
+    ang = 0.5 * np.sin(np.pi * t / t[-1]) ** 2   # starts and ends at rest, like a demo phase
+    forces = 3.0 * np.stack([np.sin(ang), np.zeros(n), -np.cos(ang)], 1)
+    demo = force_demo(t, forces, np.tile(DOWN_TOOL, (n, 1)))
+    _, qs, _ = QuaternionDMP.fit(demo.times, demo.frames).rollout(dt=1e-3)
+    assert np.degrees(angle_between(qs, demo.frames)).max() < 0.2
+    assert np.allclose(demo.magnitude, 3.0)
