@@ -1,0 +1,151 @@
+"""Operational-space hybrid force/position control (paper eq. 1-4, Khatib 1987).
+
+    tau   = tau_f + tau_x + [I - (J# J)^T] tau_0 + g                                 (1)
+    tau_x = J^T Lambda Omega(S) (Kp (x_d - x) + Kd (xd_d - xd) + xdd_d - dJ dq)       (2)
+    Omega(S) = blockdiag(R^T S R, R^T S R),  R = C_R_0 (base -> constraint frame)    (3)
+    tau_f = J^T Omega(I - S) (Kf (F_d - F) + KI sum_{t - Dt}^{t} (F_d - F) dt)        (4)
+
+Lambda = (J M^-1 J^T)^-1, J# = M^-1 J^T Lambda.  tau_0 is a low-gain joint PD
+towards a posture.  The sum in eq. 4 is read as an integral over the last
+`integral_window` seconds (samples times dt): with the paper's KI = 70, a plain
+sum of 1 kHz samples would command tens of kN.
+
+Integral error scaling (IES, Wilfinger 1992): an error that opposes the desired
+force direction (the tool pushes harder than asked) enters the integral scaled
+by beta in [0, 1).
+
+Conventions: x is the tool pose in base; errors are 6-vectors (position m,
+rotation vector rad), in base axes; F and F_d are the wrench the tool applies
+to the environment, in base axes (N, N m); S is the 6-diagonal in the
+constraint frame, 1 = position, 0 = force.  Torques are N m, clipped to the
+URDF effort limits.
+"""
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from .robot import BaxterArm
+
+SINGULAR_DAMPING = 1e-6
+
+
+@dataclass(frozen=True)
+class HybridGains:
+    """Gains of eq. 1-4; the paper gives Kf, KI and beta, the rest are ours."""
+
+    kp: np.ndarray = field(default_factory=lambda: np.array([400.0] * 3 + [300.0] * 3))   # 1/s^2
+    kd: np.ndarray = field(default_factory=lambda: np.array([40.0] * 3 + [35.0] * 3))     # 1/s
+    kf: np.ndarray = field(default_factory=lambda: np.full(6, 0.2))
+    ki: np.ndarray = field(default_factory=lambda: np.full(6, 70.0))                       # 1/s
+    integral_window: float = 1.0          # s, Delta t of eq. 4
+    ies_beta: float = 1.0                 # 1 = IES off; the paper uses 0.001
+    null_kp: float = 5.0                  # N m / rad
+    null_kd: float = 1.0                  # N m s / rad
+    force_limit: float = 40.0             # N; above it the controller stops
+
+
+def omega(S: np.ndarray, base_R_C: np.ndarray) -> np.ndarray:
+    """Omega(S) (6, 6) of eq. 3 for the selection diagonal S (6,) and frame base_R_C (3, 3).
+
+    R = C_R_0 = base_R_C^T, so R^T S R = base_R_C S base_R_C^T.
+    """
+    top = base_R_C @ np.diag(S[:3]) @ base_R_C.T
+    bottom = base_R_C @ np.diag(S[3:]) @ base_R_C.T
+    out = np.zeros((6, 6))
+    out[:3, :3], out[3:, 3:] = top, bottom
+    return out
+
+
+def pose_error(x_d: pin.SE3, x: pin.SE3) -> np.ndarray:
+    """(6,) position error (m) and rotation vector of R_d R^T (rad), base axes."""
+    return np.concatenate([x_d.translation - x.translation,
+                           pin.log3(x_d.rotation @ x.rotation.T)])
+
+
+@dataclass
+class HybridCommandSet:
+    """One setpoint: desired pose/twist/accel (base), frame, S, desired wrench (base)."""
+
+    pose: pin.SE3
+    twist: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    accel: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    frame: np.ndarray = field(default_factory=lambda: np.eye(3))     # base_R_C
+    selection: np.ndarray = field(default_factory=lambda: np.ones(6))
+    wrench: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    ies_beta: float | None = None                                    # None = gains' value
+
+
+@dataclass
+class ControlOutput:
+    tau: np.ndarray
+    error: np.ndarray           # (6,) pose error
+    force_error: np.ndarray     # (6,) F_d - F in base axes
+    saturated: bool
+    safety_stop: bool
+
+
+class HybridController:
+    """eq. 1-4 on a BaxterArm; keeps the windowed force integral between ticks."""
+
+    def __init__(self, arm: BaxterArm, gains: HybridGains = HybridGains(), dt: float = 1e-3,
+                 posture: np.ndarray | None = None):
+        self.arm, self.gains, self.dt = arm, gains, dt
+        self.posture = np.zeros(arm.nq) if posture is None else np.asarray(posture, float)
+        self._window = max(1, int(round(gains.integral_window / dt)))
+        self._errors: deque[np.ndarray] = deque(maxlen=self._window)
+        self._integral = np.zeros(6)
+
+    def reset_integral(self) -> None:
+        self._errors.clear()
+        self._integral[:] = 0.0
+
+    def integrate(self, force_error_C: np.ndarray, desired_C: np.ndarray, beta: float) -> np.ndarray:
+        """Add one error sample (constraint frame) to the window; return the integral (6,).
+
+        IES: components whose error opposes the desired force's sign are scaled by beta.
+        """
+        opposing = force_error_C * np.sign(desired_C) < 0.0
+        sample = np.where(opposing, beta * force_error_C, force_error_C) * self.dt
+        if len(self._errors) == self._window:
+            self._integral -= self._errors[0]
+        self._errors.append(sample)
+        self._integral += sample
+        return self._integral
+
+    def operational_space(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(J, M^-1, Lambda, J#) at the last update()."""
+        J = self.arm.jacobian()
+        Minv = np.linalg.inv(self.arm.mass_matrix())
+        Lambda = np.linalg.inv(J @ Minv @ J.T + SINGULAR_DAMPING * np.eye(6))
+        return J, Minv, Lambda, Minv @ J.T @ Lambda
+
+    def compute(self, q: np.ndarray, dq: np.ndarray, cmd: HybridCommandSet,
+                wrench: np.ndarray) -> ControlOutput:
+        """Torques (7,) for state (q, dq), setpoint cmd and sensed wrench (6,) in base."""
+        g = self.gains
+        arm = self.arm
+        arm.update(q, dq)
+        J, Minv, Lambda, Jsharp = self.operational_space()
+        x = arm.tool_pose()
+        xd = J @ dq
+        err = pose_error(cmd.pose, x)
+        Om = omega(cmd.selection, cmd.frame)
+        Om_f = omega(1.0 - cmd.selection, cmd.frame)
+        accel = g.kp * err + g.kd * (cmd.twist - xd) + cmd.accel - arm.jdot_qdot()
+        tau_x = J.T @ (Lambda @ (Om @ accel))
+        force_error = cmd.wrench - wrench
+        R6 = np.kron(np.eye(2), cmd.frame.T)          # base -> C for force and torque
+        beta = g.ies_beta if cmd.ies_beta is None else cmd.ies_beta
+        integral_C = self.integrate(R6 @ force_error, R6 @ cmd.wrench, beta)
+        tau_f = J.T @ (Om_f @ (g.kf * force_error + g.ki * (R6.T @ integral_C)))
+        tau_0 = g.null_kp * (self.posture - q) - g.null_kd * dq
+        null = np.eye(arm.nq) - J.T @ Jsharp.T
+        tau = tau_f + tau_x + null @ tau_0 + arm.gravity()
+        limit = arm.effort_limit
+        saturated = bool(np.any(np.abs(tau) > limit))
+        stop = bool(np.linalg.norm(wrench[:3]) > g.force_limit)
+        return ControlOutput(np.clip(tau, -limit, limit), err, force_error, saturated, stop)

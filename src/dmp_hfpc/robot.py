@@ -1,0 +1,137 @@
+"""Pinocchio model of Baxter's right arm with the wrist F/T sensor and the tool.
+
+The arm comes from the real Baxter URDF shipped in the `example-robot-data`
+wheel; `pin.buildReducedModel` locks every joint but right_s0..right_w2.  The
+tool is appended to right_w2 at the `right_hand_link` frame: a 6-axis F/T sensor
+(Optoforce HEX-E class), a steel shaft and a hard plastic sphere at its tip
+(the paper's end effector).  `ToolSpec` is the single description the
+simulator also builds from, so both models carry the same masses and frames.
+
+Frames: "base" is the URDF's root (Baxter's base), "ft_sensor" the sensing
+frame of the F/T sensor (z along the shaft), "tool" the centre of the sphere
+with the same axes.  Jacobians are 6 x 7 in LOCAL_WORLD_ALIGNED convention:
+linear velocity of the tool point and angular velocity, both in base axes.
+"""
+from __future__ import annotations
+
+import importlib.metadata
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+ARM_JOINTS = ("right_s0", "right_s1", "right_e0", "right_e1", "right_w0", "right_w1", "right_w2")
+HAND_FRAME = "right_hand_link"
+STEEL_DENSITY = 7850.0     # kg/m^3
+PLASTIC_DENSITY = 1050.0   # kg/m^3, ABS
+
+
+@dataclass(frozen=True)
+class ToolSpec:
+    """F/T sensor, steel shaft and plastic sphere, stacked along the hand's z axis (m, kg)."""
+
+    sensor_mass: float = 0.35
+    sensor_radius: float = 0.04
+    sensor_height: float = 0.035
+    shaft_radius: float = 0.005
+    shaft_length: float = 0.15
+    sphere_radius: float = 0.015
+
+    @property
+    def shaft_mass(self) -> float:
+        return STEEL_DENSITY * np.pi * self.shaft_radius ** 2 * self.shaft_length
+
+    @property
+    def sphere_mass(self) -> float:
+        return PLASTIC_DENSITY * 4.0 / 3.0 * np.pi * self.sphere_radius ** 3
+
+    @property
+    def tip_offset(self) -> float:
+        """Distance (m) from the sensor frame to the sphere's centre along z."""
+        return self.shaft_length + self.sphere_radius
+
+    def bodies(self) -> list[tuple[float, np.ndarray, np.ndarray]]:
+        """(mass, centre of mass in the sensor frame (3,), inertia about it (3, 3)) per part."""
+        r, h = self.sensor_radius, self.sensor_height
+        sensor_I = self.sensor_mass * np.diag([(3 * r ** 2 + h ** 2) / 12] * 2 + [r ** 2 / 2])
+        rs, L = self.shaft_radius, self.shaft_length
+        shaft_I = self.shaft_mass * np.diag([(3 * rs ** 2 + L ** 2) / 12] * 2 + [rs ** 2 / 2])
+        sphere_I = self.sphere_mass * 0.4 * self.sphere_radius ** 2 * np.eye(3)
+        return [(self.sensor_mass, np.array([0, 0, -h / 2]), sensor_I),
+                (self.shaft_mass, np.array([0, 0, L / 2]), shaft_I),
+                (self.sphere_mass, np.array([0, 0, self.tip_offset]), sphere_I)]
+
+    @property
+    def mass_below_sensor(self) -> float:
+        """What the sensor carries (kg): shaft and sphere, for gravity compensation of F/T."""
+        return self.shaft_mass + self.sphere_mass
+
+
+def baxter_urdf() -> Path:
+    """Path of baxter.urdf inside the installed example-robot-data wheel."""
+    dist = importlib.metadata.distribution("example-robot-data")
+    for f in dist.files or []:
+        if str(f).endswith("baxter_description/urdf/baxter.urdf"):
+            return Path(dist.locate_file(f))
+    raise FileNotFoundError("baxter.urdf not found in the example-robot-data package")
+
+
+class BaxterArm:
+    """The 7-DoF right arm + tool: model and data kept apart, frames named once."""
+
+    def __init__(self, tool: ToolSpec = ToolSpec()):
+        full = pin.buildModelFromUrdf(str(baxter_urdf()))
+        keep = {full.getJointId(name) for name in ARM_JOINTS}
+        locked = [j for j in range(1, full.njoints) if j not in keep]
+        self.model = pin.buildReducedModel(full, locked, pin.neutral(full))
+        self.tool = tool
+        hand = self.model.frames[self.model.getFrameId(HAND_FRAME)]
+        joint = hand.parentJoint
+        for mass, com, inertia in tool.bodies():
+            placement = hand.placement * pin.SE3(np.eye(3), com)
+            body = pin.Inertia(mass, np.zeros(3), placement.rotation @ inertia @ placement.rotation.T)
+            self.model.appendBodyToJoint(joint, body, pin.SE3(np.eye(3), placement.translation))
+        self.sensor_frame = self.model.addFrame(
+            pin.Frame("ft_sensor", joint, hand.placement, pin.FrameType.OP_FRAME))
+        self.tool_frame = self.model.addFrame(
+            pin.Frame("tool", joint, hand.placement * pin.SE3(np.eye(3), np.array([0, 0, tool.tip_offset])),
+                      pin.FrameType.OP_FRAME))
+        self.data = self.model.createData()
+        self.effort_limit = self.model.effortLimit.copy()
+        self.lower, self.upper = self.model.lowerPositionLimit.copy(), self.model.upperPositionLimit.copy()
+
+    @property
+    def nq(self) -> int:
+        return self.model.nq
+
+    def update(self, q: np.ndarray, dq: np.ndarray) -> None:
+        """Kinematics, Jacobians, mass matrix and gravity for (q, dq) (7,) rad, rad/s."""
+        m, d = self.model, self.data
+        pin.computeAllTerms(m, d, q, dq)
+        pin.updateFramePlacements(m, d)
+        pin.computeGeneralizedGravity(m, d, q)
+
+    def tool_pose(self) -> pin.SE3:
+        """base_T_tool after update()."""
+        return self.data.oMf[self.tool_frame]
+
+    def jacobian(self) -> np.ndarray:
+        """(6, 7) tool Jacobian, LOCAL_WORLD_ALIGNED, after update()."""
+        return pin.getFrameJacobian(self.model, self.data, self.tool_frame, pin.LOCAL_WORLD_ALIGNED)
+
+    def jdot_qdot(self) -> np.ndarray:
+        """(6,) dJ/dt dq of the tool point (classical acceleration at zero ddq), after update()."""
+        a = pin.getFrameClassicalAcceleration(self.model, self.data, self.tool_frame, pin.LOCAL_WORLD_ALIGNED)
+        return a.vector
+
+    def mass_matrix(self) -> np.ndarray:
+        M = self.data.M
+        return np.triu(M) + np.triu(M, 1).T
+
+    def gravity(self) -> np.ndarray:
+        return self.data.g.copy()
+
+    def tool_twist(self) -> np.ndarray:
+        """(6,) linear and angular velocity of the tool in base axes, after update()."""
+        return pin.getFrameVelocity(self.model, self.data, self.tool_frame, pin.LOCAL_WORLD_ALIGNED).vector

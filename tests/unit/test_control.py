@@ -1,0 +1,116 @@
+"""Hybrid force/position control law (eq. 1-4) on the Pinocchio Baxter arm."""
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from scipy.spatial.transform import Rotation
+
+from dmp_hfpc.control import HybridCommandSet, HybridController, HybridGains, omega, pose_error
+from dmp_hfpc.robot import BaxterArm
+
+# A posture whose gravity torques stay inside the URDF effort limits (|g_s1| = 35 of 50 N m).
+Q = np.array([0.5, -0.2, 0.0, 1.9, 0.0, 0.9, 0.0])
+
+
+@pytest.fixture(scope="module")
+def arm():
+    return BaxterArm()
+
+
+def _frame(seed=0):
+    return Rotation.random(random_state=seed).as_matrix()
+
+
+def test_omega_of_s_plus_omega_of_complement_is_identity():
+    for seed in range(5):
+        S = np.random.default_rng(seed).uniform(0, 1, 6)
+        assert np.allclose(omega(S, _frame(seed)) + omega(1 - S, _frame(seed)), np.eye(6), atol=1e-12)
+
+
+def test_omega_selects_in_the_constraint_frame():
+    R = _frame(3)
+    S = np.array([1, 1, 0, 1, 1, 1.0])
+    Om = omega(S, R)
+    assert np.allclose(Om[:3, :3] @ R[:, 2], 0.0, atol=1e-12)    # C's z removed from position control
+    assert np.allclose(Om[:3, :3] @ R[:, 0], R[:, 0], atol=1e-12)
+
+
+def test_static_pose_with_gravity_only_gives_tau_equal_g(arm):
+    ctl = HybridController(arm, posture=Q)
+    arm.update(Q, np.zeros(7))
+    cmd = HybridCommandSet(pose=arm.tool_pose().copy())
+    out = ctl.compute(Q, np.zeros(7), cmd, np.zeros(6))
+    arm.update(Q, np.zeros(7))
+    assert np.allclose(out.tau, arm.gravity(), atol=1e-9)
+
+
+def test_full_selection_equals_the_osc_position_law(arm):
+    gains = HybridGains()
+    ctl = HybridController(arm, gains, posture=Q)
+    dq = np.linspace(-0.2, 0.2, 7)
+    arm.update(Q, dq)
+    target = arm.tool_pose() * pin.SE3(pin.exp3(np.array([0.02, -0.01, 0.03])), np.array([0.01, 0.02, -0.015]))
+    cmd = HybridCommandSet(pose=target, twist=np.full(6, 0.05), accel=np.full(6, 0.1),
+                           frame=_frame(1), selection=np.ones(6), wrench=np.array([0, 0, -5.0, 0, 0, 0]))
+    out = ctl.compute(Q, dq, cmd, np.array([1.0, -2.0, -3.0, 0.1, 0, 0]))
+    # The same law written out independently, without any selection.
+    arm.update(Q, dq)
+    J = arm.jacobian()
+    M = arm.mass_matrix()
+    Lam = np.linalg.inv(J @ np.linalg.solve(M, J.T))
+    Js = np.linalg.solve(M, J.T) @ Lam
+    e = np.concatenate([target.translation - arm.tool_pose().translation,
+                        pin.log3(target.rotation @ arm.tool_pose().rotation.T)])
+    a = gains.kp * e + gains.kd * (cmd.twist - J @ dq) + cmd.accel - arm.jdot_qdot()
+    tau0 = gains.null_kp * (Q - Q) - gains.null_kd * dq
+    expected = J.T @ Lam @ a + (np.eye(7) - J.T @ Js.T) @ tau0 + arm.gravity()
+    assert np.allclose(np.clip(expected, -arm.effort_limit, arm.effort_limit), out.tau, atol=1e-6)
+
+
+def test_pure_force_task_maps_through_jt_omega_tilde(arm):
+    gains = HybridGains(ki=np.zeros(6))
+    ctl = HybridController(arm, gains, posture=Q)
+    R = _frame(2)
+    S = np.array([0, 0, 0, 1, 1, 1.0])           # force control on all translations
+    arm.update(Q, np.zeros(7))
+    cmd = HybridCommandSet(pose=arm.tool_pose().copy(), frame=R, selection=S,
+                           wrench=np.concatenate([R[:, 2] * 4.0, np.zeros(3)]))
+    F = np.array([0.5, 0.2, -1.0, 0, 0, 0])
+    out = ctl.compute(Q, np.zeros(7), cmd, F)
+    arm.update(Q, np.zeros(7))
+    J = arm.jacobian()
+    expected = J.T @ omega(1 - S, R) @ (gains.kf * (cmd.wrench - F)) + arm.gravity()
+    assert np.allclose(out.tau, expected, atol=1e-9)
+
+
+def test_ies_scales_only_the_opposing_error(arm):
+    ctl = HybridController(arm, HybridGains(integral_window=0.01))
+    desired = np.array([0, 0, 2.0, 0, 0, 0])        # constraint frame: 2 N along z
+    too_hard = np.array([0, 0, -3.0, 0, 0, 0])      # error opposing the desired direction
+    too_soft = np.array([0, 0, 1.5, 0, 0, 0])
+    i1 = ctl.integrate(too_hard, desired, beta=0.001).copy()
+    assert i1[2] == pytest.approx(-3.0 * 0.001 * ctl.dt)
+    ctl.reset_integral()
+    i2 = ctl.integrate(too_soft, desired, beta=0.001).copy()
+    assert i2[2] == pytest.approx(1.5 * ctl.dt)
+
+
+def test_integral_forgets_errors_older_than_the_window(arm):
+    ctl = HybridController(arm, HybridGains(integral_window=0.005))
+    desired = np.array([0, 0, 2.0, 0, 0, 0])
+    for _ in range(5):
+        ctl.integrate(np.array([0, 0, 1.0, 0, 0, 0]), desired, 1.0)
+    assert ctl._integral[2] == pytest.approx(5 * ctl.dt)
+    for _ in range(5):
+        ctl.integrate(np.zeros(6), desired, 1.0)
+    assert ctl._integral[2] == pytest.approx(0.0, abs=1e-15)
+
+
+def test_torques_saturate_and_force_limit_stops(arm):
+    ctl = HybridController(arm)
+    arm.update(Q, np.zeros(7))
+    far = pin.SE3(np.eye(3), arm.tool_pose().translation + np.array([1.0, 1.0, 1.0]))
+    out = ctl.compute(Q, np.zeros(7), HybridCommandSet(pose=far), np.array([0, 0, -50.0, 0, 0, 0]))
+    assert out.saturated and np.all(np.abs(out.tau) <= arm.effort_limit + 1e-12)
+    assert out.safety_stop
