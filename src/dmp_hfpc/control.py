@@ -53,10 +53,9 @@ def omega(S: np.ndarray, base_R_C: np.ndarray) -> np.ndarray:
 
     R = C_R_0 = base_R_C^T, so R^T S R = base_R_C S base_R_C^T.
     """
-    top = base_R_C @ np.diag(S[:3]) @ base_R_C.T
-    bottom = base_R_C @ np.diag(S[3:]) @ base_R_C.T
     out = np.zeros((6, 6))
-    out[:3, :3], out[3:, 3:] = top, bottom
+    out[:3, :3] = (base_R_C * S[:3]) @ base_R_C.T
+    out[3:, 3:] = (base_R_C * S[3:]) @ base_R_C.T
     return out
 
 
@@ -119,7 +118,7 @@ class HybridController:
     def operational_space(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(J, M^-1, Lambda, J#) at the last update()."""
         J = self.arm.jacobian()
-        Minv = np.linalg.inv(self.arm.mass_matrix())
+        Minv = self.arm.mass_matrix_inverse()
         Lambda = np.linalg.inv(J @ Minv @ J.T + SINGULAR_DAMPING * np.eye(6))
         return J, Minv, Lambda, Minv @ J.T @ Lambda
 
@@ -138,10 +137,12 @@ class HybridController:
         accel = g.kp * err + g.kd * (cmd.twist - xd) + cmd.accel - arm.jdot_qdot()
         tau_x = J.T @ (Lambda @ (Om @ accel))
         force_error = cmd.wrench - wrench
-        R6 = np.kron(np.eye(2), cmd.frame.T)          # base -> C for force and torque
+        R = cmd.frame.T                                 # base -> C, for force and torque
+        to_C = lambda w: np.concatenate([R @ w[:3], R @ w[3:]])
         beta = g.ies_beta if cmd.ies_beta is None else cmd.ies_beta
-        integral_C = self.integrate(R6 @ force_error, R6 @ cmd.wrench, beta)
-        tau_f = J.T @ (Om_f @ (g.kf * force_error + g.ki * (R6.T @ integral_C)))
+        integral_C = self.integrate(to_C(force_error), to_C(cmd.wrench), beta)
+        integral = np.concatenate([cmd.frame @ integral_C[:3], cmd.frame @ integral_C[3:]])
+        tau_f = J.T @ (Om_f @ (g.kf * force_error + g.ki * integral))
         tau_0 = g.null_kp * (self.posture - q) - g.null_kd * dq
         null = np.eye(arm.nq) - J.T @ Jsharp.T
         tau = tau_f + tau_x + null @ tau_0 + arm.gravity()

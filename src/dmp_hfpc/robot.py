@@ -108,6 +108,7 @@ class BaxterArm:
     def update(self, q: np.ndarray, dq: np.ndarray) -> None:
         """Kinematics, Jacobians, mass matrix and gravity for (q, dq) (7,) rad, rad/s."""
         m, d = self.model, self.data
+        self._q = q
         pin.computeAllTerms(m, d, q, dq)
         pin.updateFramePlacements(m, d)
         pin.computeGeneralizedGravity(m, d, q)
@@ -128,6 +129,11 @@ class BaxterArm:
     def mass_matrix(self) -> np.ndarray:
         M = self.data.M
         return np.triu(M) + np.triu(M, 1).T
+
+    def mass_matrix_inverse(self) -> np.ndarray:
+        """M^-1 (7, 7) by Pinocchio's ABA-based algorithm, after update()."""
+        Minv = pin.computeMinverse(self.model, self.data, self._q)
+        return np.triu(Minv) + np.triu(Minv, 1).T
 
     def gravity(self) -> np.ndarray:
         return self.data.g.copy()
