@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from .dmp import Basis, DMPParameters, check_demo, derivatives, fit_weights
+from .dmp import DMPParameters, Primitive, check_demo, derivatives, fit_weights
 
 _EPS = 1e-12
 
@@ -101,19 +101,14 @@ def check_quaternions(quats: np.ndarray, name: str) -> np.ndarray:
     return quats / norms[:, None]
 
 
-class QuaternionDMP:
+class QuaternionDMP(Primitive):
     """Orientation DMP over one unit quaternion, sharing the DMP phase and basis."""
 
     def __init__(self, weights: np.ndarray, q0: np.ndarray, goal: np.ndarray, tau: float,
                  params: DMPParameters = DMPParameters()):
-        self.weights = np.asarray(weights, dtype=float)
         self.q0 = np.asarray(q0, dtype=float)
         self.goal = np.asarray(goal, dtype=float)
-        self.tau = float(tau)
-        self.params = params
-        self.basis = Basis(params.n_basis, params.alpha_s)
-        if self.weights.shape != (params.n_basis, 3):
-            raise ValueError(f"weights must be ({params.n_basis}, 3), got {self.weights.shape}")
+        super().__init__(weights, 3, tau, params)
 
     @staticmethod
     def residual_targets(times: np.ndarray, quats: np.ndarray, params: DMPParameters = DMPParameters(),
@@ -145,9 +140,6 @@ class QuaternionDMP:
         q0, goal, d0, residual = cls.residual_targets(times, quats, params, name)
         weights = d0 + fit_weights(np.asarray(times, float), residual, params)
         return cls(weights, q0, goal, float(times[-1] - times[0]), params)
-
-    def forcing(self, s: float | np.ndarray) -> np.ndarray:
-        return self.basis.features(s) @ self.weights
 
     def step(self, q: np.ndarray, eta: np.ndarray, goal: np.ndarray, s: float, dt: float,
              tau: float | None = None, q0: np.ndarray | None = None,

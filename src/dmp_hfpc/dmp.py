@@ -155,19 +155,30 @@ class DMPState:
     ydd: np.ndarray = field(default=None)  # d2y/dt2 of the last step
 
 
-class DMP:
+class Primitive:
+    """What every primitive on the shared phase holds: forcing weights (n_basis, k),
+    tau (s), parameters and the basis; `forcing(s)` is f(s) of eq. 8, shape (k,)."""
+
+    def __init__(self, weights: np.ndarray, n_forcing: int, tau: float, params: DMPParameters):
+        self.weights = np.asarray(weights, dtype=float)
+        self.tau = float(tau)
+        self.params = params
+        self.basis = Basis(params.n_basis, params.alpha_s)
+        if self.weights.shape != (params.n_basis, n_forcing):
+            raise ValueError(f"weights must be ({params.n_basis}, {n_forcing}), got {self.weights.shape}")
+
+    def forcing(self, s: float | np.ndarray) -> np.ndarray:
+        return self.basis.features(s) @ self.weights
+
+
+class DMP(Primitive):
     """An n-DoF discrete DMP sharing one phase variable."""
 
     def __init__(self, weights: np.ndarray, y0: np.ndarray, goal: np.ndarray, tau: float,
                  params: DMPParameters = DMPParameters()):
-        self.weights = np.asarray(weights, dtype=float)
         self.y0 = np.asarray(y0, dtype=float)
         self.goal = np.asarray(goal, dtype=float)
-        self.tau = float(tau)
-        self.params = params
-        self.basis = Basis(params.n_basis, params.alpha_s)
-        if self.weights.shape != (params.n_basis, len(self.y0)):
-            raise ValueError(f"weights must be ({params.n_basis}, {len(self.y0)}), got {self.weights.shape}")
+        super().__init__(weights, len(self.y0), tau, params)
 
     @property
     def n_dofs(self) -> int:
@@ -199,9 +210,6 @@ class DMP:
         tau = float(times[-1] - times[0])
         weights = (goal - y0) + fit_weights(np.asarray(times, float), residual, params)
         return cls(weights, y0, goal, tau, params)
-
-    def forcing(self, s: float | np.ndarray) -> np.ndarray:
-        return self.basis.features(s) @ self.weights
 
     def start(self, y0: np.ndarray | None = None, goal: np.ndarray | None = None) -> DMPState:
         y = self.y0.copy() if y0 is None else np.asarray(y0, dtype=float).copy()

@@ -106,10 +106,10 @@ class BaxterArm:
         return self.model.nq
 
     def update(self, q: np.ndarray, dq: np.ndarray) -> None:
-        """Kinematics, Jacobians, mass matrix and gravity for (q, dq) (7,) rad, rad/s."""
+        """Kinematics, Jacobians, mass matrix, its inverse and gravity for (q, dq) (7,) rad, rad/s."""
         m, d = self.model, self.data
-        self._q = q
         pin.computeAllTerms(m, d, q, dq)
+        pin.computeMinverse(m, d, q)
         pin.updateFramePlacements(m, d)
         pin.computeGeneralizedGravity(m, d, q)
 
@@ -132,7 +132,7 @@ class BaxterArm:
 
     def mass_matrix_inverse(self) -> np.ndarray:
         """M^-1 (7, 7) by Pinocchio's ABA-based algorithm, after update()."""
-        Minv = pin.computeMinverse(self.model, self.data, self._q)
+        Minv = self.data.Minv
         return np.triu(Minv) + np.triu(Minv, 1).T
 
     def gravity(self) -> np.ndarray:
