@@ -1,5 +1,5 @@
 """Core benchmarks: DMP fit time, reproduction error against movement_primitives,
-and the control-law tick.  Prints figures; asserts nothing (targets in the issue).
+the control-law tick and the online task step.  Prints figures; asserts nothing (targets in the issue).
 
 usage (from the repository root, after source scripts/env.sh): python -m benchmarks.bench_core
 """
@@ -14,7 +14,9 @@ from dmp_hfpc.control import HybridCommandSet, HybridController
 from dmp_hfpc.constraint_frame import force_demo
 from dmp_hfpc.dmp import DMP, DMPParameters, fit_weights
 from dmp_hfpc.robot import BaxterArm
-from tests.unit.demos import min_jerk, rotation
+from dmp_hfpc.task import learn_task
+from dmp_hfpc.task_executor import FORCE_MODES, TaskExecutor
+from tests.unit.demos import contact_demo, min_jerk, rotation
 
 
 def best_of(fn, repeat=5):
@@ -91,7 +93,51 @@ def main() -> None:
     ticks = np.array(ticks[100:]) * 1e6
     print(f"control-law tick (dynamics included): median {np.median(ticks):.1f} us, "
           f"p99 {np.percentile(ticks, 99):.1f} us (target median <= 100 us)")
-    print("one online step of a whole task: not measured yet (the task stepper is unfinished)")
+    task_step_benchmark()
+
+
+def percentiles(samples_s):
+    us = np.array(samples_s) * 1e6
+    return float(np.median(us)), float(np.percentile(us, 99))
+
+
+def task_step_benchmark() -> None:
+    """One online step of a whole task (pose + constraint frame + force, extensions on),
+    against one step of movement_primitives' CartesianDMP (pose only), same run."""
+    task = learn_task("bench", contact_demo(), evaluate=False)
+    fit = best_of(lambda: learn_task("bench", contact_demo(duration_scale=10.0 / 6.5), evaluate=False), 3)
+    print(f"learn a 10 s contact demo (segment + 3 phases x [position, orientation, frame, force]): "
+          f"{fit * 1e3:.1f} ms (target <= 50 ms)")
+    rows = []
+    for mode in ("ours", "pi_ies", "phase_halting"):
+        ex = TaskExecutor(task, FORCE_MODES[mode])
+        rng = np.random.default_rng(0)
+        forces = rng.normal(0.0, 0.05, (6000, 3))
+        ticks = []
+        for f in forces:
+            t0 = time.perf_counter()
+            ex.step(f)
+            ticks.append(time.perf_counter() - t0)
+        rows.append((mode, *percentiles(ticks[200:])))
+    try:
+        from movement_primitives.dmp import CartesianDMP
+        t, pos = min_jerk(5.0)
+        mp = CartesianDMP(execution_time=t[-1], dt=1e-3, n_weights_per_dim=50)
+        mp.imitate(t, np.hstack([pos, rotation(t, 90.0)]))
+        mp.configure(start_y=np.hstack([pos[0], rotation(t, 90.0)[0]]))
+        y, yd = mp.start_y.copy(), np.zeros(6)
+        mp_ticks = []
+        for _ in range(3000):
+            t0 = time.perf_counter()
+            y, yd = mp.step(y, yd)
+            mp_ticks.append(time.perf_counter() - t0)
+        mp_med, mp_p99 = percentiles(mp_ticks[200:])
+    except ImportError:
+        mp_med = mp_p99 = float("nan")
+    for mode, med, p99 in rows:
+        print(f"one online step of a whole task ({mode}): median {med:.1f} us, p99 {p99:.1f} us "
+              f"(target <= 30 us); movement_primitives CartesianDMP.step (pose only) median {mp_med:.1f} us, "
+              f"p99 {mp_p99:.1f} us (ratio {med / mp_med:.2f})")
 
 
 if __name__ == "__main__":

@@ -10,7 +10,7 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
         # Configuration lives in the repository's top-level config/.
-        ("share/" + package_name + "/config", [f"../config/{name}" for name in []]),
+        ("share/" + package_name + "/config", [f"../config/{name}" for name in ['controller.yaml']]),
     ],
     install_requires=["setuptools"],
     zip_safe=True,

@@ -16,13 +16,18 @@ the sign of the quaternion.  scipy's Rotation canonicalises to w >= 0 (losing
 the double cover that makes rotations beyond 180 degrees and sign-continuous
 demos representable), and Pinocchio's quaternion helpers work one quaternion
 at a time.  scipy is used for conversions to and from rotation matrices.
+`qdist1` and `qintegrate1` are the same maths on one quaternion held as Python
+floats: at 1 kHz, numpy's per-call overhead on 4-element arrays costs 40 us a
+step, the float version under 1 us.
 """
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from .dmp import DMPParameters, Primitive, check_demo, derivatives, fit_weights
+from .dmp import DMPParameters, Primitive, check_demo, fit_weights, smooth_derivative
 
 _EPS = 1e-12
 
@@ -69,6 +74,36 @@ def qdist(q1: np.ndarray, q2: np.ndarray) -> np.ndarray:
     return 2.0 * qlog(qmul(q2, qconj(q1)))
 
 
+def qdist1(q1, q2) -> tuple[float, float, float]:
+    """delta(q1, q2) of one pair of (w, x, y, z) sequences, as three floats (rad)."""
+    w1, x1, y1, z1 = q1
+    w2, x2, y2, z2 = q2
+    # q2 * conj(q1)
+    w = w2 * w1 + x2 * x1 + y2 * y1 + z2 * z1
+    x = -w2 * x1 + x2 * w1 - y2 * z1 + z2 * y1
+    y = -w2 * y1 + y2 * w1 - z2 * x1 + x2 * z1
+    z = -w2 * z1 + z2 * w1 - x2 * y1 + y2 * x1
+    n = math.sqrt(x * x + y * y + z * z)
+    scale = 2.0 * math.atan2(n, w) / n if n > _EPS else (2.0 / w if abs(w) > _EPS else 0.0)
+    return x * scale, y * scale, z * scale
+
+
+def qintegrate1(q, wx: float, wy: float, wz: float, dt: float) -> tuple[float, float, float, float]:
+    """exp(omega dt / 2) * q for one quaternion q and angular velocity omega (rad/s, base)."""
+    hx, hy, hz = 0.5 * wx * dt, 0.5 * wy * dt, 0.5 * wz * dt
+    a = math.sqrt(hx * hx + hy * hy + hz * hz)
+    c = math.cos(a)
+    k = math.sin(a) / a if a > _EPS else 1.0 - a * a / 6.0
+    ex, ey, ez = hx * k, hy * k, hz * k
+    w, x, y, z = q
+    rw = c * w - ex * x - ey * y - ez * z
+    rx = c * x + ex * w + ey * z - ez * y
+    ry = c * y + ey * w + ez * x - ex * z
+    rz = c * z + ez * w + ex * y - ey * x
+    n = math.sqrt(rw * rw + rx * rx + ry * ry + rz * rz)
+    return rw / n, rx / n, ry / n, rz / n
+
+
 def make_continuous(quats: np.ndarray) -> np.ndarray:
     """Flip signs so consecutive quaternions of a (T, 4) demo lie in one hemisphere."""
     quats = np.asarray(quats, dtype=float)
@@ -111,21 +146,37 @@ class QuaternionDMP(Primitive):
         super().__init__(weights, 3, tau, params)
 
     @staticmethod
-    def residual_targets(times: np.ndarray, quats: np.ndarray, params: DMPParameters = DMPParameters(),
-                         name: str = "orientation demo") -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(q0, goal, offset (3,), residual (T, 3)) for `fit_weights`; weights = offset + W'.
+    def kinematics(times: np.ndarray, quats: np.ndarray, name: str = "orientation demo"
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Smoothed unit quaternions (T, 4), angular velocity and acceleration (T, 3), base.
 
-        Angular velocity and acceleration come from a Savitzky-Golay fit of the
-        sign-continuous quaternion components: omega = 2 (dq/dt * conj(q)).
+        A Savitzky-Golay fit of the sign-continuous quaternion components gives
+        omega = 2 (dq/dt * conj(q)), and a second one its derivative.
         """
         times, quats = check_demo(times, quats, name)
         if quats.shape[1] != 4:
             raise ValueError(f"{name}: quaternions must be (T, 4), got {quats.shape}")
         quats = make_continuous(check_quaternions(quats, name))
-        smooth, qd, _ = derivatives(times, quats)
+        smooth = smooth_derivative(times, quats, 0)
+        qd = smooth_derivative(times, quats, 1)
         smooth = smooth / np.linalg.norm(smooth, axis=1, keepdims=True)
         omega = 2.0 * qmul(qd, qconj(smooth))[:, 1:]
-        _, omega_d, _ = derivatives(times, omega)
+        return smooth, omega, smooth_derivative(times, omega, 1)
+
+    @staticmethod
+    def residual_targets(times: np.ndarray, quats: np.ndarray, params: DMPParameters = DMPParameters(),
+                         name: str = "orientation demo", kinematics: tuple | None = None
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(q0, goal, offset (3,), residual (T, 3)) for `fit_weights`; weights = offset + W'.
+
+        kinematics: `QuaternionDMP.kinematics` of a longer recording, sliced, if
+        the caller computed it once for several phases.
+        """
+        if kinematics is None:
+            kinematics = QuaternionDMP.kinematics(times, quats, name)
+        else:
+            check_demo(times, quats, name)
+        smooth, omega, omega_d = kinematics
         tau = float(times[-1] - times[0])
         q0, goal = smooth[0], smooth[-1]
         d0 = qdist(q0, goal)
@@ -149,11 +200,12 @@ class QuaternionDMP(Primitive):
         q0 = self.q0 if q0 is None else q0
         f = self.forcing(s) if f is None else f
         p = self.params
-        eta_d = (p.alpha_v * qdist(q, goal) - p.beta_v * eta
-                 - p.alpha_v * qdist(q0, goal) * s + p.alpha_v * f) / tau
+        d = np.array(qdist1(q, goal))
+        d0 = np.array(qdist1(q0, goal))
+        eta_d = (p.alpha_v * (d - d0 * s + f) - p.beta_v * eta) / tau
         eta = eta + eta_d * dt
         omega = eta / tau
-        q = qmul(qexp(0.5 * omega * dt), q)
+        q = np.array(qintegrate1(q, omega[0], omega[1], omega[2], dt))
         return q, eta, omega, eta_d / tau
 
     def rollout(self, dt: float = 1e-3, tau: float | None = None, duration: float | None = None,

@@ -16,7 +16,7 @@ onset to the last release.
 """
 from __future__ import annotations
 
-from collections import deque
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,34 +43,40 @@ class ContactClassifier:
     """Online sigma(f) over k channels (e.g. x, y, z of a force), eq. 12.
 
     `update(f)` takes the newest sensed value(s) (k,) and returns sigma (k,) as
-    floats 0.0/1.0.  mu_0 is a scalar or (k,).
+    a tuple of floats 0.0/1.0.  mu_0 is a scalar or (k,).  The ring buffer is
+    kept in Python floats: at 1 kHz per-call numpy overhead on k <= 4 values
+    costs more than the arithmetic.
     """
 
     def __init__(self, mu0: float | np.ndarray, window: int = WINDOW, channels: int = 1):
         if window < 1:
             raise ValueError(f"window must be at least 1 sample, got {window}")
-        self.mu0 = np.broadcast_to(np.asarray(mu0, dtype=float), (channels,)).copy()
-        if np.any(self.mu0 < 0) or not np.all(np.isfinite(self.mu0)):
+        mu0 = np.broadcast_to(np.asarray(mu0, dtype=float), (channels,))
+        if np.any(mu0 < 0) or not np.all(np.isfinite(mu0)):
             raise ValueError(f"mu_0 must be finite and non-negative, got {mu0}")
+        self.mu0 = tuple(float(m) for m in mu0)
         self.window = window
-        self._buffer = np.zeros((window, channels))
-        self._sum = np.zeros(channels)
-        self._count = 0
-        self._head = 0
+        self.channels = channels
+        self.reset()
 
-    def update(self, f: np.ndarray | float) -> np.ndarray:
-        value = np.abs(np.asarray(f, dtype=float).reshape(-1))
-        if not np.all(np.isfinite(value)):
+    def update(self, f) -> tuple:
+        value = [abs(float(v)) for v in (np.ravel(f) if not isinstance(f, (tuple, list)) else f)]
+        if len(value) != self.channels:
+            raise ValueError(f"expected {self.channels} sensed value(s), got {len(value)}")
+        if not all(math.isfinite(v) for v in value):
             raise ValueError(f"sensed force is not finite: {f}")
-        self._sum += value - self._buffer[self._head]
+        old = self._buffer[self._head]
+        self._sum = [s + v - o for s, v, o in zip(self._sum, value, old)]
         self._buffer[self._head] = value
         self._head = (self._head + 1) % self.window
         self._count = min(self._count + 1, self.window)
-        return (self._sum / self._count > self.mu0).astype(float)
+        n = self._count
+        return tuple(1.0 if s / n > m else 0.0 for s, m in zip(self._sum, self.mu0))
 
     def reset(self) -> None:
-        self._buffer[:] = 0.0
-        self._sum[:] = 0.0
+        zero = [0.0] * self.channels
+        self._buffer = [zero] * self.window
+        self._sum = list(zero)
         self._count = self._head = 0
 
 

@@ -15,14 +15,17 @@
 - `IncrementalSelection`, eq. 14: S(i,i) = exp(1 - |y_c - g_c| / |y - g|),
   1 at contact and falling to 0 as the goal reaches the state.
 
-Arrays are (n,) over the DMP's DoFs (positions in m, base frame); sigma and f
-are the contact classifier's output and the sensed force per DoF (N).
+Vectors are (n,) sequences over the DMP's DoFs (positions in m, base frame);
+sigma and f are the contact classifier's output and the sensed force per DoF
+(N).  They are read as Python floats and returned as lists: the executor calls
+these units every 1 kHz tick, where numpy's per-call overhead on 3-vectors
+would cost more than the arithmetic.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import numpy as np
+import math
 
 ALPHA_F = 10.0
 ALPHA_C = 5.0
@@ -33,67 +36,87 @@ CONVERGED_SPEED = 2e-3        # m/s
 MIN_CONTACT_DISTANCE = 1e-3   # m; floor of |y_c - g_c| in eq. 14
 
 
+def _per_dim(x, n: int) -> tuple:
+    """A scalar or a length-n sequence as n floats."""
+    if isinstance(x, (int, float)):
+        return (float(x),) * n
+    return tuple(float(v) for v in x)
+
+
 @dataclass
 class Halting:
     """eq. 11 divisor of dy/dt; dims (n,) bool chooses the halted dimensions."""
 
-    dims: np.ndarray
+    dims: tuple
     alpha_f: float = ALPHA_F
 
-    def divisor(self, sigma: np.ndarray, f: np.ndarray) -> np.ndarray:
-        return 1.0 + self.alpha_f * np.where(self.dims, sigma * np.abs(f), 0.0)
+    def __post_init__(self) -> None:
+        self.dims = tuple(bool(d) for d in self.dims)
+
+    def divisor(self, sigma, f) -> list:
+        """(n,) divisors for sigma (n,) in {0, 1} and sensed forces f (n,) N."""
+        a = self.alpha_f
+        return [1.0 + a * s * abs(fi) if d else 1.0 for d, s, fi in zip(self.dims, sigma, f)]
 
 
 @dataclass
 class PhaseHalting:
-    """Halting through the phase variable: one divisor for ds/dt."""
+    """Halting through the phase variable: one divisor for ds/dt, from the largest
+    sigma |f| among the selected dimensions."""
 
-    dims: np.ndarray
+    dims: tuple
     alpha_f: float = ALPHA_F
 
-    def divisor(self, sigma: np.ndarray, f: np.ndarray) -> float:
-        return 1.0 + self.alpha_f * float(np.max(np.where(self.dims, sigma * np.abs(f), 0.0)))
+    def __post_init__(self) -> None:
+        self.dims = tuple(bool(d) for d in self.dims)
+
+    def divisor(self, sigma, f) -> float:
+        worst = max([s * abs(fi) for d, s, fi in zip(self.dims, sigma, f) if d], default=0.0)
+        return 1.0 + self.alpha_f * worst
 
 
 @dataclass
 class DynamicGoal:
-    """eq. 13, integrated with explicit Euler over dt."""
+    """eq. 13, integrated with explicit Euler over dt; sigma is a scalar or (n,)."""
 
     alpha_c: float = ALPHA_C
     alpha_nc: float = ALPHA_NC
 
-    def step(self, g: np.ndarray, y: np.ndarray, g0: np.ndarray, sigma: np.ndarray | float,
-             dt: float) -> np.ndarray:
-        gd = self.alpha_c * sigma * (y - g) + self.alpha_nc * (1.0 - sigma) * (g0 - g)
-        return g + gd * dt
+    def step(self, g, y, g0, sigma, dt: float) -> list:
+        ac, anc = self.alpha_c, self.alpha_nc
+        if isinstance(sigma, (int, float)):
+            sigma = _per_dim(sigma, len(g))
+        return [gi + (ac * si * (yi - gi) + anc * (1.0 - si) * (g0i - gi)) * dt
+                for gi, yi, g0i, si in zip(g, y, g0, sigma)]
 
 
 @dataclass
 class EpsilonPush:
     """Move the goal epsilon (m) ahead of the converged state along direction (n,)."""
 
-    direction: np.ndarray
+    direction: tuple
     epsilon: float = EPSILON
     converged_distance: float = CONVERGED_DISTANCE
     converged_speed: float = CONVERGED_SPEED
     active: bool = field(default=False, init=False)
 
     def __post_init__(self) -> None:
-        norm = np.linalg.norm(self.direction)
-        if not np.isfinite(norm) or norm < 1e-9:
+        d = _per_dim(self.direction, len(self.direction))
+        norm = math.sqrt(sum(v * v for v in d))
+        if not math.isfinite(norm) or norm < 1e-9:
             raise ValueError(f"epsilon push needs a non-zero direction, got {self.direction}")
-        self.direction = np.asarray(self.direction, dtype=float) / norm
+        self.direction = tuple(v / norm for v in d)
 
-    def goal(self, g: np.ndarray, y: np.ndarray, yd: np.ndarray, in_contact: bool) -> np.ndarray:
-        """The goal to use this tick: pushed once converged without contact."""
+    def goal(self, g, y, yd, in_contact: bool):
+        """The goal to use this tick: pushed once converged without contact (g itself otherwise)."""
         if in_contact:
             self.active = False
             return g
-        converged = (np.linalg.norm(g - y) < self.converged_distance + (self.epsilon if self.active else 0.0)
-                     and np.linalg.norm(yd) < self.converged_speed)
-        if converged or self.active:
-            self.active = True
-            return y + self.epsilon * self.direction
+        if not self.active:
+            self.active = (math.dist(g, y) < self.converged_distance
+                           and math.hypot(*yd) < self.converged_speed)
+        if self.active:
+            return [yi + self.epsilon * di for yi, di in zip(y, self.direction)]
         return g
 
 
@@ -104,16 +127,19 @@ class IncrementalSelection:
     min_distance: float = MIN_CONTACT_DISTANCE
     contact_distance: float | None = field(default=None, init=False)
 
-    def on_contact(self, y_c: np.ndarray, g_c: np.ndarray) -> None:
+    def on_contact(self, y_c, g_c) -> None:
         """Record |y_c - g_c| at the moment contact is first classified."""
-        self.contact_distance = max(float(np.linalg.norm(np.asarray(y_c) - np.asarray(g_c))),
-                                    self.min_distance)
+        self.contact_distance = max(_distance(y_c, g_c), self.min_distance)
 
-    def value(self, y: np.ndarray, g: np.ndarray) -> float:
+    def value(self, y, g) -> float:
         """S(i,i) in [0, 1]; 1 before contact."""
         if self.contact_distance is None:
             return 1.0
-        distance = float(np.linalg.norm(np.asarray(y) - np.asarray(g)))
+        distance = _distance(y, g)
         if distance <= 1e-12:
             return 0.0
-        return float(min(1.0, np.exp(1.0 - self.contact_distance / distance)))
+        return min(1.0, math.exp(1.0 - self.contact_distance / distance))
+
+
+def _distance(a, b) -> float:
+    return math.dist(tuple(a), tuple(b))

@@ -22,6 +22,7 @@ URDF effort limits.
 """
 from __future__ import annotations
 
+import dataclasses
 from collections import deque
 from dataclasses import dataclass, field
 
@@ -46,6 +47,34 @@ class HybridGains:
     null_kp: float = 5.0                  # N m / rad
     null_kd: float = 1.0                  # N m s / rad
     force_limit: float = 40.0             # N; above it the controller stops
+
+    @classmethod
+    def from_parameters(cls, params: dict) -> "HybridGains":
+        """Gains from a mapping of parameter names (config/controller.yaml) to values.
+
+        Vector gains take 6 values (x, y, z, rx, ry, rz) or one for all six;
+        missing names keep their defaults; anything else is a ValueError."""
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(params) - known
+        if unknown:
+            raise ValueError(f"unknown gain(s) {sorted(unknown)}; known: {sorted(known)}")
+        values = {}
+        for name, value in params.items():
+            if name in ("kp", "kd", "kf", "ki"):
+                arr = np.broadcast_to(np.asarray(value, dtype=float).reshape(-1), (6,)).copy() \
+                    if np.size(value) in (1, 6) else None
+                if arr is None:
+                    raise ValueError(f"{name} needs 1 or 6 values, got {np.size(value)}")
+            else:
+                arr = float(value)
+            if not np.all(np.isfinite(arr)) or np.any(np.asarray(arr) < 0):
+                raise ValueError(f"{name} must be finite and non-negative, got {value}")
+            values[name] = arr
+        if values.get("ies_beta", 1.0) > 1.0:
+            raise ValueError(f"ies_beta must be in [0, 1], got {values['ies_beta']}")
+        if values.get("integral_window", 1.0) <= 0.0:
+            raise ValueError("integral_window must be positive")
+        return cls(**values)
 
 
 def omega(S: np.ndarray, base_R_C: np.ndarray) -> np.ndarray:

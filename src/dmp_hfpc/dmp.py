@@ -35,6 +35,9 @@ DERIVATIVE_ORDER = 3
 MIN_SAMPLES = 10
 # Rest period appended to every fit, as a multiple of the phase decay (see DMP.fit).
 TAIL_EXTENT = 1.5
+# The regression keeps at least this many samples per basis function and drops
+# the rest (a stride): 1 kHz demos carry far more samples than 50 weights need.
+FIT_SAMPLES_PER_BASIS = 40
 
 
 @dataclass(frozen=True)
@@ -66,12 +69,21 @@ class Basis:
         spacing = np.abs(np.diff(self.centers))
         spacing = np.append(spacing, spacing[-1])
         self.widths = 1.0 / spacing ** 2
+        self._neg_widths = -self.widths
 
     def features(self, s: np.ndarray | float) -> np.ndarray:
         """s * psi(s) / sum(psi(s)); shape (T, n_basis) for s of shape (T,), or (n_basis,)."""
         s_arr = np.asarray(s, dtype=float)
         psi = np.exp(-self.widths * (s_arr[..., None] - self.centers) ** 2)
         return psi * (s_arr[..., None] / np.maximum(psi.sum(axis=-1, keepdims=True), 1e-300))
+
+    def forcing_at(self, s: float, weights: np.ndarray) -> np.ndarray:
+        """features(s) @ weights for one phase value: (k,) for weights (n_basis, k).
+
+        The online path: the fewest numpy calls (each costs ~0.5 us at this size)."""
+        d = s - self.centers
+        psi = np.exp(self._neg_widths * d * d)
+        return (psi @ weights) * (s / max(float(psi.sum()), 1e-300))
 
 
 def check_demo(times: np.ndarray, values: np.ndarray, name: str = "demo") -> tuple[np.ndarray, np.ndarray]:
@@ -96,24 +108,34 @@ def check_demo(times: np.ndarray, values: np.ndarray, name: str = "demo") -> tup
     return times, values
 
 
-def derivatives(times: np.ndarray, values: np.ndarray, window: float = DERIVATIVE_WINDOW,
-                order: int = DERIVATIVE_ORDER) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Smoothed values, first and second time derivatives of (T, n) samples.
+def _savgol_length(times: np.ndarray, window: float, order: int) -> tuple[float, int]:
+    dt = float(np.mean(np.diff(times)))
+    n = len(times)
+    length = int(round(window / dt)) | 1
+    return dt, max(order + 2 | 1, min(length, n - (1 - n % 2)))
+
+
+def smooth_derivative(times: np.ndarray, values: np.ndarray, deriv: int, window: float = DERIVATIVE_WINDOW,
+                      order: int = DERIVATIVE_ORDER) -> np.ndarray:
+    """The deriv-th time derivative (0 = smoothed values) of (T, n) samples.
 
     A Savitzky-Golay fit over `window` seconds, so that 1 kHz sensor noise does
     not blow up in the second derivative as it would with np.diff.  Assumes
     (nearly) uniform sampling; the mean step is used.
     """
-    dt = float(np.mean(np.diff(times)))
-    n = len(times)
-    length = int(round(window / dt)) | 1
-    length = max(order + 2 | 1, min(length, n - (1 - n % 2)))
+    dt, length = _savgol_length(times, window, order)
     if length <= order:
-        return values, np.gradient(values, dt, axis=0), np.gradient(np.gradient(values, dt, axis=0), dt, axis=0)
-    smooth = savgol_filter(values, length, order, deriv=0, axis=0, mode="interp")
-    vel = savgol_filter(values, length, order, deriv=1, delta=dt, axis=0, mode="interp")
-    acc = savgol_filter(values, length, order, deriv=2, delta=dt, axis=0, mode="interp")
-    return smooth, vel, acc
+        out = values
+        for _ in range(deriv):
+            out = np.gradient(out, dt, axis=0)
+        return out
+    return savgol_filter(values, length, order, deriv=deriv, delta=dt, axis=0, mode="interp")
+
+
+def derivatives(times: np.ndarray, values: np.ndarray, window: float = DERIVATIVE_WINDOW,
+                order: int = DERIVATIVE_ORDER) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Smoothed values, first and second time derivatives of (T, n) samples (see smooth_derivative)."""
+    return tuple(smooth_derivative(times, values, k, window, order) for k in range(3))
 
 
 def ridge_fit(features: np.ndarray, targets: np.ndarray, ridge: float) -> np.ndarray:
@@ -136,6 +158,8 @@ def fit_weights(times: np.ndarray, residual: np.ndarray, params: DMPParameters =
     rests at its goal after the demo, and removes drift after T.
     """
     tau = float(times[-1] - times[0])
+    stride = max(1, len(times) // (FIT_SAMPLES_PER_BASIS * params.n_basis))
+    times, residual = times[::stride], residual[::stride]
     s = np.exp(-params.alpha_s * (times - times[0]) / tau)
     n_tail = max(params.n_basis, len(times) // 10)
     s_tail = np.exp(-params.alpha_s * np.linspace(1.0, TAIL_EXTENT, n_tail + 1)[1:])
@@ -186,7 +210,8 @@ class DMP(Primitive):
 
     @staticmethod
     def residual_targets(times: np.ndarray, values: np.ndarray, params: DMPParameters = DMPParameters(),
-                         name: str = "demo") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                         name: str = "demo", kinematics: tuple | None = None
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(y0, goal, residual (T, n)) of a demo, ready for `fit_weights`.
 
         Solves eq. 5 for f(s) with v = tau dy/dt and tau dv/dt = tau^2 d2y/dt2:
@@ -194,9 +219,12 @@ class DMP(Primitive):
         The features sum to s, so W = (g - y0) + W' reproduces the last term
         exactly and the regression is for W' against the residual
           (tau^2 y'' + beta_v tau y') / alpha_v - (g - y).
+        kinematics = (smoothed, velocity, acceleration), each (T, n), when the
+        caller has differentiated a longer recording once (learning several
+        phases of one demo) instead of each slice at its own edges.
         """
         times, values = check_demo(times, values, name)
-        smooth, vel, acc = derivatives(times, values)
+        smooth, vel, acc = derivatives(times, values) if kinematics is None else kinematics
         tau = float(times[-1] - times[0])
         y0, goal = smooth[0], smooth[-1]
         residual = (tau ** 2 * acc + params.beta_v * tau * vel) / params.alpha_v - (goal - smooth)

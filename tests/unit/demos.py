@@ -24,3 +24,37 @@ def rotation(times: np.ndarray, total_deg: float, axis=(0.3, -0.5, 0.8)) -> np.n
     axis = np.asarray(axis, float) / np.linalg.norm(axis)
     start = np.array([0.9, 0.1, 0.3, -0.3]) / np.linalg.norm([0.9, 0.1, 0.3, -0.3])
     return qmul(qexp(0.5 * np.deg2rad(total_deg) * mj[:, None] * axis), start)
+
+
+TABLE_Z = 0.80   # m, the demonstrated surface height
+
+
+def contact_demo(seed: int = 0, dt: float = DT, noise: float = 0.05, friction: float = 0.3,
+                 duration_scale: float = 1.0):
+    """A kinesthetic-style demo, base frame: 2 s approach (0.1 m straight down onto a
+    surface at TABLE_Z), 3 s slide of 0.2 m in +x pressing 2-2.5 N with Coulomb
+    friction, 1.5 s lift; duration_scale stretches all three.  Forces are what the
+    tool applies, with Gaussian noise (N)."""
+    from dmp_hfpc.cdmp import quat_from_matrix
+    from dmp_hfpc.task import Demonstration
+
+    rng = np.random.default_rng(seed)
+
+    def mj(u):
+        u = np.clip(u, 0.0, 1.0)
+        return 10 * u ** 3 - 15 * u ** 4 + 6 * u ** 5
+
+    t = np.arange(0.0, 6.5 * duration_scale + dt / 2, dt)
+    t_demo = t
+    t = t / duration_scale
+    x = 0.6 + 0.2 * mj((t - 2.0) / 3.0)
+    z = np.where(t < 2.0, TABLE_Z + 0.1 * (1 - mj(t / 2.0)),
+                 np.where(t < 5.0, TABLE_Z, TABLE_Z + 0.1 * mj((t - 5.0) / 1.5)))
+    y = np.full_like(t, -0.3)
+    forces = np.zeros((len(t), 3))
+    inside = (t >= 2.0) & (t < 5.0)
+    forces[inside, 2] = -2.0 - 0.5 * np.sin(np.pi * (t[inside] - 2.0) / 3.0)
+    forces[inside, 0] = friction * np.abs(forces[inside, 2])
+    forces += rng.normal(0.0, noise, forces.shape)
+    tool = np.tile(quat_from_matrix(np.diag([1.0, -1.0, -1.0])), (len(t), 1))   # tool z points down
+    return Demonstration(t_demo, np.stack([x, y, z], 1), tool, forces, "synthetic")

@@ -30,8 +30,8 @@ def _run(dmp, halting, contact_z, duration):
         f = np.array([0.0, 0.0, 5.0 if state.y[2] <= contact_z else 0.0])
         in_contact = float(np.abs(f).max() > 0.5)
         sigma = np.where(halting.dims, in_contact, 0.0)
-        dmp.step(state, s, DT, halt=halting.divisor(np.full(3, in_contact), f[2] * np.ones(3)))
-        state.g = goal.step(state.g, state.y, dmp.goal, sigma, DT)
+        dmp.step(state, s, DT, halt=np.asarray(halting.divisor(np.full(3, in_contact), f[2] * np.ones(3))))
+        state.g = np.asarray(goal.step(state.g, state.y, dmp.goal, sigma, DT))
         s *= np.exp(-dmp.params.alpha_s * DT / dmp.tau)
     return state
 
@@ -83,7 +83,7 @@ def test_epsilon_push_moves_at_constant_velocity():
     push = EpsilonPush(direction=np.array([0.0, 0.0, -1.0]), epsilon=0.0005)
     s, zs = 1.0, []
     for k in range(int(8.0 / DT)):
-        state.g = push.goal(state.g, state.y, state.yd, in_contact=False)
+        state.g = np.asarray(push.goal(state.g, state.y, state.yd, in_contact=False))
         dmp.step(state, s, DT)
         s *= np.exp(-dmp.params.alpha_s * DT / dmp.tau)
         zs.append(state.y[2])

@@ -114,3 +114,25 @@ def test_torques_saturate_and_force_limit_stops(arm):
     out = ctl.compute(Q, np.zeros(7), HybridCommandSet(pose=far), np.array([0, 0, -50.0, 0, 0, 0]))
     assert out.saturated and np.all(np.abs(out.tau) <= arm.effort_limit + 1e-12)
     assert out.safety_stop
+
+
+def test_gains_from_the_shipped_config_carry_the_papers_values():
+    import yaml
+    from pathlib import Path
+    cfg = yaml.safe_load((Path(__file__).parents[2] / "config" / "controller.yaml").read_text())
+    params = cfg["hybrid_controller"]["ros__parameters"]
+    gains = HybridGains.from_parameters(params)
+    np.testing.assert_array_equal(gains.kf, np.full(6, 0.2))
+    np.testing.assert_array_equal(gains.ki, np.full(6, 70.0))
+    assert HybridGains.from_parameters({"kf": 0.5}).kf.tolist() == [0.5] * 6
+
+
+@pytest.mark.parametrize("params, match", [
+    ({"kp": [1.0, 2.0]}, "1 or 6 values"),
+    ({"ki": [float("nan")] * 6}, "finite"),
+    ({"ies_beta": 2.0}, r"\[0, 1\]"),
+    ({"gain_of_mystery": 1.0}, "unknown gain"),
+])
+def test_bad_gains_are_rejected(params, match):
+    with pytest.raises(ValueError, match=match):
+        HybridGains.from_parameters(params)

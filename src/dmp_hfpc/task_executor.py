@@ -1,0 +1,319 @@
+"""Online execution of a learned task: one `step` per control tick, given the
+sensed force, gives the hybrid controller's whole setpoint.
+
+Each tick (dt s) the executor advances the current phase's primitives on one
+phase variable s and returns a `Setpoint`: the desired tool pose, twist and
+acceleration (base), the constraint frame C, the selection diagonal S (in C;
+1 = position, 0 = force), the desired force along C's z and as a base wrench.
+
+The contact-aware extensions (paper Sec. IV-B, contact_dmp.py) act on the
+making-contact phases only, and each is switched by `Extensions`:
+- halting "dims": eq. 11 on the selected base dimensions, f = the sensed force
+  component of that dimension; "phase": the divisor on ds/dt (all dimensions,
+  the prior-art baseline); "none".
+- dynamic goal (eq. 13) on the position goal, per dimension with that
+  dimension's sigma;
+- epsilon push along the learned contact direction once converged without contact;
+- selection "incremental" (eq. 14) on C's z, "switch" (1 -> 0 at the first
+  contact: plain PI force control), or "position" (S = I throughout: the
+  open-loop position baseline).
+`FORCE_MODES` names the combinations the paper compares.
+
+Phase transitions.  A making-contact phase ends, once contact has been
+classified, when S_z has fallen below `SELECTION_DONE` (incremental), when the
+goal has reached the state (dynamic goal without eq. 14), or when its phase
+has run out (otherwise); without contact it does not end (open loop excepted),
+so a surface that is never reached leaves the arm hovering, as in the paper's
+open-loop baseline; the caller's timeout decides.  Other phases end when
+s <= exp(-alpha_s), i.e. after tau.  The next phase starts from the current
+DMP state (continuity), and where contact happened away from where it was
+demonstrated, the later phases' position goals are shifted by that offset
+along the contact direction, so the sliding phase follows the real surface.
+
+Frame modes: "learned" (the frame CDMP), "world" (z = -z of the base: a table
+pushed from above), "tool" (the desired tool orientation).  In the fixed
+modes the desired force is the learned force's component along their z.
+
+Quaternions are (w, x, y, z).  The stepping is written over Python floats and
+3-vectors because at 1 kHz numpy's per-call overhead dominates (see
+benchmarks/bench_core.py for the per-step time).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from .cdmp import qdist1, qintegrate1
+from .contact import MAKING_CONTACT, ContactClassifier
+from .contact_dmp import (ALPHA_C, ALPHA_F, ALPHA_NC, EPSILON, DynamicGoal, EpsilonPush, Halting,
+                          IncrementalSelection, PhaseHalting)
+from .task import Task
+
+SELECTION_DONE = 0.01        # S_z below this ends a making-contact phase
+GOAL_REACHED = 1e-4          # m, |y - g| that ends it without eq. 14
+HALTING_MODES = ("none", "dims", "phase")
+SELECTION_MODES = ("incremental", "switch", "position")
+FRAME_MODES = ("learned", "world", "tool")
+AXES = ("x", "y", "z")
+WORLD_FRAME = (0.0, 1.0, 0.0, 0.0)   # rotation of pi about x: z points down
+_ONES = (1.0, 1.0, 1.0)
+
+
+@dataclass(frozen=True)
+class Extensions:
+    """Which contact-aware extensions run, and their parameters (paper names)."""
+
+    halting: str = "dims"
+    halting_dims: tuple[bool, bool, bool] = (False, False, True)
+    alpha_f: float = ALPHA_F
+    dynamic_goal: bool = True
+    alpha_c: float = ALPHA_C
+    alpha_nc: float = ALPHA_NC
+    epsilon_push: bool = True
+    epsilon: float = EPSILON
+    selection: str = "incremental"
+    ies_beta: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.halting not in HALTING_MODES:
+            raise ValueError(f"halting must be one of {HALTING_MODES}, got {self.halting!r}")
+        if self.selection not in SELECTION_MODES:
+            raise ValueError(f"selection must be one of {SELECTION_MODES}, got {self.selection!r}")
+        if len(self.halting_dims) != 3:
+            raise ValueError(f"halting_dims needs 3 flags (x, y, z), got {self.halting_dims}")
+        if not 0.0 <= self.ies_beta <= 1.0:
+            raise ValueError(f"ies_beta must be in [0, 1], got {self.ies_beta}")
+
+    def with_halting_axes(self, axes: list[str] | tuple[str, ...]) -> "Extensions":
+        """A copy halting the named base axes ("x", "y", "z")."""
+        bad = [a for a in axes if a not in AXES]
+        if bad:
+            raise ValueError(f"unknown halting dimension(s) {bad}; use a subset of {AXES}")
+        return replace(self, halting_dims=tuple(a in axes for a in AXES))
+
+
+_BASELINE = dict(halting="none", dynamic_goal=False, epsilon_push=False)
+FORCE_MODES = {
+    "ours": Extensions(),
+    "open_loop": Extensions(selection="position", **_BASELINE),
+    "pi": Extensions(selection="switch", **_BASELINE),
+    "pi_ies": Extensions(selection="switch", ies_beta=0.001, **_BASELINE),
+    "phase_halting": Extensions(halting="phase"),
+}
+
+
+def force_mode(name: str) -> Extensions:
+    if name not in FORCE_MODES:
+        raise ValueError(f"unknown force mode {name!r}; known: {sorted(FORCE_MODES)}")
+    return FORCE_MODES[name]
+
+
+@dataclass
+class Setpoint:
+    """One tick's command, base frame: position (3,) m, orientation (4,) (w, x, y, z),
+    linear/angular velocity (3,) m/s, rad/s, linear/angular acceleration (3,),
+    frame (4,) base -> C, selection (6,) in C, force N along C's z, wrench (6,) base.
+    Vectors are tuples of floats (cheap to build each tick; np.asarray them to compute)."""
+
+    position: tuple
+    orientation: tuple
+    linear_velocity: tuple
+    angular_velocity: tuple
+    linear_acceleration: tuple
+    angular_acceleration: tuple
+    frame: tuple
+    selection: tuple
+    force: float
+    wrench: tuple
+    ies_beta: float
+    phase_index: int
+    phase_name: str
+    phase_type: str
+    in_contact: bool
+    done: bool
+
+
+class _QuatState:
+    """A quaternion DMP's online state as floats; d0 = delta(q0, g) is fixed per phase."""
+
+    __slots__ = ("q", "eta", "goal", "d0", "omega", "omega_dot")
+
+    def __init__(self, q, goal):
+        self.q = tuple(float(v) for v in q)
+        self.goal = tuple(float(v) for v in goal)
+        self.d0 = qdist1(self.q, self.goal)
+        self.eta = [0.0, 0.0, 0.0]
+        self.omega = [0.0, 0.0, 0.0]
+        self.omega_dot = [0.0, 0.0, 0.0]
+
+    def step(self, f, s: float, tau: float, av: float, bv: float, dt: float) -> None:
+        d = qdist1(self.q, self.goal)
+        d0, eta = self.d0, self.eta
+        for i in range(3):
+            ed = (av * (d[i] - d0[i] * s + f[i]) - bv * eta[i]) / tau
+            eta[i] += ed * dt
+            self.omega[i] = eta[i] / tau
+            self.omega_dot[i] = ed / tau
+        self.q = qintegrate1(self.q, self.omega[0], self.omega[1], self.omega[2], dt)
+
+
+class TaskExecutor:
+    """Steps a Task online.  tau_scale stretches every phase's duration (paper's tau)."""
+
+    def __init__(self, task: Task, extensions: Extensions = FORCE_MODES["ours"], frame_mode: str = "learned",
+                 dt: float = 1e-3, tau_scale: float = 1.0, start_position: np.ndarray | None = None,
+                 start_orientation: np.ndarray | None = None, goal_offset: np.ndarray | None = None,
+                 mu0: float | None = None):
+        if frame_mode not in FRAME_MODES:
+            raise ValueError(f"unknown frame mode {frame_mode!r}; known: {FRAME_MODES}")
+        if not (math.isfinite(tau_scale) and tau_scale > 0):
+            raise ValueError(f"tau_scale must be finite and positive, got {tau_scale}")
+        if not (math.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be finite and positive, got {dt}")
+        self.task, self.ext, self.frame_mode, self.dt, self.tau_scale = task, extensions, frame_mode, dt, tau_scale
+        self.goal_offset = np.zeros(3) if goal_offset is None else np.asarray(goal_offset, float)
+        if self.goal_offset.shape != (3,) or not np.all(np.isfinite(self.goal_offset)):
+            raise ValueError(f"goal_offset must be 3 finite numbers, got {goal_offset}")
+        p = task.params
+        self._av, self._bv, self._as = p.alpha_v, p.beta_v, p.alpha_s
+        self._s_end = math.exp(-p.alpha_s)
+        self._basis = task.phases[0].position.basis
+        self._weights = [np.hstack([ph.position.weights, ph.orientation.weights, ph.frame.weights, ph.force.weights])
+                         for ph in task.phases]
+        self.classifier = ContactClassifier(task.mu0 if mu0 is None else mu0, task.window, channels=4)
+        dims = extensions.halting_dims
+        self._halting = Halting(dims, extensions.alpha_f)
+        self._phase_halting = PhaseHalting(dims, extensions.alpha_f)
+        self._dynamic_goal = DynamicGoal(extensions.alpha_c, extensions.alpha_nc)
+        self._shift = np.zeros(3)
+        self.done = False
+        self.index = -1
+        y = task.phases[0].position.y0 if start_position is None else np.asarray(start_position, float)
+        q = task.phases[0].orientation.q0 if start_orientation is None else np.asarray(start_orientation, float)
+        self._start_phase(0, y.copy(), np.zeros(3), q, None, task.phases[0].force.y0[0])
+
+    # -- phase bookkeeping ------------------------------------------------------------------------
+
+    def _start_phase(self, index: int, y: np.ndarray, yd: np.ndarray, q, frame, force: float) -> None:
+        ph = self.task.phases[index]
+        self.index, self.phase = index, ph
+        self.tau = ph.tau * self.tau_scale
+        self.s = 1.0
+        self.y0 = [float(v) for v in y]
+        self.y = list(self.y0)
+        self.v = [float(v) * self.tau for v in yd]
+        self.yd = [float(v) for v in yd]
+        self.ydd = [0.0, 0.0, 0.0]
+        self.g0 = [float(v) for v in ph.position.goal + self._shift + self.goal_offset]
+        self.g = list(self.g0)
+        self.ori = _QuatState(q, ph.orientation.goal)
+        self.cf = _QuatState(ph.frame.q0 if frame is None else frame, ph.frame.goal)
+        self.f, self.fv, self.f0, self.fg = float(force), 0.0, float(force), float(ph.force.goal[0])
+        self.making = ph.type == MAKING_CONTACT
+        self.contact_seen = False
+        self.selection_z = 1.0 if (self.making or self.ext.selection == "position") else 0.0
+        self._incremental = IncrementalSelection()
+        self._push = EpsilonPush(tuple(ph.contact_direction), self.ext.epsilon) if self.ext.epsilon_push else None
+
+    def _next_phase(self) -> None:
+        y = np.array(self.y)
+        if self.making and self.contact_seen and self.index + 1 < len(self.task.phases):
+            nxt = self.task.phases[self.index + 1].position.y0
+            d = self.phase.contact_direction
+            self._shift = self._shift + d * float(d @ (y - nxt - self.goal_offset - self._shift))
+        if self.index + 1 >= len(self.task.phases):
+            self.done = True
+            return
+        self._start_phase(self.index + 1, y, np.array(self.yd), self.ori.q, self.cf.q, self.f)
+
+    # -- one tick ---------------------------------------------------------------------------------
+
+    def step(self, force: np.ndarray) -> Setpoint:
+        """Advance one tick given the sensed force (3,) N, tool on environment, base frame."""
+        fx, fy, fz = float(force[0]), float(force[1]), float(force[2])
+        if not (math.isfinite(fx) and math.isfinite(fy) and math.isfinite(fz)):
+            raise ValueError(f"sensed force is not finite: {force}")
+        sigma = self.classifier.update((fx, fy, fz, math.sqrt(fx * fx + fy * fy + fz * fz)))
+        in_contact = sigma[3] > 0.5
+        if not self.done:
+            self._advance((fx, fy, fz), sigma[:3], in_contact)
+        return self._setpoint(in_contact)
+
+    def _advance(self, fxyz: tuple, sigma: tuple, in_contact: bool) -> None:
+        ext, dt, av, bv = self.ext, self.dt, self._av, self._bv
+        making = self.making
+        div, phase_div = _ONES, 1.0
+        if making and ext.halting == "dims":
+            div = self._halting.divisor(sigma, fxyz)
+        elif making and ext.halting == "phase":
+            phase_div = self._phase_halting.divisor(sigma, fxyz)
+        tau = self.tau * phase_div
+        f = self._basis.forcing_at(self.s, self._weights[self.index]).tolist()
+        s = self.s
+        g = self.g
+        if making and self._push is not None:
+            g = self._push.goal(g, self.y, self.yd, in_contact)
+        y, v, y0, yd, ydd = self.y, self.v, self.y0, self.yd, self.ydd
+        for i in (0, 1, 2):
+            gi = g[i]
+            vd = (av * (gi - y[i] - (gi - y0[i]) * s + f[i]) - bv * v[i]) / tau
+            v[i] += vd * dt
+            scale = tau * div[i]
+            yd[i] = v[i] / scale
+            ydd[i] = vd / scale
+            y[i] += yd[i] * dt
+        if making and ext.dynamic_goal:
+            self.g = list(self._dynamic_goal.step(self.g, y, self.g0, sigma, dt))
+        self.ori.step(f[3:6], s, tau, av, bv, dt)
+        self.cf.step(f[6:9], s, tau, av, bv, dt)
+        fvd = (av * (self.fg - self.f - (self.fg - self.f0) * s + f[9]) - bv * self.fv) / tau
+        self.fv += fvd * dt
+        self.f += self.fv / tau * dt
+        self.s = s - self._as * s / tau * dt
+        if making:
+            self._making_contact_selection(in_contact)
+        if self._phase_over():
+            self._next_phase()
+
+    def _making_contact_selection(self, in_contact: bool) -> None:
+        mode = self.ext.selection
+        if in_contact and not self.contact_seen:
+            self.contact_seen = True
+            self._incremental.on_contact(self.y, self.g)
+        if mode == "switch" and self.contact_seen:
+            self.selection_z = 0.0
+        elif mode == "incremental":
+            self.selection_z = self._incremental.value(self.y, self.g)
+
+    def _phase_over(self) -> bool:
+        if not self.making or self.ext.selection == "position":
+            return self.s <= self._s_end
+        if not self.contact_seen:
+            return False
+        if self.ext.selection == "incremental":
+            return self.selection_z <= SELECTION_DONE
+        if self.ext.dynamic_goal:
+            return math.dist(self.y, self.g) <= GOAL_REACHED
+        return self.s <= self._s_end
+
+    def _setpoint(self, in_contact: bool) -> Setpoint:
+        f_des = self.f
+        if self.frame_mode == "learned":
+            q = self.cf.q
+        else:
+            q = WORLD_FRAME if self.frame_mode == "world" else self.ori.q
+            f_des = self.f * sum(a * b for a, b in zip(_z_axis(self.cf.q), _z_axis(q)))
+        z = _z_axis(q)
+        ph = self.phase
+        return Setpoint(tuple(self.y), self.ori.q, tuple(self.yd), tuple(self.ori.omega), tuple(self.ydd),
+                        tuple(self.ori.omega_dot), q, (1.0, 1.0, self.selection_z, 1.0, 1.0, 1.0), f_des,
+                        (f_des * z[0], f_des * z[1], f_des * z[2], 0.0, 0.0, 0.0),
+                        self.ext.ies_beta, self.index, ph.name, ph.type, bool(in_contact), self.done)
+
+
+def _z_axis(q) -> tuple[float, float, float]:
+    """Third column of the rotation matrix of (w, x, y, z)."""
+    w, x, y, z = q
+    return 2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)
