@@ -5,7 +5,8 @@
     Omega(S) = blockdiag(R^T S R, R^T S R),  R = C_R_0 (base -> constraint frame)    (3)
     tau_f = J^T Omega(I - S) (Kf (F_d - F) + KI sum_{t - Dt}^{t} (F_d - F) dt)        (4)
 
-Lambda = (J M^-1 J^T)^-1, J# = M^-1 J^T Lambda.  tau_0 is a low-gain joint PD
+Lambda = (J M^-1 J^T)^-1, J# = M^-1 J^T Lambda.  g is the holding torque: gravity
+less Baxter's shoulder spring (robot.GravitySpring).  tau_0 is a low-gain joint PD
 towards a posture.  The sum in eq. 4 is read as an integral over the last
 `integral_window` seconds (samples times dt): with the paper's KI = 70, a plain
 sum of 1 kHz samples would command tens of kN.
@@ -174,7 +175,7 @@ class HybridController:
         tau_f = J.T @ (Om_f @ (g.kf * force_error + g.ki * integral))
         tau_0 = g.null_kp * (self.posture - q) - g.null_kd * dq
         null = np.eye(arm.nq) - J.T @ Jsharp.T
-        tau = tau_f + tau_x + null @ tau_0 + arm.gravity()
+        tau = tau_f + tau_x + null @ tau_0 + arm.holding_torque(q)
         limit = arm.effort_limit
         saturated = bool(np.any(np.abs(tau) > limit))
         stop = bool(np.linalg.norm(wrench[:3]) > g.force_limit)

@@ -15,6 +15,7 @@ linear velocity of the tool point and angular velocity, both in base axes.
 from __future__ import annotations
 
 import importlib.metadata
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -67,6 +68,56 @@ class ToolSpec:
         """What the sensor carries (kg): shaft and sphere, for gravity compensation of F/T."""
         return self.shaft_mass + self.sphere_mass
 
+    @property
+    def com_below_sensor(self) -> np.ndarray:
+        """Centre of mass (3,) m of shaft and sphere in the sensor frame."""
+        return self.below_sensor()[1]
+
+    def below_sensor(self) -> tuple[float, np.ndarray, np.ndarray]:
+        """(mass kg, centre of mass (3,) m, inertia about it (3, 3)) of shaft + sphere, sensor frame."""
+        parts = self.bodies()[1:]
+        mass = sum(m for m, _, _ in parts)
+        com = sum(m * c for m, c, _ in parts) / mass
+        inertia = np.zeros((3, 3))
+        for m, c, I in parts:
+            d = c - com
+            inertia += I + m * (d @ d * np.eye(3) - np.outer(d, d))
+        return mass, com, inertia
+
+
+@dataclass(frozen=True)
+class GravitySpring:
+    """Baxter's shoulder springs on right_s1, which the URDF leaves out.
+
+    A linear torsional spring, tau = -stiffness (q_s1 - reference) (N m), fitted
+    to the arm's gravity torque on s1 over the table workspace (tool 0.55-0.85 m
+    ahead, 0.15-0.55 m right, table height to 0.25 m above it; residual under
+    6 N m).  Without it g_s1 reaches 54 N m there, beyond s1's 50 N m effort
+    limit.  The simulator builds it as a joint spring, the controller subtracts it.
+    """
+
+    joint: str = "right_s1"
+    stiffness: float = 24.0        # N m / rad
+    reference: float = -2.35       # rad
+
+
+# The paper's Baxter carries the F/T sensor and tool in place of the electric
+# gripper, so the right gripper's links (0.36 kg) are removed from the URDF.
+REMOVED_LINKS = ("right_gripper_base_link", "r_gripper_l_finger", "r_gripper_l_finger_tip",
+                 "r_gripper_r_finger", "r_gripper_r_finger_tip", "right_gripper")
+
+
+def baxter_urdf_text(remove: tuple[str, ...] = REMOVED_LINKS) -> str:
+    """The Baxter URDF as text, without the links in `remove` and their joints."""
+    root = ET.fromstring(baxter_urdf().read_text())
+    for link in list(root.findall("link")):
+        if link.get("name") in remove:
+            root.remove(link)
+    for joint in list(root.findall("joint")):
+        if joint.find("child").get("link") in remove:
+            root.remove(joint)
+    return ET.tostring(root, encoding="unicode")
+
 
 def baxter_urdf() -> Path:
     """Path of baxter.urdf inside the installed example-robot-data wheel."""
@@ -80,12 +131,14 @@ def baxter_urdf() -> Path:
 class BaxterArm:
     """The 7-DoF right arm + tool: model and data kept apart, frames named once."""
 
-    def __init__(self, tool: ToolSpec = ToolSpec()):
-        full = pin.buildModelFromUrdf(str(baxter_urdf()))
+    def __init__(self, tool: ToolSpec = ToolSpec(), spring: GravitySpring | None = GravitySpring()):
+        full = pin.buildModelFromXML(baxter_urdf_text())
         keep = {full.getJointId(name) for name in ARM_JOINTS}
         locked = [j for j in range(1, full.njoints) if j not in keep]
         self.model = pin.buildReducedModel(full, locked, pin.neutral(full))
         self.tool = tool
+        self.spring = spring
+        self._spring_index = ARM_JOINTS.index(spring.joint) if spring is not None else None
         hand = self.model.frames[self.model.getFrameId(HAND_FRAME)]
         joint = hand.parentJoint
         for mass, com, inertia in tool.bodies():
@@ -136,7 +189,44 @@ class BaxterArm:
         return np.triu(Minv) + np.triu(Minv, 1).T
 
     def gravity(self) -> np.ndarray:
+        """(7,) generalised gravity g(q) (N m) after update()."""
         return self.data.g.copy()
+
+    def spring_torque(self, q: np.ndarray) -> np.ndarray:
+        """(7,) passive torque of the shoulder spring at q (N m)."""
+        tau = np.zeros(self.nq)
+        if self.spring is not None:
+            i = self._spring_index
+            tau[i] = -self.spring.stiffness * (q[i] - self.spring.reference)
+        return tau
+
+    def holding_torque(self, q: np.ndarray) -> np.ndarray:
+        """(7,) motor torque that holds the arm still at q: g(q) minus the spring, after update()."""
+        return self.data.g - self.spring_torque(q)
+
+    def inverse_kinematics(self, position: np.ndarray, rotation: np.ndarray, q0: np.ndarray,
+                           tolerance: float = 1e-6, max_iterations: int = 500) -> np.ndarray:
+        """Joint angles (7,) putting the tool at position (3,) m and rotation (3, 3), base.
+
+        Damped least squares from q0, clipped to the joint limits; ValueError if
+        it does not converge (unreachable pose).  Leaves the data updated at the
+        solution."""
+        q = np.clip(np.asarray(q0, float).copy(), self.lower, self.upper)
+        target = pin.SE3(np.asarray(rotation, float), np.asarray(position, float))
+        err = np.full(6, np.inf)
+        for _ in range(max_iterations):
+            pin.forwardKinematics(self.model, self.data, q)
+            pin.updateFramePlacements(self.model, self.data)
+            x = self.data.oMf[self.tool_frame]
+            err = np.concatenate([target.translation - x.translation, pin.log3(target.rotation @ x.rotation.T)])
+            if np.linalg.norm(err) < tolerance:
+                self.update(q, np.zeros(self.nq))
+                return q
+            J = pin.computeFrameJacobian(self.model, self.data, q, self.tool_frame, pin.LOCAL_WORLD_ALIGNED)
+            step = J.T @ np.linalg.solve(J @ J.T + 1e-4 * np.eye(6), err)
+            q = np.clip(q + step, self.lower, self.upper)
+        raise ValueError(f"inverse kinematics did not converge for tool at {np.round(position, 3)}: "
+                         f"residual {np.linalg.norm(err):.2e}")
 
     def tool_twist(self) -> np.ndarray:
         """(6,) linear and angular velocity of the tool in base axes, after update()."""

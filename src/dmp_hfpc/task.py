@@ -42,7 +42,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .cdmp import QuaternionDMP, angle_between, check_quaternions, make_continuous
+from .cdmp import QuaternionDMP, angle_between
+from .demonstration import Demonstration
 from .constraint_frame import MIN_FORCE, frame_quaternions, frames_from_forces
 from .contact import IN_CONTACT, MAKING_CONTACT, PHASE_TYPES, WINDOW, segment
 from .dmp import DMP, DMPParameters, MIN_SAMPLES, check_demo, derivatives, fit_weights
@@ -55,30 +56,6 @@ QUAT_NORM_TOLERANCE = 1e-6
 
 class TaskFormatError(ValueError):
     """A task file that is not a valid dmp_hfpc task."""
-
-
-@dataclass
-class Demonstration:
-    """A demonstration in the base frame, sampled at times (T,) s.
-
-    positions (T, 3) m: tool (sphere centre); orientations (T, 4) (w, x, y, z):
-    tool; forces (T, 3) N: the force the tool applies to the environment.
-    """
-
-    times: np.ndarray
-    positions: np.ndarray
-    orientations: np.ndarray
-    forces: np.ndarray
-    source: str = ""
-
-    def __post_init__(self) -> None:
-        self.times, self.positions = check_demo(self.times, self.positions, "demonstration positions")
-        _, self.forces = check_demo(self.times, self.forces, "demonstration forces")
-        _, quats = check_demo(self.times, self.orientations, "demonstration orientations")
-        if self.positions.shape[1] != 3 or self.forces.shape[1] != 3 or quats.shape[1] != 4:
-            raise ValueError(f"demonstration needs positions (T, 3), orientations (T, 4) and forces (T, 3); got "
-                             f"{self.positions.shape}, {quats.shape}, {self.forces.shape}")
-        self.orientations = make_continuous(check_quaternions(quats, "demonstration orientations"))
 
 
 @dataclass

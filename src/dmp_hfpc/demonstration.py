@@ -1,0 +1,69 @@
+"""A demonstration as learning sees it, and how it is made from robot samples.
+
+A kinesthetic demonstration is recorded as joint states and F/T readings (the
+bag).  `from_robot_samples` turns those into the base-frame quantities the
+task learner needs: the tool pose by forward kinematics (robot.BaxterArm, the
+same model the controller uses) and the contact force, i.e. the sensor reading
+with the tool's weight removed and rotated into the base frame
+(ft_sensor.contact_wrench).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from .cdmp import check_quaternions, make_continuous, quat_from_matrix
+from .dmp import check_demo
+from .ft_sensor import contact_wrench
+from .robot import BaxterArm
+
+
+@dataclass
+class Demonstration:
+    """A demonstration in the base frame, sampled at times (T,) s.
+
+    positions (T, 3) m: tool (sphere centre); orientations (T, 4) (w, x, y, z):
+    tool; forces (T, 3) N: the force the tool applies to the environment.
+    """
+
+    times: np.ndarray
+    positions: np.ndarray
+    orientations: np.ndarray
+    forces: np.ndarray
+    source: str = ""
+
+    def __post_init__(self) -> None:
+        self.times, self.positions = check_demo(self.times, self.positions, "demonstration positions")
+        _, self.forces = check_demo(self.times, self.forces, "demonstration forces")
+        _, quats = check_demo(self.times, self.orientations, "demonstration orientations")
+        if self.positions.shape[1] != 3 or self.forces.shape[1] != 3 or quats.shape[1] != 4:
+            raise ValueError(f"demonstration needs positions (T, 3), orientations (T, 4) and forces (T, 3); got "
+                             f"{self.positions.shape}, {quats.shape}, {self.forces.shape}")
+        self.orientations = make_continuous(check_quaternions(quats, "demonstration orientations"))
+
+
+
+
+def from_robot_samples(times: np.ndarray, joint_positions: np.ndarray, wrenches: np.ndarray,
+                       arm: BaxterArm | None = None, source: str = "") -> Demonstration:
+    """times (T,) s, joint positions (T, 7) rad (right_s0..right_w2), F/T readings
+    (T, 6) in the sensor convention of ft_sensor.py -> a base-frame Demonstration."""
+    times, joint_positions = check_demo(times, joint_positions, "joint positions")
+    _, wrenches = check_demo(times, wrenches, "wrenches")
+    if joint_positions.shape[1] != 7 or wrenches.shape[1] != 6:
+        raise ValueError(f"need joint positions (T, 7) and wrenches (T, 6), got {joint_positions.shape}, "
+                         f"{wrenches.shape}")
+    arm = arm or BaxterArm()
+    mass, com = arm.tool.mass_below_sensor, arm.tool.com_below_sensor
+    n = len(times)
+    positions, rotations, forces = np.empty((n, 3)), np.empty((n, 3, 3)), np.empty((n, 3))
+    for k in range(n):
+        pin.forwardKinematics(arm.model, arm.data, joint_positions[k])
+        pin.updateFramePlacements(arm.model, arm.data)
+        tool = arm.data.oMf[arm.tool_frame]
+        sensor_R = arm.data.oMf[arm.sensor_frame].rotation
+        positions[k], rotations[k] = tool.translation, tool.rotation
+        forces[k] = contact_wrench(wrenches[k], sensor_R, mass, com)[:3]
+    return Demonstration(times, positions, quat_from_matrix(rotations), forces, source)

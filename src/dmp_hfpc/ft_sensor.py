@@ -1,0 +1,93 @@
+"""The wrist force/torque sensor: its sign convention, noise model, tool-weight
+compensation and the paper's 1.5 Hz low-pass filter.
+
+Sign convention (stated here once; the simulator, the controller and learning
+all use it): a wrench on /ft_sensor/wrench is the wrench the tool applies to
+its environment, as transmitted through the sensor, at the sensor origin, in
+sensor axes (frame "ft_sensor"; z along the shaft towards the sphere), in N and
+N m.  It is *uncompensated*: in free space it reads minus the tool's weight,
+w = -m g_s (so +m|g| along -g_s).  Pressing the sphere down onto a table with
+N newtons reads +N along the direction the tool pushes (downwards in base).
+
+`contact_wrench` removes the tool's weight (mass and centre of mass below the
+sensing plane, from robot.ToolSpec) and rotates into the base frame: the result
+is the wrench the tool applies to the environment, base axes, the quantity the
+constraint frame, the contact classifier and the force controller work on.
+The tool's own inertia (shaft + sphere, ~0.1 kg) is neglected: at the paper's
+accelerations (< 1 m/s^2) it is below the sensor noise.
+
+Noise: white Gaussian, NOISE_FORCE = 0.1 N and NOISE_TORQUE = 0.003 N m per axis,
+the order of a HEX-E 200 N's stated resolution, with a constant bias that
+`tare` removes.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.signal import butter, sosfilt, sosfilt_zi
+
+GRAVITY = np.array([0.0, 0.0, -9.81])   # m/s^2, base frame
+NOISE_FORCE = 0.1                       # N, per axis
+NOISE_TORQUE = 0.003                    # N m, per axis
+LOWPASS_CUTOFF = 1.5                    # Hz, the paper's online filter
+LOWPASS_ORDER = 2
+
+
+def weight_reading(base_R_sensor: np.ndarray, mass: float, com: np.ndarray) -> np.ndarray:
+    """(6,) the uncompensated reading of a tool of mass (kg) with centre of mass com (3,)
+    (sensor frame, m) in free space, for sensor orientation base_R_sensor (3, 3)."""
+    g_s = base_R_sensor.T @ GRAVITY
+    force = -mass * g_s
+    return np.concatenate([force, np.cross(com, force)])
+
+
+def contact_wrench(reading: np.ndarray, base_R_sensor: np.ndarray, mass: float, com: np.ndarray) -> np.ndarray:
+    """(6,) tool-on-environment wrench in base axes (at the sensor origin) from a
+    sensor reading (6,) in sensor axes, with the tool's weight removed."""
+    w = np.asarray(reading, dtype=float) - weight_reading(base_R_sensor, mass, com)
+    return np.concatenate([base_R_sensor @ w[:3], base_R_sensor @ w[3:]])
+
+
+@dataclass
+class SensorNoise:
+    """Gaussian noise (N, N m per axis) and a constant bias (6,) on every reading."""
+
+    force_sigma: float = NOISE_FORCE
+    torque_sigma: float = NOISE_TORQUE
+    bias: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        self.bias = np.asarray(self.bias, dtype=float).reshape(6)
+        if self.force_sigma < 0 or self.torque_sigma < 0:
+            raise ValueError("noise sigmas must be non-negative")
+        self._rng = np.random.default_rng(self.seed)
+        self._sigma = np.array([self.force_sigma] * 3 + [self.torque_sigma] * 3)
+
+    def apply(self, wrench: np.ndarray) -> np.ndarray:
+        return wrench + self.bias + self._sigma * self._rng.standard_normal(6)
+
+
+class LowPass:
+    """Online Butterworth low-pass over k channels (scipy.signal, state kept between
+    samples); the first sample initialises the state at steady state."""
+
+    def __init__(self, rate: float, cutoff: float = LOWPASS_CUTOFF, order: int = LOWPASS_ORDER,
+                 channels: int = 6):
+        if not 0 < cutoff < rate / 2:
+            raise ValueError(f"cutoff {cutoff} Hz must lie in (0, {rate / 2}) for rate {rate} Hz")
+        self.sos = butter(order, cutoff, btype="low", fs=rate, output="sos")
+        self._zi0 = sosfilt_zi(self.sos)                         # (n_sections, 2)
+        self.channels = channels
+        self._zi = None
+
+    def reset(self) -> None:
+        self._zi = None
+
+    def __call__(self, sample: np.ndarray) -> np.ndarray:
+        x = np.asarray(sample, dtype=float).reshape(1, self.channels)
+        if self._zi is None:
+            self._zi = self._zi0[:, :, None] * x[0][None, None, :]
+        y, self._zi = sosfilt(self.sos, x, axis=0, zi=self._zi)
+        return y[0]

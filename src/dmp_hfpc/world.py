@@ -1,0 +1,388 @@
+"""The MuJoCo world: Baxter built from its URDF, the wrist F/T sensor and tool,
+and the paper's scenes (a table with a plastic or sandpaper surface, a bowl).
+
+Building.  The URDF (robot.baxter_urdf_text, right gripper removed) is parsed
+by Pinocchio; every Pinocchio joint becomes a MuJoCo body at the joint's
+placement, carrying the joint's inertia (Pinocchio has already merged the
+URDF's fixed links into it), so both simulators see the same kinematics and
+inertias by construction.  The right arm's seven joints are hinges with the
+URDF's limits, damping (0.7 N m s/rad) and a torque motor limited to the
+effort limit; every other joint (left arm, head) is welded at zero.  The .DAE
+meshes do not load, so collision and visual geometry are the URDF's own
+primitives (cylinders, spheres, boxes).  The arm's links do not collide
+(visual only); the tool's sphere collides with the scene.
+
+Tool.  Below the right hand (`right_hand_link`) sits the F/T sensor body (part
+of the wrist), and under its sensing plane the tool body: the steel shaft and
+the plastic sphere (robot.ToolSpec, the same masses as the controller's
+model).  MuJoCo force and torque sensors on the site "ft_sensor" at the sensing
+plane measure what passes from the tool to the wrist; `sensor_reading` turns
+that into the convention of ft_sensor.py and adds noise and bias.
+
+Frames: MuJoCo's world has the floor at z = 0; Baxter's base sits at
+BASE_HEIGHT above it with the same axes.  Everything this module returns is in
+the base frame (the robot's), like the controller's.
+
+Contact: the sphere's contact with the table or bowl is the compliant model
+of surface_contact.py (MuJoCo's own contact makes a sliding sphere hop; see
+there), applied to the tool body each step; the scene's geoms are visual.
+
+Numerics: timestep 1 ms (one physics step per 1 kHz control tick) and the
+implicitfast integrator (joint damping integrated implicitly).  A step is
+mj_step2 then mj_step1, so after `step` the kinematics (tool pose, site
+velocities) are those of the new state, and the sensors hold the loads that
+acted during the step just taken.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+
+from .ft_sensor import SensorNoise, weight_reading
+from .robot import ARM_JOINTS, HAND_FRAME, GravitySpring, ToolSpec, baxter_urdf_text
+from .surface_contact import ContactModel, Plane, SphericalBowl
+
+BASE_HEIGHT = 0.93                 # m, Baxter's base above the floor (on its pedestal)
+TIMESTEP = 1e-3                    # s
+SURFACES = {
+    # Coulomb friction of the ABS sphere on the surface.  Smooth plastic on
+    # plastic ~0.15; P80 sandpaper on ABS ~0.8.
+    "plastic": {"friction": 0.15, "rgba": (0.55, 0.6, 0.7, 1.0)},
+    "sandpaper": {"friction": 0.8, "rgba": (0.65, 0.5, 0.3, 1.0)},
+}
+SCENES = ("table", "bowl")
+TABLE_HEIGHTS = (0.74, 0.77, 0.80, 0.86)   # m above the floor: nominal 0.77 and the paper's variants
+
+
+@dataclass(frozen=True)
+class SceneConfig:
+    """Which scene, where (base frame x, y; heights above the floor, m)."""
+
+    scene: str = "table"
+    table_height: float = 0.77
+    surface: str = "plastic"
+    table_center: tuple[float, float] = (0.70, -0.35)
+    table_size: tuple[float, float] = (0.70, 0.90)          # m, x and y extents
+    bowl_center: tuple[float, float] = (0.70, -0.35)
+    bowl_radius: float = 0.15                                 # m, of the bowl's sphere
+    bowl_height: float = -0.05                                # m, rim plane above the sphere's centre
+    bowl_thickness: float = 0.005                             # m, half the wall
+
+    def __post_init__(self) -> None:
+        if self.scene not in SCENES:
+            raise ValueError(f"unknown scene {self.scene!r}; known: {SCENES}")
+        if self.surface not in SURFACES:
+            raise ValueError(f"unknown surface {self.surface!r}; known: {sorted(SURFACES)}")
+        if not (np.isfinite(self.table_height) and 0.3 <= self.table_height <= 1.2):
+            raise ValueError(f"table_height must be in [0.3, 1.2] m above the floor, got {self.table_height}")
+
+    @property
+    def surface_z(self) -> float:
+        """Height of the table top in the base frame (m)."""
+        return self.table_height - BASE_HEIGHT
+
+    @property
+    def bowl_sphere(self) -> tuple[np.ndarray, float]:
+        """The bowl's sphere: centre (3,) in base and the radius of its inner surface (m).
+
+        mujoco.sdf.bowl is a spherical shell of `radius` (wall +- thickness)
+        about the body origin, cut open above z = height; the body is placed so
+        that the outside bottom rests on the table."""
+        x, y = self.bowl_center
+        centre = np.array([x, y, self.surface_z + self.bowl_radius + self.bowl_thickness])
+        return centre, self.bowl_radius - self.bowl_thickness
+
+    def with_updates(self, **changes) -> "SceneConfig":
+        return replace(self, **changes)
+
+
+def _scene_xml(cfg: SceneConfig) -> str:
+    """Floor, lights, camera, table (and bowl): the part of the world that is not the robot."""
+    surface = SURFACES[cfg.surface]
+    tx, ty = cfg.table_center
+    sx, sy = cfg.table_size[0] / 2, cfg.table_size[1] / 2
+    top = cfg.table_height
+    rgba = " ".join(str(v) for v in surface["rgba"])
+    bowl_ext = bowl_asset = bowl_body = ""
+    if cfg.scene == "bowl":
+        bowl_ext = (f'<extension><plugin plugin="mujoco.sdf.bowl"><instance name="bowl">'
+                    f'<config key="height" value="{cfg.bowl_height}"/><config key="radius" value="{cfg.bowl_radius}"/>'
+                    f'<config key="thickness" value="{cfg.bowl_thickness}"/></instance></plugin></extension>')
+        bowl_asset = '<mesh name="bowl"><plugin instance="bowl"/></mesh>'
+        bx, by = cfg.bowl_center
+        z = top + cfg.bowl_radius + cfg.bowl_thickness          # see SceneConfig.bowl_sphere
+        bowl_body = (f'<body name="bowl" pos="{bx} {by} {z}">'
+                     f'<geom name="bowl" type="sdf" mesh="bowl" rgba="0.8 0.85 0.95 1" contype="0" conaffinity="0">'
+                     f'<plugin instance="bowl"/></geom></body>')
+    return f"""<mujoco model="baxter_dmp_hfpc">
+  {bowl_ext}
+  <compiler angle="radian"/>
+  <option timestep="{TIMESTEP}" integrator="implicitfast" cone="elliptic" gravity="0 0 -9.81"/>
+  <visual><global offwidth="1280" offheight="960"/></visual>
+  <asset>{bowl_asset}
+    <texture name="grid" type="2d" builtin="checker" rgb1=".25 .26 .28" rgb2=".3 .31 .33" width="300" height="300"/>
+    <material name="grid" texture="grid" texrepeat="8 8"/>
+  </asset>
+  <worldbody>
+    <light pos="0.5 -0.5 3" dir="0 0 -1" diffuse="0.8 0.8 0.8"/>
+    <light pos="-1 1 2.5" dir="0.3 -0.3 -1" diffuse="0.4 0.4 0.4"/>
+    <geom name="floor" type="plane" size="3 3 0.1" material="grid" contype="0" conaffinity="0"/>
+    <camera name="front" pos="2.0 -1.2 1.5" xyaxes="0.5 0.866 0 -0.35 0.2 0.915"/>
+    <camera name="side" pos="0.7 -1.9 1.2" xyaxes="1 0 0 0 0.35 0.94"/>
+    <body name="table" pos="{tx} {ty} {top / 2}">
+      <geom name="table" type="box" size="{sx} {sy} {top / 2}" rgba="{rgba}" contype="0" conaffinity="0"/>
+    </body>
+    {bowl_body}
+  </worldbody>
+</mujoco>"""
+
+
+def scene_surfaces(cfg: SceneConfig) -> list:
+    """The contact surfaces of a scene, base frame (see surface_contact.py)."""
+    mu = SURFACES[cfg.surface]["friction"]
+    half = (cfg.table_size[0] / 2, cfg.table_size[1] / 2)
+    surfaces = [Plane(cfg.surface_z, cfg.table_center, half, mu)]
+    if cfg.scene == "bowl":
+        centre, inner = cfg.bowl_sphere
+        surfaces.append(SphericalBowl(tuple(centre), inner, cfg.bowl_height, mu))
+    return surfaces
+
+
+def _placement_pose(M: pin.SE3) -> tuple[list, list]:
+    q = pin.Quaternion(M.rotation)
+    return M.translation.tolist(), [q.w, q.x, q.y, q.z]
+
+
+def _collision_primitives(urdf: str) -> dict[str, list[tuple[str, list[float], pin.SE3]]]:
+    """Per link: (type, size, origin) of its URDF collision primitives."""
+    import xml.etree.ElementTree as ET
+    out: dict[str, list] = {}
+    for link in ET.fromstring(urdf).findall("link"):
+        for col in link.findall("collision"):
+            geom = col.find("geometry")
+            origin = col.find("origin")
+            xyz = [float(v) for v in (origin.get("xyz", "0 0 0") if origin is not None else "0 0 0").split()]
+            rpy = [float(v) for v in (origin.get("rpy", "0 0 0") if origin is not None else "0 0 0").split()]
+            M = pin.SE3(pin.rpy.rpyToMatrix(*rpy), np.array(xyz))
+            for child in geom:
+                if child.tag == "cylinder":
+                    size = [float(child.get("radius")), float(child.get("length")) / 2]
+                elif child.tag == "sphere":
+                    size = [float(child.get("radius"))]
+                elif child.tag == "box":
+                    size = [float(v) / 2 for v in child.get("size").split()]
+                else:
+                    continue                                  # meshes: not loadable
+                out.setdefault(link.get("name"), []).append((child.tag, size, M))
+    return out
+
+
+_GEOM_TYPES = {"cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER, "sphere": mujoco.mjtGeom.mjGEOM_SPHERE,
+               "box": mujoco.mjtGeom.mjGEOM_BOX}
+
+
+def build_spec(cfg: SceneConfig = SceneConfig(), tool: ToolSpec = ToolSpec(),
+               spring: GravitySpring | None = GravitySpring()) -> mujoco.MjSpec:
+    """The whole world as an MjSpec (see the module docstring)."""
+    spec = mujoco.MjSpec.from_string(_scene_xml(cfg))
+    urdf = baxter_urdf_text()
+    model = pin.buildModelFromXML(urdf)
+    base = spec.worldbody.add_body(name="base", pos=[0.0, 0.0, BASE_HEIGHT])
+    base.add_geom(name="pedestal", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.18, BASE_HEIGHT / 2],
+                  pos=[0.0, 0.0, -BASE_HEIGHT / 2], rgba=[0.2, 0.2, 0.22, 1], contype=0, conaffinity=0)
+    base.add_geom(name="torso", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.14, 0.16, 0.3], pos=[-0.02, 0.0, 0.3],
+                  rgba=[0.6, 0.1, 0.1, 1], contype=0, conaffinity=0)
+    bodies = {0: base}
+    for j in range(1, model.njoints):
+        name = model.names[j]
+        pos, quat = _placement_pose(model.jointPlacements[j])
+        body = bodies[model.parents[j]].add_body(name=name, pos=pos, quat=quat)
+        inertia = model.inertias[j]
+        body.mass = max(inertia.mass, 1e-6)
+        body.ipos = inertia.lever.tolist()
+        I = inertia.inertia
+        body.fullinertia = [I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]]
+        body.explicitinertial = True
+        if name in ARM_JOINTS:
+            idx = model.idx_vs[j]
+            body.add_joint(name=name, type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0.0, 0.0, 1.0],
+                           range=[model.lowerPositionLimit[model.idx_qs[j]], model.upperPositionLimit[model.idx_qs[j]]],
+                           limited=mujoco.mjtLimited.mjLIMITED_TRUE, damping=[float(model.damping[idx]), 0.0, 0.0],
+                           armature=0.0)
+        bodies[j] = body
+    if spring is not None:
+        joint = spec.joint(spring.joint)
+        joint.stiffness = [spring.stiffness, 0.0, 0.0]   # MuJoCo 4: polynomial coefficients
+        joint.springref = spring.reference
+    geoms = _collision_primitives(urdf)
+    for frame in model.frames:
+        if str(frame.type) != "BODY" or frame.name not in geoms:
+            continue
+        body = bodies[frame.parentJoint]
+        for k, (kind, size, origin) in enumerate(geoms[frame.name]):
+            pos, quat = _placement_pose(frame.placement * origin)
+            body.add_geom(name=f"{frame.name}_{k}", type=_GEOM_TYPES[kind], size=size, pos=pos, quat=quat,
+                          rgba=[0.75, 0.15, 0.15, 1] if "right" in frame.name else [0.5, 0.5, 0.5, 1],
+                          contype=0, conaffinity=0, mass=0.0)
+    _add_tool(spec, model, bodies, tool)
+    for name in ARM_JOINTS:
+        lim = float(model.effortLimit[model.idx_vs[model.getJointId(name)]])
+        act = spec.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        act.set_to_motor()
+        act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        act.ctrlrange = [-lim, lim]
+    return spec
+
+
+def _add_tool(spec: mujoco.MjSpec, model: pin.Model, bodies: dict, tool: ToolSpec) -> None:
+    hand = model.frames[model.getFrameId(HAND_FRAME)]
+    wrist = bodies[hand.parentJoint]
+    pos, quat = _placement_pose(hand.placement)
+    sensor_mass, sensor_com, sensor_I = tool.bodies()[0]
+    sensor = wrist.add_body(name="ft_sensor_body", pos=pos, quat=quat)
+    sensor.mass = sensor_mass
+    sensor.ipos = sensor_com.tolist()
+    sensor.fullinertia = [sensor_I[0, 0], sensor_I[1, 1], sensor_I[2, 2], 0.0, 0.0, 0.0]
+    sensor.explicitinertial = True
+    sensor.add_geom(name="ft_sensor", type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+                    size=[tool.sensor_radius, tool.sensor_height / 2], pos=[0, 0, -tool.sensor_height / 2],
+                    rgba=[0.15, 0.15, 0.15, 1], contype=0, conaffinity=0, mass=0.0)
+    body = sensor.add_body(name="tool")
+    mass, com, inertia = tool.below_sensor()
+    body.mass, body.ipos = mass, com.tolist()
+    body.fullinertia = [inertia[0, 0], inertia[1, 1], inertia[2, 2], inertia[0, 1], inertia[0, 2], inertia[1, 2]]
+    body.explicitinertial = True
+    body.add_site(name="ft_sensor", pos=[0, 0, 0])
+    body.add_site(name="tool", pos=[0, 0, tool.tip_offset])
+    body.add_geom(name="shaft", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[tool.shaft_radius, tool.shaft_length / 2],
+                  pos=[0, 0, tool.shaft_length / 2], rgba=[0.7, 0.7, 0.75, 1], contype=0, conaffinity=0, mass=0.0)
+    body.add_geom(name="sphere", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[tool.sphere_radius],
+                  pos=[0, 0, tool.tip_offset], rgba=[0.95, 0.95, 0.95, 1], contype=0, conaffinity=0, mass=0.0)
+    spec.add_sensor(name="ft_force", type=mujoco.mjtSensor.mjSENS_FORCE, objtype=mujoco.mjtObj.mjOBJ_SITE,
+                    objname="ft_sensor")
+    spec.add_sensor(name="ft_torque", type=mujoco.mjtSensor.mjSENS_TORQUE, objtype=mujoco.mjtObj.mjOBJ_SITE,
+                    objname="ft_sensor")
+
+
+class World:
+    """A compiled scene with the arm: step with torques, read joints, sensor and tool."""
+
+    def __init__(self, cfg: SceneConfig = SceneConfig(), tool: ToolSpec = ToolSpec(),
+                 spring: GravitySpring | None = GravitySpring(), noise: SensorNoise | None = None):
+        self.cfg, self.tool = cfg, tool
+        self.spec = build_spec(cfg, tool, spring)
+        self.model = self.spec.compile()
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        self._qadr = np.array([m.jnt_qposadr[m.joint(n).id] for n in ARM_JOINTS])
+        self._vadr = np.array([m.jnt_dofadr[m.joint(n).id] for n in ARM_JOINTS])
+        self._act = np.array([m.actuator(n).id for n in ARM_JOINTS])
+        self._force_adr = m.sensor_adr[m.sensor("ft_force").id]
+        self._torque_adr = m.sensor_adr[m.sensor("ft_torque").id]
+        self._site = m.site("ft_sensor").id
+        self._tool_site = m.site("tool").id
+        self._wrist = m.body("right_w2").id
+        self._tool_body = m.body("tool").id
+        self._base = np.array([0.0, 0.0, BASE_HEIGHT])
+        self.noise = noise if noise is not None else SensorNoise(force_sigma=0.0, torque_sigma=0.0)
+        self.effort_limit = m.actuator_ctrlrange[self._act, 1].copy()
+        self.tool_mass = float(m.body_mass[self._tool_body])
+        self.tool_com = m.body_ipos[self._tool_body].copy()
+        self.contact = ContactModel(scene_surfaces(cfg), tool.sphere_radius)
+        self._contact_force = np.zeros(3)
+        self._velocity = np.zeros(6)
+
+    # -- state ------------------------------------------------------------------------------------
+
+    @property
+    def time(self) -> float:
+        return float(self.data.time)
+
+    def reset(self, q: np.ndarray, dq: np.ndarray | None = None) -> None:
+        q = np.asarray(q, dtype=float)
+        if q.shape != (7,) or not np.all(np.isfinite(q)):
+            raise ValueError(f"initial configuration must be 7 finite joint angles, got {q}")
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.qpos[self._qadr] = q
+        if dq is not None:
+            self.data.qvel[self._vadr] = dq
+        mujoco.mj_forward(self.model, self.data)
+        self._contact_force[:] = 0.0
+
+    def step(self, tau: np.ndarray, wrist_wrench: np.ndarray | None = None) -> None:
+        """One physics step with arm torques (7,) N m (clipped to the effort limits) and an
+        optional external wrench (6,) on the wrist (base axes, at the sensor origin)."""
+        m, d = self.model, self.data
+        d.ctrl[self._act] = tau
+        d.xfrc_applied[self._wrist] = 0.0
+        if wrist_wrench is not None:
+            self.apply_wrist_wrench(wrist_wrench)
+        p, v = self.tool_position_velocity()
+        force, point = self.contact.force(p, v)
+        self._contact_force = -force
+        com = d.xipos[self._tool_body] - self._base
+        d.xfrc_applied[self._tool_body, :3] = force
+        d.xfrc_applied[self._tool_body, 3:] = np.cross(point - com, force)
+        mujoco.mj_step2(m, d)
+        mujoco.mj_step1(m, d)
+
+    def tool_position_velocity(self) -> tuple[np.ndarray, np.ndarray]:
+        """Sphere centre (3,) m and its linear velocity (3,) m/s, base frame."""
+        mujoco.mj_objectVelocity(self.model, self.data, mujoco.mjtObj.mjOBJ_SITE, self._tool_site,
+                                 self._velocity, 0)
+        return self.data.site_xpos[self._tool_site] - self._base, self._velocity[3:].copy()
+
+    def apply_wrist_wrench(self, wrench: np.ndarray) -> None:
+        """Push the wrist body with a wrench (6,) (base axes) acting at the sensor origin."""
+        f, t = np.asarray(wrench[:3], float), np.asarray(wrench[3:], float)
+        point = self.data.site_xpos[self._site]
+        com = self.data.xipos[self._wrist]
+        self.data.xfrc_applied[self._wrist, :3] = f
+        self.data.xfrc_applied[self._wrist, 3:] = t + np.cross(point - com, f)
+
+    def joint_positions(self) -> np.ndarray:
+        return self.data.qpos[self._qadr].copy()
+
+    def joint_velocities(self) -> np.ndarray:
+        return self.data.qvel[self._vadr].copy()
+
+    def joint_efforts(self) -> np.ndarray:
+        return self.data.actuator_force[self._act].copy()
+
+    def sensor_rotation(self) -> np.ndarray:
+        """base_R_sensor (3, 3)."""
+        return self.data.site_xmat[self._site].reshape(3, 3).copy()
+
+    def tool_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """Ground truth: sphere centre (3,) m and tool orientation (4,) (w, x, y, z), base frame."""
+        pos = self.data.site_xpos[self._tool_site] - self._base
+        quat = np.empty(4)
+        mujoco.mju_mat2Quat(quat, self.data.site_xmat[self._tool_site])
+        return pos.copy(), quat
+
+    def sensor_reading(self) -> np.ndarray:
+        """(6,) the F/T reading in ft_sensor.py's convention (sensor axes), with noise and bias.
+
+        MuJoCo's site force/torque sensors report the interaction between the
+        tool body and its parent in site axes; SENSOR_SIGN maps that onto the
+        convention (checked against the tool's weight in tests/unit/test_world.py).
+        """
+        d = self.data.sensordata
+        raw = np.concatenate([d[self._force_adr:self._force_adr + 3], d[self._torque_adr:self._torque_adr + 3]])
+        return self.noise.apply(raw * SENSOR_SIGN)
+
+    def contact_force(self) -> np.ndarray:
+        """Ground truth (3,) N: the force the sphere applied to the scene during the last step, base axes."""
+        return self._contact_force.copy()
+
+    def free_space_reading(self) -> np.ndarray:
+        """(6,) what the sensor reads without contact at the current pose (the tool's weight)."""
+        return weight_reading(self.sensor_rotation(), self.tool_mass, self.tool_com)
+
+
+# Multiplies MuJoCo's site sensor values into ft_sensor.py's convention; fixed by
+# the free-space check in tests/unit/test_world.py.
+SENSOR_SIGN = 1.0
