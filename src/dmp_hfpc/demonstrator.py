@@ -25,7 +25,7 @@ Segments are minimum-jerk in time.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pinocchio as pin
@@ -70,6 +70,13 @@ class DemoScript:
                 raise ValueError(f"{name} must be positive")
         if self.push_force < 0:
             raise ValueError("push_force must be non-negative")
+
+    def stretched(self, factor: float) -> "DemoScript":
+        """The same script with its motions `factor` times slower (rest and ramps kept)."""
+        if not factor > 0:
+            raise ValueError(f"stretch factor must be positive, got {factor}")
+        return replace(self, approach_time=self.approach_time * factor, slide_time=self.slide_time * factor,
+                       lift_time=self.lift_time * factor, hold_time=self.hold_time * factor)
 
 
 def _min_jerk(u: float) -> tuple[float, float]:

@@ -294,6 +294,7 @@ class World:
         self.contact = ContactModel(scene_surfaces(cfg), tool.sphere_radius)
         self._contact_force = np.zeros(3)
         self._velocity = np.zeros(6)
+        mujoco.mj_forward(m, self.data)
 
     # -- state ------------------------------------------------------------------------------------
 
@@ -302,10 +303,14 @@ class World:
         return float(self.data.time)
 
     def reset(self, q: np.ndarray, dq: np.ndarray | None = None) -> None:
+        """Put the arm at rest at q (7,) rad.  Time keeps running (ROS sim time must not
+        jump back, and a command for an old state must never match a new one)."""
         q = np.asarray(q, dtype=float)
         if q.shape != (7,) or not np.all(np.isfinite(q)):
             raise ValueError(f"initial configuration must be 7 finite joint angles, got {q}")
+        now = self.data.time
         mujoco.mj_resetData(self.model, self.data)
+        self.data.time = now
         self.data.qpos[self._qadr] = q
         if dq is not None:
             self.data.qvel[self._vadr] = dq
@@ -325,7 +330,7 @@ class World:
         self._contact_force = -force
         com = d.xipos[self._tool_body] - self._base
         d.xfrc_applied[self._tool_body, :3] = force
-        d.xfrc_applied[self._tool_body, 3:] = np.cross(point - com, force)
+        d.xfrc_applied[self._tool_body, 3:] = _cross(point - com, force)
         mujoco.mj_step2(m, d)
         mujoco.mj_step1(m, d)
 
@@ -341,7 +346,7 @@ class World:
         point = self.data.site_xpos[self._site]
         com = self.data.xipos[self._wrist]
         self.data.xfrc_applied[self._wrist, :3] = f
-        self.data.xfrc_applied[self._wrist, 3:] = t + np.cross(point - com, f)
+        self.data.xfrc_applied[self._wrist, 3:] = t + _cross(point - com, f)
 
     def joint_positions(self) -> np.ndarray:
         return self.data.qpos[self._qadr].copy()
@@ -386,3 +391,8 @@ class World:
 # Multiplies MuJoCo's site sensor values into ft_sensor.py's convention; fixed by
 # the free-space check in tests/unit/test_world.py.
 SENSOR_SIGN = 1.0
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b for two 3-vectors (np.cross costs ~15 us a call; this runs every step)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])

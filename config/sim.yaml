@@ -1,0 +1,29 @@
+# MuJoCo Baxter simulator bridge (dmp_hfpc_sim sim_bridge).
+sim_bridge:
+  ros__parameters:
+    # lockstep: each step waits for the command answering the latest state
+    # (deterministic, as fast as the loop allows); realtime: 1 kHz wall clock.
+    mode: lockstep
+    rate: 1000.0
+    # Scene: "table" or "bowl"; surface "plastic" (mu 0.15) or "sandpaper" (mu 0.8);
+    # table height above the floor (m): nominal 0.77, the paper also uses 0.74, 0.80, 0.86.
+    scene: table
+    surface: plastic
+    table_height: 0.77
+    # Where the arm starts: straight_down, angled, slide or bowl (the demonstration scripts' starts).
+    start_pose: straight_down
+    # F/T sensor: white noise sigma (N, N m) and a constant bias that /ft_sensor/tare removes.
+    noise_force: 0.1
+    noise_torque: 0.003
+    bias: [0.25, -0.15, 0.4, 0.004, -0.003, 0.002]
+    seed: 0
+    # The paper's online low-pass for /ft_sensor/wrench_filtered (Hz).
+    filter_cutoff: 1.5
+    # realtime: a command older than this (s, wall) trips the watchdog into the safe hold.
+    command_timeout: 0.02
+    # lockstep: how long (s, wall) to wait for the answering command before holding.
+    lockstep_timeout: 0.5
+    # Safe hold: gravity (less the shoulder spring) plus this joint damping (N m s/rad).
+    safe_hold_damping: 2.0
+    # Ground truth (/sim/tool_pose, /sim/contact_wrench) every this many steps.
+    truth_decimation: 10

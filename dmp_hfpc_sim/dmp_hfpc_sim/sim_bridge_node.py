@@ -1,0 +1,329 @@
+"""Simulator bridge: the MuJoCo Baxter world (dmp_hfpc.simulation.SimSession) on the ROS graph.
+
+Publishes every physics step (1 kHz of sim time):
+  /clock (rosgraph_msgs/Clock), /joint_states (sensor_msgs/JointState, right arm),
+  /ft_sensor/wrench and /ft_sensor/wrench_filtered (geometry_msgs/WrenchStamped,
+  frame ft_sensor, convention of dmp_hfpc.ft_sensor), /sim/tool_pose
+  (geometry_msgs/PoseStamped, frame base, ground truth) and /sim/contact_wrench
+  (geometry_msgs/WrenchStamped, frame base, ground truth force on the scene),
+  these two every `truth_decimation` steps,
+  and once a second /sim/real_time_factor (std_msgs/Float64).
+Subscribes /hybrid_controller/effort_command (dmp_hfpc_msgs/JointEffortCommand).
+Services: /sim/reset_scene (ResetScene), /sim/run_demonstration (RunDemonstration),
+  /ft_sensor/tare (std_srvs/Trigger).
+
+Modes (parameter `mode`):
+- lockstep: after publishing the state stamped t, wait for the command whose
+  state_stamp is t, then step.  Deterministic, as fast as the loop allows.
+  While no node publishes commands the arm is held (gravity + damping).
+- realtime: step at `rate` Hz of wall time with the latest command; a command
+  older than `command_timeout` s trips the watchdog into the safe hold.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import rclpy
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import PoseStamped, WrenchStamped
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Float64MultiArray
+from std_srvs.srv import Trigger
+
+from dmp_hfpc.ft_sensor import SensorNoise
+from dmp_hfpc.robot import ARM_JOINTS
+from dmp_hfpc.simulation import SimSession
+from dmp_hfpc.world import SceneConfig
+from dmp_hfpc_msgs.msg import JointEffortCommand
+from dmp_hfpc_msgs.srv import ResetScene, RunDemonstration
+
+MODES = ("lockstep", "realtime")
+TIMING_WINDOW = 10_000      # steps per /sim/timing report
+
+
+def _stamp(t: float) -> Time:
+    ns = int(round(t * 1e9))
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def _ns(stamp: Time) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+class SimBridge(Node):
+    def __init__(self) -> None:
+        super().__init__("sim_bridge")
+        p = self.declare_parameter
+        p("mode", "lockstep")
+        p("rate", 1000.0)
+        p("scene", "table")
+        p("surface", "plastic")
+        p("table_height", 0.77)
+        p("start_pose", "straight_down")
+        p("noise_force", 0.1)
+        p("noise_torque", 0.003)
+        p("bias", [0.0] * 6)
+        p("seed", 0)
+        p("filter_cutoff", 1.5)
+        p("command_timeout", 0.02)
+        p("lockstep_timeout", 0.5)
+        p("safe_hold_damping", 2.0)
+        p("truth_decimation", 10)
+        self.mode = self._param("mode")
+        if self.mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}, got {self.mode!r}")
+        self.rate = float(self._param("rate"))
+        self.dt = 1.0 / self.rate
+        noise = SensorNoise(float(self._param("noise_force")), float(self._param("noise_torque")),
+                            np.array(self._param("bias"), float), int(self._param("seed")))
+        cfg = SceneConfig(scene=self._param("scene"), surface=self._param("surface"),
+                          table_height=float(self._param("table_height")))
+        self.session = SimSession(cfg, noise, self.rate, float(self._param("filter_cutoff")))
+        self.session.reset(start_pose=self._param("start_pose"))
+        self.command_timeout = float(self._param("command_timeout"))
+        self.lockstep_timeout = float(self._param("lockstep_timeout"))
+        self.damping = float(self._param("safe_hold_damping"))
+        self.truth_decimation = max(1, int(self._param("truth_decimation")))
+        self._steps = 0
+
+        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        self.pub_clock = self.create_publisher(Clock, "/clock", qos)
+        self.pub_joints = self.create_publisher(JointState, "/joint_states", qos)
+        self.pub_wrench = self.create_publisher(WrenchStamped, "/ft_sensor/wrench", qos)
+        self.pub_filtered = self.create_publisher(WrenchStamped, "/ft_sensor/wrench_filtered", qos)
+        self.pub_pose = self.create_publisher(PoseStamped, "/sim/tool_pose", qos)
+        self.pub_contact = self.create_publisher(WrenchStamped, "/sim/contact_wrench", qos)
+        self.pub_rtf = self.create_publisher(Float64, "/sim/real_time_factor", qos)
+        self.pub_timing = self.create_publisher(Float64MultiArray, "/sim/timing", qos)
+        self.command_topic = "/hybrid_controller/effort_command"
+        self.create_subscription(JointEffortCommand, self.command_topic, self._on_command, qos)
+        self.create_service(ResetScene, "/sim/reset_scene", self._on_reset)
+        self.create_service(RunDemonstration, "/sim/run_demonstration", self._on_demo)
+        self.create_service(Trigger, "/ft_sensor/tare", self._on_tare)
+
+        self._command: JointEffortCommand | None = None
+        self._command_wall = 0.0
+        self._index = {name: i for i, name in enumerate(ARM_JOINTS)}
+        self.watchdog_trips = 0
+        self._epoch = 0             # bumped by every service that replaces the world's state
+        self._msgs = self._preallocate()
+        self.get_logger().info(f"simulating {cfg.scene} ({cfg.surface}, table {cfg.table_height} m) in "
+                               f"{self.mode} mode at {self.rate:.0f} Hz")
+
+    def _param(self, name: str):
+        return self.get_parameter(name).value
+
+    def _preallocate(self):
+        js = JointState()
+        js.name = list(ARM_JOINTS)
+        w, wf, c = WrenchStamped(), WrenchStamped(), WrenchStamped()
+        w.header.frame_id = wf.header.frame_id = "ft_sensor"
+        c.header.frame_id = "base"
+        pose = PoseStamped()
+        pose.header.frame_id = "base"
+        return Clock(), js, w, wf, pose, c
+
+    # -- commands ---------------------------------------------------------------------------------
+
+    def _on_command(self, msg: JointEffortCommand) -> None:
+        self._command = msg
+        self._command_wall = time.monotonic()
+
+    def _torques(self, msg: JointEffortCommand | None) -> np.ndarray | None:
+        if msg is None or len(msg.name) != len(msg.effort):
+            return None
+        tau = np.zeros(7)
+        seen = 0
+        for name, effort in zip(msg.name, msg.effort):
+            i = self._index.get(name)
+            if i is None or not np.isfinite(effort):
+                return None
+            tau[i] = effort
+            seen += 1
+        return tau if seen == 7 else None
+
+    # -- the loop ---------------------------------------------------------------------------------
+
+    def _publish(self, state) -> int:
+        clock, js, w, wf, pose, c = self._msgs
+        stamp = _stamp(state.time)
+        clock.clock = stamp
+        self.pub_clock.publish(clock)
+        js.header.stamp = stamp
+        js.position, js.velocity, js.effort = state.positions.tolist(), state.velocities.tolist(), state.efforts.tolist()
+        self.pub_joints.publish(js)
+        for msg, v in ((w, state.wrench), (wf, state.wrench_filtered)):
+            msg.header.stamp = stamp
+            f, t = msg.wrench.force, msg.wrench.torque
+            f.x, f.y, f.z, t.x, t.y, t.z = (float(x) for x in v)
+            (self.pub_wrench if msg is w else self.pub_filtered).publish(msg)
+        self._steps += 1
+        if self._steps % self.truth_decimation:
+            return _ns(stamp)
+        pose.header.stamp = stamp
+        pp, po = pose.pose.position, pose.pose.orientation
+        pp.x, pp.y, pp.z = (float(x) for x in state.tool_position)
+        po.w, po.x, po.y, po.z = (float(x) for x in state.tool_orientation)
+        self.pub_pose.publish(pose)
+        c.header.stamp = stamp
+        c.wrench.force.x, c.wrench.force.y, c.wrench.force.z = (float(x) for x in state.contact_force)
+        self.pub_contact.publish(c)
+        return _ns(stamp)
+
+    def run(self, executor) -> None:
+        """The simulation loop, on the calling thread; callbacks (commands, services)
+        run inside executor.spin_once between steps, so no locking is needed."""
+        wall0, sim0 = time.monotonic(), 0.0
+        next_tick = time.monotonic()
+        periods: list[float] = []
+        last_step = time.monotonic()
+        warned = graph_checked = 0.0
+        controlled = False
+        while rclpy.ok():
+            now = time.monotonic()
+            if now - graph_checked > 0.2:               # a graph query is too slow for every step
+                was, controlled = controlled, self.count_publishers(self.command_topic) > 0
+                graph_checked = now
+                if controlled != was:
+                    self.get_logger().info(f"{self.command_topic} has " + (
+                        "a publisher: stepping in lockstep with it" if controlled else
+                        "no publisher: holding the arm at real time"))
+            state = self.session.state()
+            stamp_ns = self._publish(state)
+            epoch = self._epoch
+            tau = None
+            if self.mode == "lockstep" and controlled:
+                deadline = time.monotonic() + self.lockstep_timeout
+                while not self._answers(stamp_ns):
+                    left = deadline - time.monotonic()
+                    if left <= 0:
+                        break
+                    executor.spin_once(timeout_sec=left)
+                tau = self._torques(self._command) if self._answers(stamp_ns) else None
+                if tau is None and time.monotonic() - warned > 5.0:
+                    warned = time.monotonic()
+                    self.get_logger().warn("no valid command answered the last state in "
+                                           f"{self.lockstep_timeout} s: holding the arm")
+            else:
+                # realtime, or lockstep with nobody controlling: 1 kHz of wall time.
+                next_tick += self.dt
+                while True:
+                    left = next_tick - time.monotonic()
+                    if left <= 0:
+                        break
+                    executor.spin_once(timeout_sec=left)
+                if next_tick - time.monotonic() < -0.1:
+                    next_tick = time.monotonic()        # far behind: do not try to catch up
+                if self.mode == "realtime" and self._command is not None:
+                    if time.monotonic() - self._command_wall <= self.command_timeout:
+                        tau = self._torques(self._command)
+                    else:
+                        self.watchdog_trips += 1
+            if self._epoch != epoch:
+                continue            # a service reset the world while we waited: publish the new state first
+            self.session.step(tau if tau is not None else self.session.safe_hold(self.damping))
+            now = time.monotonic()
+            periods.append(now - last_step)
+            last_step = now
+            if len(periods) >= TIMING_WINDOW:
+                self._report_timing(periods)
+                periods = []
+            if now - wall0 >= 1.0:
+                rtf = (self.session.world.time - sim0) / (now - wall0)
+                self.pub_rtf.publish(Float64(data=float(rtf)))
+                wall0, sim0 = now, self.session.world.time
+
+    def _report_timing(self, periods: list[float]) -> None:
+        """Publish [p50, p99, max] of the step period (s, wall) and the missed deadlines
+        (periods over 1.5 dt) per 10,000 steps, over the last TIMING_WINDOW steps."""
+        p = np.array(periods)
+        missed = float(np.sum(p > 1.5 * self.dt)) * 10_000 / len(p)
+        stats = [float(np.percentile(p, 50)), float(np.percentile(p, 99)), float(p.max()), missed]
+        self.pub_timing.publish(Float64MultiArray(data=stats))
+        if self.mode == "realtime":
+            self.get_logger().info(f"step period p50 {stats[0] * 1e6:.0f} us, p99 {stats[1] * 1e6:.0f} us, "
+                                   f"max {stats[2] * 1e6:.0f} us, {missed:.0f} missed per 10k steps")
+
+    def _answers(self, stamp_ns: int) -> bool:
+        return self._command is not None and _ns(self._command.state_stamp) == stamp_ns
+
+    # -- services ---------------------------------------------------------------------------------
+
+    def _on_reset(self, request: ResetScene.Request, response: ResetScene.Response):
+        try:
+            cfg = self.session.cfg
+            changes = {}
+            if request.scene:
+                changes["scene"] = request.scene
+            if request.surface:
+                changes["surface"] = request.surface
+            if request.table_height:
+                changes["table_height"] = float(request.table_height)
+            new_cfg = cfg.with_updates(**changes) if changes else cfg
+            joints = np.array(request.initial_joint_positions, float) if len(request.initial_joint_positions) else None
+            pose = request.start_pose or ("bowl" if new_cfg.scene == "bowl" else str(self._param("start_pose")))
+            self.session.reset(new_cfg, pose, joints)
+            self._replaced()
+        except (ValueError, TypeError) as exc:
+            response.success, response.message = False, f"reset_scene refused: {exc}"
+            return response
+        c = self.session.cfg
+        response.success = True
+        response.message = (f"scene {c.scene}, surface {c.surface}, table {c.table_height} m, "
+                            + (f"joints {list(np.round(joints, 3))}" if joints is not None else f"start pose {pose}"))
+        self.get_logger().info(response.message)
+        return response
+
+    def _on_demo(self, request: RunDemonstration.Request, response: RunDemonstration.Response):
+        try:
+            response.duration = float(self.session.start_demonstration(request.task, float(request.duration)))
+            self._replaced()
+            response.start = _stamp(self.session.world.time)
+        except ValueError as exc:
+            response.success, response.message = False, f"run_demonstration refused: {exc}"
+            return response
+        response.success = True
+        response.message = (f"demonstrating {request.task!r} for {response.duration:.2f} s of sim time; "
+                            "the arm must be in gravity compensation")
+        return response
+
+    def _replaced(self) -> None:
+        """The state was replaced mid-step: move the clock on one step so that no command
+        computed for the old state (stamped with the old time) can match the new one."""
+        self._epoch += 1
+        self.session.world.data.time += self.dt
+
+    def _on_tare(self, request: Trigger.Request, response: Trigger.Response):
+        try:
+            offset = self.session.tare()
+        except ValueError as exc:
+            response.success, response.message = False, f"tare refused: {exc}"
+            return response
+        response.success = True
+        response.message = f"tared: offset {np.round(offset, 4).tolist()} (N, N m)"
+        return response
+
+
+
+def main(args: list[str] | None = None) -> None:
+    rclpy.init(args=args)
+    node = SimBridge()
+    executor = EventsExecutor()
+    executor.add_node(node)
+    try:
+        node.run(executor)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,225 @@
+"""In-process closed loops on the MuJoCo world, without ROS: what the experiments
+and tests run.  The ROS graph runs the same pieces in separate nodes.
+
+`record_demonstration` is a kinesthetic demonstration: the controller holds the
+arm in gravity compensation (the holding torque of robot.BaxterArm) and the
+demonstrator's virtual hand pushes the wrist along its script.  It returns the
+samples a recorder would store (joint states, F/T readings) and the ground truth.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .demonstration import Demonstration, from_robot_samples
+from .demonstrator import TOOL_DOWN, DemoScript, Demonstrator
+from .ft_sensor import LOWPASS_CUTOFF, LowPass, SensorNoise
+from .robot import BaxterArm
+from .world import SceneConfig, World
+
+# Seed posture for inverse kinematics over the table: elbow up, wrist bent down.
+IK_SEED = np.array([0.3, -0.6, 0.0, 1.6, 0.0, 1.0, 0.0])
+DT = 1e-3
+
+
+@dataclass
+class Recording:
+    """Samples at 1 kHz: times (T,) s, joints (T, 7) rad, rad/s, N m; readings (T, 6)
+    in the sensor convention; ground truth contact force (T, 3) N and tool position (T, 3), base."""
+
+    times: np.ndarray
+    positions: np.ndarray
+    velocities: np.ndarray
+    efforts: np.ndarray
+    readings: np.ndarray
+    true_forces: np.ndarray
+    true_tool_positions: np.ndarray
+
+    def demonstration(self, arm: BaxterArm | None = None, source: str = "") -> Demonstration:
+        return from_robot_samples(self.times, self.positions, self.readings, arm, source)
+
+
+def start_configuration(arm: BaxterArm, position: np.ndarray, rotation: np.ndarray = TOOL_DOWN,
+                        seed: np.ndarray = IK_SEED) -> np.ndarray:
+    """Joint angles (7,) with the tool at position (3,) m, rotation (3, 3), base frame."""
+    return arm.inverse_kinematics(position, rotation, seed)
+
+
+def make_demonstrator(script: DemoScript, world: World) -> Demonstrator:
+    cfg = world.cfg
+    return Demonstrator(script, cfg.surface_z, world.tool.sphere_radius,
+                        cfg.bowl_sphere if cfg.scene == "bowl" else None)
+
+
+def record_demonstration(script: DemoScript, cfg: SceneConfig = SceneConfig(),
+                         noise: SensorNoise | None = None, world: World | None = None,
+                         arm: BaxterArm | None = None) -> Recording:
+    """Run the script to its end in gravity compensation and return what was sensed."""
+    world = world or World(cfg, noise=noise if noise is not None else SensorNoise())
+    arm = arm or BaxterArm(world.tool)
+    demo = make_demonstrator(script, world)
+    world.reset(start_configuration(arm, demo.start_position))
+    n = int(round(demo.duration / DT)) + 1
+    rec = Recording(np.empty(n), np.empty((n, 7)), np.empty((n, 7)), np.empty((n, 7)), np.empty((n, 6)),
+                    np.empty((n, 3)), np.empty((n, 3)))
+    for k in range(n):
+        q, dq = world.joint_positions(), world.joint_velocities()
+        arm.update(q, dq)
+        rec.times[k], rec.positions[k], rec.velocities[k] = world.time, q, dq
+        rec.readings[k] = world.sensor_reading()
+        rec.true_forces[k] = world.contact_force()
+        p, v = world.tool_position_velocity()
+        rec.true_tool_positions[k] = p
+        omega = arm.tool_twist()[3:]
+        tau = arm.holding_torque(q)
+        rec.efforts[k] = tau
+        world.step(tau, demo.wrench(world.time, p, v, world.sensor_rotation(), omega))
+    return rec
+
+
+START_POSES = ("straight_down", "angled", "slide", "bowl")   # where each demonstration script starts
+TARE_SAMPLES = 200
+TARE_MAX_CONTACT = 0.05     # N; tare refuses while the tool touches anything
+
+
+@dataclass
+class SimState:
+    """One sample of the simulated robot: time s; joints (7,) rad, rad/s, N m (the
+    torque applied during the last step); F/T reading and its low-passed version
+    (6,) in the sensor convention, tared; ground truth tool pose and contact force, base."""
+
+    time: float
+    positions: np.ndarray
+    velocities: np.ndarray
+    efforts: np.ndarray
+    wrench: np.ndarray
+    wrench_filtered: np.ndarray
+    tool_position: np.ndarray
+    tool_orientation: np.ndarray
+    contact_force: np.ndarray
+
+
+class SimSession:
+    """The simulator behind the bridge node: world, sensor pipeline (noise, bias,
+    tare, 1.5 Hz low-pass), named start poses, the demonstrator, and the safe hold."""
+
+    def __init__(self, cfg: SceneConfig = SceneConfig(), noise: SensorNoise | None = None,
+                 rate: float = 1.0 / DT, cutoff: float = LOWPASS_CUTOFF):
+        self.noise = noise if noise is not None else SensorNoise()
+        self.rate, self.cutoff = rate, cutoff
+        self.arm = BaxterArm()
+        self._build(cfg)
+
+    def _build(self, cfg: SceneConfig) -> None:
+        self.world = World(cfg, noise=self.noise)
+        self.lowpass = LowPass(self.rate, self.cutoff)
+        self.offset = np.zeros(6)          # tare: subtracted from every reading
+        self._recent: list[np.ndarray] = []
+        self.demonstrator: Demonstrator | None = None
+        self._demo_start = 0.0
+        self.efforts = np.zeros(7)
+
+    @property
+    def cfg(self) -> SceneConfig:
+        return self.world.cfg
+
+    def start_configuration(self, start_pose: str) -> np.ndarray:
+        """Joint angles of a named start pose: where that demonstration script starts."""
+        if start_pose not in START_POSES:
+            raise ValueError(f"unknown start pose {start_pose!r}; known: {START_POSES}")
+        if start_pose == "bowl" and self.cfg.scene != "bowl":
+            raise ValueError("the bowl start pose needs the bowl scene")
+        demo = make_demonstrator(DemoScript(start_pose), self.world)
+        return start_configuration(self.arm, demo.start_position)
+
+    def reset(self, cfg: SceneConfig | None = None, start_pose: str = "straight_down",
+              joint_positions: np.ndarray | None = None) -> None:
+        """Rebuild the world if cfg differs, and place the arm (named pose or joints).
+        Validates everything before changing anything."""
+        cfg = self.cfg if cfg is None else cfg
+        if joint_positions is not None:
+            q = np.asarray(joint_positions, dtype=float)
+            if q.shape != (7,) or not np.all(np.isfinite(q)):
+                raise ValueError(f"initial_joint_positions needs 7 finite values, got {list(q)}")
+            if np.any(q < self.arm.lower) or np.any(q > self.arm.upper):
+                raise ValueError("initial_joint_positions outside the URDF joint limits")
+        if cfg != self.cfg:
+            old, now = self.world, self.world.time
+            self._build(cfg)
+            self.world.data.time = now
+            if joint_positions is None:
+                try:
+                    q = self.start_configuration(start_pose)
+                except ValueError:
+                    self.world = old
+                    raise
+        elif joint_positions is None:
+            q = self.start_configuration(start_pose)
+        self.world.reset(q)
+        self.noise.reseed()
+        self.demonstrator = None
+        self.lowpass.reset()
+        self._recent.clear()
+
+    def start_demonstration(self, task: str, duration: float = 0.0) -> float:
+        """Reset to the script's start pose and let its virtual hand push from now on."""
+        script = DemoScript(task)
+        if duration < 0 or not np.isfinite(duration):
+            raise ValueError(f"duration must be 0 (the script's) or positive, got {duration}")
+        if task == "bowl" and self.cfg.scene != "bowl":
+            raise ValueError("the bowl demonstration needs the bowl scene (reset_scene --scene bowl)")
+        if duration > 0:
+            script = script.stretched(duration / make_demonstrator(script, self.world).duration)
+        demo = make_demonstrator(script, self.world)
+        self.world.reset(start_configuration(self.arm, demo.start_position))
+        self.lowpass.reset()
+        self.demonstrator, self._demo_start = demo, self.world.time
+        return demo.duration
+
+    @property
+    def demonstrating(self) -> bool:
+        return self.demonstrator is not None
+
+    def tare(self) -> np.ndarray:
+        """Zero the sensor's bias from the recent readings; the tool must be free."""
+        if np.linalg.norm(self.world.contact_force()) > TARE_MAX_CONTACT:
+            raise ValueError("the tool is in contact: lift it before taring")
+        if len(self._recent) < TARE_SAMPLES // 4:
+            raise ValueError("not enough readings yet to tare; step the simulation first")
+        mean = np.mean(self._recent, axis=0)
+        self.offset = mean - self.world.free_space_reading()
+        self.lowpass.reset()
+        return self.offset.copy()
+
+    def safe_hold(self, damping: float) -> np.ndarray:
+        """Torques (7,) that hold the arm: gravity less the spring, plus joint damping."""
+        q, dq = self.world.joint_positions(), self.world.joint_velocities()
+        self.arm.update(q, dq)
+        return self.arm.holding_torque(q) - damping * dq
+
+    def step(self, tau: np.ndarray) -> None:
+        """One physics step with torques (7,); the demonstrator pushes while it runs."""
+        w = self.world
+        wrench = None
+        if self.demonstrator is not None:
+            t = w.time - self._demo_start
+            if t > self.demonstrator.duration:
+                self.demonstrator = None
+            else:
+                p, v = w.tool_position_velocity()
+                q, dq = w.joint_positions(), w.joint_velocities()
+                self.arm.update(q, dq)
+                wrench = self.demonstrator.wrench(t, p, v, w.sensor_rotation(), self.arm.tool_twist()[3:])
+        self.efforts = np.clip(tau, -w.effort_limit, w.effort_limit)
+        w.step(self.efforts, wrench)
+
+    def state(self) -> SimState:
+        w = self.world
+        reading = w.sensor_reading() - self.offset
+        self._recent.append(reading)
+        if len(self._recent) > TARE_SAMPLES:
+            del self._recent[0]
+        p, quat = w.tool_pose()
+        return SimState(w.time, w.joint_positions(), w.joint_velocities(), self.efforts.copy(), reading,
+                        self.lowpass(reading), p, quat, w.contact_force())

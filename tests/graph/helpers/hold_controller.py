@@ -1,0 +1,47 @@
+"""A trivial controller for graph tests and the lockstep benchmark: answers every
+/joint_states with the holding torque (gravity less the shoulder spring, from the
+core's Pinocchio model) stamped with the state it answers."""
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+import numpy as np
+
+from dmp_hfpc.robot import ARM_JOINTS, BaxterArm
+from dmp_hfpc_msgs.msg import JointEffortCommand
+
+
+def main() -> None:
+    rclpy.init()
+    node = Node("hold_controller")
+    arm = BaxterArm()
+    qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    pub = node.create_publisher(JointEffortCommand, "/hybrid_controller/effort_command", qos)
+    cmd = JointEffortCommand()
+    cmd.name = list(ARM_JOINTS)
+
+    def answer(js: JointState) -> None:
+        q = np.array(js.position)
+        arm.update(q, np.array(js.velocity))
+        cmd.header.stamp = js.header.stamp
+        cmd.state_stamp = js.header.stamp
+        cmd.effort = arm.holding_torque(q).tolist()
+        pub.publish(cmd)
+
+    node.create_subscription(JointState, "/joint_states", answer, qos)
+    executor = EventsExecutor()
+    executor.add_node(node)
+    try:
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,77 @@
+"""F/T sensor model: the 1.5 Hz low-pass, weight compensation and noise; the sphere's contact model."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.signal import sosfilt
+
+from dmp_hfpc.ft_sensor import LowPass, SensorNoise, contact_wrench, weight_reading
+from dmp_hfpc.surface_contact import STIFFNESS, ContactModel, Plane, SphericalBowl
+
+RATE = 1000.0
+
+
+def test_lowpass_passes_dc_and_attenuates_10_hz_as_a_2nd_order_butterworth():
+    lp = LowPass(RATE)
+    t = np.arange(0, 6.0, 1 / RATE)
+    dc = np.array([lp(np.full(6, 2.5)) for _ in t])
+    np.testing.assert_allclose(dc[-1], 2.5, rtol=1e-9)
+    lp = LowPass(RATE)
+    x = np.sin(2 * np.pi * 10.0 * t)
+    y = np.array([lp(np.full(6, v))[0] for v in x])
+    gain = np.abs(y[3000:]).max()
+    expected = 1 / np.sqrt(1 + (10.0 / 1.5) ** 4)          # |H(j w)| of a Butterworth, order 2
+    assert gain == pytest.approx(expected, rel=0.05)
+
+
+def test_lowpass_equals_scipy_sosfilt_with_carried_state():
+    lp = LowPass(RATE, channels=1)
+    x = np.random.default_rng(0).normal(size=500)
+    online = np.array([lp(np.array([v]))[0] for v in x])
+    zi = lp._zi0[:, :, None] * x[0]
+    batch, _ = sosfilt(lp.sos, x[:, None], axis=0, zi=zi)      # scipy's own filter, same state
+    np.testing.assert_allclose(online, batch[:, 0], atol=1e-12)
+
+
+def test_lowpass_rejects_a_cutoff_above_nyquist():
+    with pytest.raises(ValueError, match="cutoff"):
+        LowPass(RATE, cutoff=600.0)
+
+
+def test_weight_compensation_round_trip():
+    R = np.array([[0, -1, 0], [1, 0, 0], [0, 0, 1.0]]) @ np.diag([1.0, -1.0, -1.0])
+    com = np.array([0.0, 0.0, 0.08])
+    contact = np.array([0.3, -0.2, -4.0])                 # tool on environment, base
+    reading = weight_reading(R, 0.1, com)
+    reading[:3] += R.T @ contact
+    np.testing.assert_allclose(contact_wrench(reading, R, 0.1, com)[:3], contact, atol=1e-12)
+
+
+def test_noise_has_the_stated_sigma_and_bias():
+    noise = SensorNoise(force_sigma=0.1, torque_sigma=0.003, bias=np.array([0.5, 0, 0, 0, 0, 0.01]), seed=2)
+    samples = np.array([noise.apply(np.zeros(6)) for _ in range(20000)])
+    np.testing.assert_allclose(samples.mean(axis=0), [0.5, 0, 0, 0, 0, 0.01], atol=0.005)
+    np.testing.assert_allclose(samples.std(axis=0), [0.1] * 3 + [0.003] * 3, rtol=0.03)
+
+
+def test_plane_contact_static_penetration_and_sliding_friction():
+    model = ContactModel([Plane(0.0, (0.0, 0.0), (1.0, 1.0), friction=0.8)], sphere_radius=0.015)
+    delta = 3.0 / STIFFNESS
+    f, point = model.force(np.array([0.1, 0.2, 0.015 - delta]), np.zeros(3))
+    np.testing.assert_allclose(f, [0.0, 0.0, 3.0], atol=1e-9)
+    np.testing.assert_allclose(point, [0.1, 0.2, -delta], atol=1e-12)
+    f, _ = model.force(np.array([0.0, 0.0, 0.015 - delta]), np.array([0.2, 0.0, 0.0]))
+    assert f[0] == pytest.approx(-0.8 * 3.0, rel=0.01)     # Coulomb while sliding well above the slip speed
+    assert np.all(model.force(np.array([0.0, 0.0, 0.02]), np.zeros(3))[0] == 0.0)     # above: no contact
+    assert np.all(model.force(np.array([1.5, 0.0, 0.0]), np.zeros(3))[0] == 0.0)      # off the table
+
+
+def test_bowl_contact_pushes_towards_the_centre():
+    bowl = SphericalBowl((0.0, 0.0, 0.0), radius=0.15, rim=-0.05, friction=0.2)
+    model = ContactModel([bowl], sphere_radius=0.015)
+    direction = np.array([0.6, 0.0, -0.8])
+    p = direction * (0.15 - 0.015 + 1e-4)
+    f, _ = model.force(p, np.zeros(3))
+    np.testing.assert_allclose(f / np.linalg.norm(f), -direction, atol=1e-9)
+    assert np.linalg.norm(f) == pytest.approx(STIFFNESS * 1e-4)
+    assert np.all(model.force(np.array([0.0, 0.0, 0.0]), np.zeros(3))[0] == 0.0)      # the middle

@@ -1,0 +1,167 @@
+"""The MuJoCo world: agreement with the Pinocchio model, sensor convention,
+physics sanity (holding still, static press, sliding friction) and scenes."""
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from dmp_hfpc.cdmp import matrix_from_quat
+from dmp_hfpc.contact import segment
+from dmp_hfpc.demonstrator import SCRIPTS, TOOL_DOWN, DemoScript
+from dmp_hfpc.ft_sensor import NOISE_FORCE, SensorNoise, contact_wrench, weight_reading
+from dmp_hfpc.robot import BaxterArm
+from dmp_hfpc.simulation import record_demonstration, start_configuration
+from dmp_hfpc.task import learn_task
+from dmp_hfpc.world import BASE_HEIGHT, SURFACES, TABLE_HEIGHTS, SceneConfig, World
+
+
+@pytest.fixture(scope="module")
+def arm():
+    return BaxterArm()
+
+
+@pytest.fixture(scope="module")
+def world():
+    return World()
+
+
+def test_pinocchio_and_mujoco_agree_on_random_configurations(arm, world):
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        q = rng.uniform(arm.lower, arm.upper)
+        world.reset(q)
+        arm.update(q, np.zeros(7))
+        M = np.zeros((7, 7))
+        mujoco.mj_fullM(world.model, world.data, M)
+        np.testing.assert_allclose(M, arm.mass_matrix(), atol=1e-10)
+        holding_mj = world.data.qfrc_bias - world.data.qfrc_passive   # gravity - spring at rest
+        np.testing.assert_allclose(holding_mj, arm.holding_torque(q), atol=1e-9)
+        p, quat = world.tool_pose()
+        np.testing.assert_allclose(p, arm.tool_pose().translation, atol=1e-12)
+        np.testing.assert_allclose(matrix_from_quat(quat), arm.tool_pose().rotation, atol=1e-9)
+
+
+def test_effort_limits_come_from_the_urdf(arm, world):
+    np.testing.assert_array_equal(world.effort_limit, arm.effort_limit)
+    np.testing.assert_array_equal(world.effort_limit, [50, 50, 50, 50, 15, 15, 15])
+
+
+def test_free_space_reading_is_minus_the_tools_weight(arm, world):
+    q = start_configuration(arm, np.array([0.7, -0.35, world.cfg.surface_z + 0.2]))
+    world.reset(q)
+    for _ in range(10):
+        arm.update(world.joint_positions(), world.joint_velocities())
+        world.step(arm.holding_torque(world.joint_positions()))
+    reading = world.sensor_reading()
+    mass, com, _ = arm.tool.below_sensor()
+    np.testing.assert_allclose(reading, weight_reading(world.sensor_rotation(), mass, com), atol=1e-6)
+    # Tool pointing down: the weight reads upwards in base, i.e. along the sensor's -z.
+    assert reading[2] == pytest.approx(-mass * 9.81, rel=1e-6)
+    np.testing.assert_allclose(contact_wrench(reading, world.sensor_rotation(), mass, com), 0.0, atol=1e-6)
+
+
+def _hold(world, arm, steps, wrench=None):
+    for _ in range(steps):
+        arm.update(world.joint_positions(), world.joint_velocities())
+        world.step(arm.holding_torque(world.joint_positions()), wrench)
+
+
+def test_gravity_compensation_holds_the_arm_still(arm, world):
+    target = np.array([0.7, -0.35, world.cfg.surface_z + 0.2])
+    world.reset(start_configuration(arm, target))
+    _hold(world, arm, 2000)
+    assert np.linalg.norm(world.tool_pose()[0] - target) < 1e-3
+
+
+def test_static_press_reads_the_pressing_force_within_noise(arm):
+    world = World(noise=SensorNoise(seed=1))
+    on_table = np.array([0.7, -0.35, world.cfg.surface_z + world.tool.sphere_radius])
+    world.reset(start_configuration(arm, on_table))
+    push = np.array([0.0, 0.0, -5.0, 0.0, 0.0, 0.0])
+    _hold(world, arm, 1000, push)
+    mass, com, _ = arm.tool.below_sensor()
+    samples = []
+    for _ in range(500):
+        arm.update(world.joint_positions(), world.joint_velocities())
+        world.step(arm.holding_torque(world.joint_positions()), push)
+        samples.append(contact_wrench(world.sensor_reading(), world.sensor_rotation(), mass, com)[:3])
+    mean = np.mean(samples, axis=0)
+    # Mean of 500 samples with sigma = 0.1 N: 4 sigma / sqrt(500) ~ 0.02 N.
+    np.testing.assert_allclose(mean, [0.0, 0.0, -5.0], atol=4 * NOISE_FORCE / np.sqrt(500))
+    assert np.std(np.array(samples)[:, 2]) == pytest.approx(NOISE_FORCE, rel=0.15)
+
+
+@pytest.mark.parametrize("surface", ["plastic", "sandpaper"])
+def test_sliding_reads_mu_times_the_normal_force(arm, surface):
+    rec = record_demonstration(DemoScript("slide"), SceneConfig(surface=surface))
+    demo = rec.demonstration(arm)
+    speed = np.linalg.norm(np.gradient(demo.positions, demo.times, axis=0), axis=1)
+    sliding = (np.linalg.norm(demo.forces, axis=1) > 1.0) & (speed > 0.02)
+    assert sliding.sum() > 1000
+    f = demo.forces[sliding]
+    ratio = np.linalg.norm(f[:, :2], axis=1).mean() / np.abs(f[:, 2]).mean()
+    assert ratio == pytest.approx(SURFACES[surface]["friction"], abs=0.03)
+    # And it presses with the script's force (less what the arm's own dynamics take).
+    assert np.abs(f[:, 2]).mean() == pytest.approx(DemoScript().push_force, rel=0.1)
+
+
+@pytest.mark.parametrize("task", SCRIPTS)
+def test_every_demonstration_segments_and_learns(arm, task):
+    cfg = SceneConfig(scene="bowl") if task == "bowl" else SceneConfig()
+    demo = record_demonstration(DemoScript(task), cfg).demonstration(arm, source=task)
+    segments, mu0, _ = segment(demo.times, demo.forces)
+    assert [s.type for s in segments][:2] == ["making_contact", "in_contact"]
+    assert 0.05 < mu0 < 0.6                         # N: the noise, not the contact
+    learned = learn_task(task, demo, evaluate=False)
+    assert len(learned.phases) == len(segments)
+
+
+def test_bowl_forces_span_all_three_axes(arm):
+    demo = record_demonstration(DemoScript("bowl"), SceneConfig(scene="bowl")).demonstration(arm)
+    contact = np.linalg.norm(demo.forces, axis=1) > 1.0
+    f = demo.forces[contact]
+    assert contact.sum() > 2000
+    for axis in range(3):
+        assert np.ptp(f[:, axis]) > 1.0            # each base axis sees over 1 N of variation
+
+
+@pytest.mark.parametrize("height", TABLE_HEIGHTS)
+def test_table_heights(height):
+    cfg = SceneConfig(table_height=height)
+    assert cfg.surface_z == pytest.approx(height - BASE_HEIGHT)
+    w = World(cfg)
+    top = w.model.geom("table")
+    assert w.data.geom_xpos[top.id][2] + w.model.geom_size[top.id][2] == pytest.approx(height)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"scene": "kitchen"}, "unknown scene"),
+    ({"surface": "ice"}, "unknown surface"),
+    ({"table_height": 3.0}, "table_height"),
+    ({"table_height": float("nan")}, "table_height"),
+])
+def test_bad_scene_parameters(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        SceneConfig(**kwargs)
+
+
+def test_bad_initial_configuration(world):
+    with pytest.raises(ValueError, match="7 finite"):
+        world.reset(np.array([0.0, np.nan, 0, 0, 0, 0, 0]))
+
+
+def test_renders_a_png_of_each_scene(arm, tmp_path):
+    import os
+    if os.environ.get("DMP_HFPC_NO_APT") == "1":
+        pytest.skip("setup ran without apt (DMP_HFPC_NO_APT=1): no EGL for offscreen rendering")
+    import matplotlib.image
+    from dmp_hfpc.render import render_png
+    for scene in ("table", "bowl"):
+        w = World(SceneConfig(scene=scene))
+        w.reset(start_configuration(arm, np.array([0.62, -0.45, w.cfg.surface_z + 0.1])))
+        path = render_png(w, tmp_path / f"{scene}.png", width=320, height=240)
+        image = matplotlib.image.imread(path)
+        assert image.shape[:2] == (240, 320)
+        assert image[..., :3].std() > 0.05          # a picture, not a blank frame
