@@ -132,13 +132,18 @@ class HybridController:
         self._errors.clear()
         self._integral[:] = 0.0
 
-    def integrate(self, force_error_C: np.ndarray, desired_C: np.ndarray, beta: float) -> np.ndarray:
+    def integrate(self, force_error_C: np.ndarray, desired_C: np.ndarray, beta: float,
+                  force_share: np.ndarray | float = 1.0) -> np.ndarray:
         """Add one error sample (constraint frame) to the window; return the integral (6,).
 
         IES: components whose error opposes the desired force's sign are scaled by beta.
+        force_share (6,) = 1 - S weights each sample by how much of that axis is under
+        force control, so nothing winds up while an axis is position-controlled (the
+        approach of a making-contact phase would otherwise bank a push of KI times
+        the desired force before touching).
         """
         opposing = force_error_C * np.sign(desired_C) < 0.0
-        sample = np.where(opposing, beta * force_error_C, force_error_C) * self.dt
+        sample = np.where(opposing, beta * force_error_C, force_error_C) * force_share * self.dt
         if len(self._errors) == self._window:
             self._integral -= self._errors[0]
         self._errors.append(sample)
@@ -170,7 +175,7 @@ class HybridController:
         R = cmd.frame.T                                 # base -> C, for force and torque
         to_C = lambda w: np.concatenate([R @ w[:3], R @ w[3:]])
         beta = g.ies_beta if cmd.ies_beta is None else cmd.ies_beta
-        integral_C = self.integrate(to_C(force_error), to_C(cmd.wrench), beta)
+        integral_C = self.integrate(to_C(force_error), to_C(cmd.wrench), beta, 1.0 - cmd.selection)
         integral = np.concatenate([cmd.frame @ integral_C[:3], cmd.frame @ integral_C[3:]])
         tau_f = J.T @ (Om_f @ (g.kf * force_error + g.ki * integral))
         tau_0 = g.null_kp * (self.posture - q) - g.null_kd * dq

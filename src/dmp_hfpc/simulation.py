@@ -12,9 +12,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .cdmp import matrix_from_quat
 from .demonstration import Demonstration, from_robot_samples
 from .demonstrator import TOOL_DOWN, DemoScript, Demonstrator
-from .ft_sensor import LOWPASS_CUTOFF, LowPass, SensorNoise
+from .ft_sensor import LOWPASS_CUTOFF, LowPass, SensorNoise, contact_wrench
 from .robot import BaxterArm
 from .world import SceneConfig, World
 
@@ -223,3 +224,74 @@ class SimSession:
         p, quat = w.tool_pose()
         return SimState(w.time, w.joint_positions(), w.joint_velocities(), self.efforts.copy(), reading,
                         self.lowpass(reading), p, quat, w.contact_force())
+
+
+SETTLE_TIME = 0.5          # s of holding the start pose before a task runs (filters settle)
+TIMEOUT_FACTOR = 3.0       # a run is stopped after this many times the task's duration
+
+
+@dataclass
+class RunOutcome:
+    recorder: "ExecutionRecorder"
+    status: str              # "done" | "timeout" | "safety_stop"
+    message: str
+
+
+def contact_wrench_from_state(arm: BaxterArm, state: "SimState", filtered: bool = True) -> np.ndarray:
+    """(6,) tool-on-environment wrench, base axes, from a state's F/T reading (arm updated at it)."""
+    sensor_R = arm.data.oMf[arm.sensor_frame].rotation
+    reading = state.wrench_filtered if filtered else state.wrench
+    return contact_wrench(reading, sensor_R, arm.tool.mass_below_sensor, arm.tool.com_below_sensor)
+
+
+def execute_task(session: SimSession, task: "Task", extensions: "Extensions | None" = None,
+                 frame_mode: str = "learned", tau_scale: float = 1.0, gains: "HybridGains | None" = None,
+                 goal_offset: np.ndarray | None = None, timeout_factor: float = TIMEOUT_FACTOR,
+                 filtered: bool = False) -> RunOutcome:
+    """Run a task on the simulator in process: start at the demonstrated start pose,
+    settle, then step executor -> control law -> physics at 1 kHz until done.
+
+    The executor and the control law see the raw (unfiltered) contact wrench: with
+    the paper's KI = 70 the 1.5 Hz low-pass's ~0.1 s lag inside the force loop
+    makes it oscillate into the force limit within a second of contact (measured
+    here); filtered=True reproduces that."""
+    from .control import HybridCommandSet, HybridController, HybridGains
+    from .execution import ExecutionRecorder, command_from_setpoint
+    from .task_executor import FORCE_MODES, TaskExecutor
+    import pinocchio as pin
+
+    extensions = extensions or FORCE_MODES["ours"]
+    arm = session.arm
+    first = task.phases[0]
+    start_R = matrix_from_quat(first.orientation.q0)
+    q0 = start_configuration(arm, first.position.y0 + (0 if goal_offset is None else goal_offset), start_R)
+    session.reset(joint_positions=q0)
+    ctl = HybridController(arm, gains or HybridGains(), posture=q0)
+    hold = HybridCommandSet(pose=pin.SE3(start_R, first.position.y0.copy()))
+    for _ in range(int(SETTLE_TIME / DT)):
+        st = session.state()
+        arm.update(st.positions, st.velocities)
+        out = ctl.compute(st.positions, st.velocities, hold, contact_wrench_from_state(arm, st))
+        session.step(out.tau)
+    ctl.reset_integral()
+    executor = TaskExecutor(task, extensions, frame_mode, DT, tau_scale, goal_offset=goal_offset)
+    rec = ExecutionRecorder()
+    limit = timeout_factor * tau_scale * sum(p.tau for p in task.phases) + 1.0
+    t0 = session.world.time
+    while True:
+        st = session.state()
+        arm.update(st.positions, st.velocities)
+        wrench = contact_wrench_from_state(arm, st, filtered)
+        sp = executor.step(wrench[:3])
+        out = ctl.compute(st.positions, st.velocities, command_from_setpoint(sp), wrench)
+        tool = arm.tool_pose()
+        rec.add(st.time - t0, tool.translation, tool.rotation, wrench, sp)
+        if out.safety_stop:
+            return RunOutcome(rec, "safety_stop", f"force limit {ctl.gains.force_limit} N exceeded "
+                              f"({np.linalg.norm(wrench[:3]):.1f} N) at t = {st.time - t0:.2f} s")
+        if sp.done:
+            return RunOutcome(rec, "done", f"finished {len(task.phases)} phase(s) in {st.time - t0:.2f} s")
+        if st.time - t0 > limit:
+            return RunOutcome(rec, "timeout", f"stopped after {limit:.1f} s in phase {sp.phase_name!r} "
+                              "(no contact reached?)")
+        session.step(out.tau)

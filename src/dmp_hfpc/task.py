@@ -140,9 +140,14 @@ def learn_task(name: str, demo: Demonstration, params: DMPParameters = DMPParame
     if not name or not isinstance(name, str):
         raise ValueError("a task needs a non-empty name")
     segments, mu0, sigma = segment(demo.times, demo.forces, mu0, window)
-    frames = frame_quaternions(frames_from_forces(demo.forces, demo.orientations, min_force)[0])
-    magnitude = np.linalg.norm(demo.forces, axis=1)
+    # Only in-contact samples define the frame: a noise spike in free space must not
+    # tilt the approach's frame.  The hold rule of frames_from_forces then gives the
+    # making-contact phase the onset frame and the breaking-contact phase the release frame.
     contact = next(s for s in segments if s.type == IN_CONTACT)
+    contact_forces = np.zeros_like(demo.forces)
+    contact_forces[contact.start:contact.end] = demo.forces[contact.start:contact.end]
+    frames = frame_quaternions(frames_from_forces(contact_forces, demo.orientations, min_force)[0])
+    magnitude = np.linalg.norm(demo.forces, axis=1)
     onset_force = float(np.mean(magnitude[contact.start:contact.start + window]))
     direction = demo.forces[contact.start:contact.start + window].mean(axis=0)
     direction = direction / max(np.linalg.norm(direction), 1e-12)

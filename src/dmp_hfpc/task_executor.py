@@ -16,7 +16,8 @@ making-contact phases only, and each is switched by `Extensions`:
 - epsilon push along the learned contact direction once converged without contact;
 - selection "incremental" (eq. 14) on C's z, "switch" (1 -> 0 at the first
   contact: plain PI force control), or "position" (S = I throughout: the
-  open-loop position baseline).
+  open-loop position baseline).  In-contact phases are force-controlled on C's
+  z; breaking-contact phases are position-controlled (the tool lifts off).
 `FORCE_MODES` names the combinations the paper compares.
 
 Phase transitions.  A making-contact phase ends, once contact has been
@@ -46,7 +47,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from .cdmp import qdist1, qintegrate1
-from .contact import MAKING_CONTACT, ContactClassifier
+from .contact import IN_CONTACT, MAKING_CONTACT, ContactClassifier
 from .contact_dmp import (ALPHA_C, ALPHA_F, ALPHA_NC, EPSILON, DynamicGoal, EpsilonPush, Halting,
                           IncrementalSelection, PhaseHalting)
 from .task import Task
@@ -213,7 +214,8 @@ class TaskExecutor:
         self.f, self.fv, self.f0, self.fg = float(force), 0.0, float(force), float(ph.force.goal[0])
         self.making = ph.type == MAKING_CONTACT
         self.contact_seen = False
-        self.selection_z = 1.0 if (self.making or self.ext.selection == "position") else 0.0
+        # Force control on C's z only while in contact; lifting off is position-controlled.
+        self.selection_z = 0.0 if (ph.type == IN_CONTACT and self.ext.selection != "position") else 1.0
         self._incremental = IncrementalSelection()
         self._push = EpsilonPush(tuple(ph.contact_direction), self.ext.epsilon) if self.ext.epsilon_push else None
 

@@ -1,0 +1,107 @@
+"""Executing a learned task: the task executor's setpoints through the hybrid
+control law, and the log and metrics of a run.  ROS-free: the server node and
+the in-process experiment runner both use it.
+
+`ExecutionRecorder` collects per-tick samples; `metrics` turns them into the
+figures the ExecuteTask service answers with.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from .cdmp import matrix_from_quat
+from .control import HybridCommandSet
+from .task_executor import Setpoint
+
+# A contact phase's last STEADY_WINDOW seconds define its steady-state force error.
+STEADY_WINDOW = 0.5
+CONTACT_FORCE = 0.5       # N, |F| above which a sample counts as in contact for the metrics
+
+
+def command_from_setpoint(sp: Setpoint) -> HybridCommandSet:
+    """The control law's setpoint (base frame) from the executor's."""
+    w, x, y, z = sp.orientation
+    rotation = pin.Quaternion(w, x, y, z).toRotationMatrix()
+    return HybridCommandSet(
+        pose=pin.SE3(rotation, np.array(sp.position)),
+        twist=np.array(sp.linear_velocity + sp.angular_velocity),
+        accel=np.array(sp.linear_acceleration + sp.angular_acceleration),
+        frame=matrix_from_quat(np.array(sp.frame)),
+        selection=np.array(sp.selection),
+        wrench=np.array(sp.wrench),
+        ies_beta=sp.ies_beta)
+
+
+@dataclass
+class ExecutionRecorder:
+    """Per tick: time s; actual and desired tool position (3,) m; rotation error (rad);
+    actual and desired force (3,) N, base, tool on environment; C's z (3,); S_z; phase."""
+
+    times: list = field(default_factory=list)
+    position: list = field(default_factory=list)
+    desired_position: list = field(default_factory=list)
+    rotation_error: list = field(default_factory=list)
+    force: list = field(default_factory=list)
+    desired_force: list = field(default_factory=list)
+    frame_z: list = field(default_factory=list)
+    selection_z: list = field(default_factory=list)
+    phase: list = field(default_factory=list)
+    phase_type: list = field(default_factory=list)
+
+    def add(self, t: float, position: np.ndarray, rotation: np.ndarray, force: np.ndarray, sp: Setpoint) -> None:
+        self.times.append(t)
+        self.position.append(np.asarray(position, float).copy())
+        self.desired_position.append(np.array(sp.position))
+        w, x, y, z = sp.orientation
+        R_d = pin.Quaternion(w, x, y, z).toRotationMatrix()
+        self.rotation_error.append(float(np.linalg.norm(pin.log3(R_d @ rotation.T))))
+        self.force.append(np.asarray(force, float)[:3].copy())
+        self.desired_force.append(np.array(sp.wrench[:3]))
+        fw, fx, fy, fz = sp.frame
+        self.frame_z.append(np.array([2 * (fx * fz + fw * fy), 2 * (fy * fz - fw * fx), 1 - 2 * (fx * fx + fy * fy)]))
+        self.selection_z.append(sp.selection[2])
+        self.phase.append(sp.phase_index)
+        self.phase_type.append(sp.phase_type)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {k: np.array(v) for k, v in self.__dict__.items()}
+
+
+def metrics(rec: ExecutionRecorder) -> dict[str, float]:
+    """Pose error RMS and max (m; the position error on the position-controlled axes,
+    i.e. with its component along C's z removed where S_z < 1), orientation error
+    RMS (rad), force error RMS along C's z while in contact (N), peak contact force
+    (N), steady-state force error (N, mean over the last STEADY_WINDOW s of the
+    in-contact phase), duration (s)."""
+    a = rec.arrays()
+    if len(a["times"]) < 2:
+        raise ValueError("nothing was executed")
+    err = a["desired_position"] - a["position"]
+    z = a["frame_z"]
+    along = np.sum(err * z, axis=1)
+    force_axis = a["selection_z"] < 0.5
+    pos_err = err - np.where(force_axis[:, None], along[:, None] * z, 0.0)
+    pos_norm = np.linalg.norm(pos_err, axis=1)
+    f_act = np.sum(a["force"] * z, axis=1)
+    f_des = np.sum(a["desired_force"] * z, axis=1)
+    magnitude = np.linalg.norm(a["force"], axis=1)
+    contact = force_axis & (magnitude > CONTACT_FORCE)
+    f_err = (f_des - f_act)[contact]
+    steady = np.nan
+    in_contact = np.flatnonzero(a["phase_type"] == "in_contact")
+    if len(in_contact):
+        t_end = a["times"][in_contact[-1]]
+        window = in_contact[a["times"][in_contact] >= t_end - STEADY_WINDOW]
+        steady = float(np.mean(np.abs(f_des[window] - f_act[window])))
+    return {
+        "pose_error_rms": float(np.sqrt(np.mean(pos_norm ** 2))),
+        "pose_error_max": float(pos_norm.max()),
+        "orientation_error_rms": float(np.sqrt(np.mean(a["rotation_error"] ** 2))),
+        "force_error_rms": float(np.sqrt(np.mean(f_err ** 2))) if len(f_err) else float("nan"),
+        "peak_force": float(magnitude.max()),
+        "steady_state_force_error": steady,
+        "duration": float(a["times"][-1] - a["times"][0]),
+    }
