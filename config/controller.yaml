@@ -19,3 +19,14 @@ hybrid_controller:
     null_kd: 1.0
     # Safety stop above this contact force (N).
     force_limit: 40.0
+    # Setpoint watchdog: in hybrid mode a command older than this (s of sim time) -> hold the pose.
+    command_timeout: 0.05
+    # No joint state for this long (s of wall time) -> log and send gravity compensation only.
+    state_timeout: 0.5
+    # /hybrid_controller/state every this many ticks (every tick costs the 1 kHz loop ~60 us).
+    state_decimation: 5
+    # The force loop's feedback: the raw wrench.  The 1.5 Hz-filtered wrench lags ~0.1 s,
+    # which with KI = 70 drives the force loop into oscillation (see dmp_hfpc.simulation.execute_task).
+    wrench_topic: /ft_sensor/wrench
+    # Mode at start: gravity_compensation, hold or hybrid.
+    initial_mode: gravity_compensation

@@ -20,6 +20,7 @@ setup(
     license="BSD-3-Clause",
     entry_points={
         "console_scripts": [
+            "hybrid_controller = dmp_hfpc_control.hybrid_controller_node:main",
             "set_mode = dmp_hfpc_control.clients:set_mode",
         ],
     },

@@ -10,7 +10,7 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
         # Configuration lives in the repository's top-level config/.
-        ("share/" + package_name + "/config", [f"../config/{name}" for name in ['recorder.yaml']]),
+        ("share/" + package_name + "/config", [f"../config/{name}" for name in ['recorder.yaml', 'dmp_server.yaml']]),
     ],
     install_requires=["setuptools"],
     zip_safe=True,
@@ -23,6 +23,11 @@ setup(
             "recorder = dmp_hfpc_learning.recorder_node:main",
             "start_recording = dmp_hfpc_learning.clients:start_recording",
             "stop_recording = dmp_hfpc_learning.clients:stop_recording",
+            "dmp_server = dmp_hfpc_learning.dmp_server_node:main",
+            "segment = dmp_hfpc_learning.clients:segment",
+            "learn = dmp_hfpc_learning.clients:learn",
+            "execute = dmp_hfpc_learning.clients:execute",
+            "list_tasks = dmp_hfpc_learning.clients:list_tasks",
         ],
     },
 )

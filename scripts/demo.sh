@@ -1,13 +1,26 @@
 #!/usr/bin/env bash
-# Set everything up and run the main demo: record a sandpaper slide, learn it,
-# execute it with the learned constraint frame and with the world frame.
+# Set everything up and run the main demo: bring up the graph in lockstep, record a
+# kinesthetic slide on sandpaper, learn it, execute it with the learned constraint
+# frame and with the world frame, print the comparison and write a report.
+# Output folder: $1, or demo_output/<timestamp>.  No process is left running.
 set -uo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 bash "$ROOT/scripts/setup.sh" || exit 1
-cat >&2 <<'MSG'
-demo.sh: the main demo is NOT available yet.
-  It needs the simulator bridge, the hybrid controller and the DMP server nodes,
-  which have not been built (see the open issues). The workspace is set up:
-  `source scripts/env.sh` and see README.md for what runs today.
-MSG
-exit 3
+# shellcheck disable=SC1091
+source "$ROOT/scripts/env.sh"
+OUT="${1:-$ROOT/demo_output/$(date +%Y%m%d_%H%M%S)}"
+mkdir -p "$OUT"
+OUT="$(cd "$OUT" && pwd)"
+cd "$OUT" || exit 1
+export DMP_HFPC_GRAPH_LOGS="$OUT/graph_logs"
+"$ROOT/scripts/graph.sh" -p surface:=sandpaper -p start_pose:=slide &
+GRAPH=$!
+python "$ROOT/scripts/demo_pipeline.py" "$OUT"
+status=$?
+kill -TERM "$GRAPH" 2>/dev/null
+wait "$GRAPH" 2>/dev/null
+if [ "$status" -ne 0 ]; then
+    echo "demo.sh: FAILED (node logs in $OUT/graph_logs)" >&2
+    exit "$status"
+fi
+echo "demo.sh: done; report in $OUT/report.md"

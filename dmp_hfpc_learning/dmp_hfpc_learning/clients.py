@@ -6,7 +6,9 @@ import sys
 
 from rclpy.utilities import remove_ros_args
 
-from dmp_hfpc_msgs.srv import StartRecording, StopRecording
+from geometry_msgs.msg import Vector3
+
+from dmp_hfpc_msgs.srv import ExecuteTask, LearnTask, ListTasks, SegmentDemonstration, StartRecording, StopRecording
 from dmp_hfpc_ros.service_cli import run_client
 
 
@@ -36,3 +38,53 @@ def stop_recording(argv: list[str] | None = None) -> None:
     args = parser.parse_args(remove_ros_args(argv)[1:])
     sys.exit(run_client(StopRecording, args.service, StopRecording.Request(),
                         timeout=args.timeout, wait=args.wait, args=argv))
+
+
+def segment(argv: list[str] | None = None) -> None:
+    parser = _parser("Segment a recorded demonstration into contact phases.")
+    parser.add_argument("--bag", required=True)
+    parser.add_argument("--mu0", type=float, default=0.0, help="N; 0 = estimate from free space")
+    parser.add_argument("--window", type=int, default=0, help="samples; 0 = configured")
+    parser.add_argument("--service", default="/recorder/segment")
+    argv = sys.argv if argv is None else argv
+    args = parser.parse_args(remove_ros_args(argv)[1:])
+    request = SegmentDemonstration.Request(bag_path=args.bag, mu_0=args.mu0, window=args.window)
+    sys.exit(run_client(SegmentDemonstration, args.service, request, timeout=args.timeout, wait=args.wait, args=argv))
+
+
+def learn(argv: list[str] | None = None) -> None:
+    parser = _parser("Learn a task from a demonstration bag.")
+    parser.add_argument("--bag", required=True)
+    parser.add_argument("--task", required=True)
+    parser.add_argument("--service", default="/dmp_server/learn")
+    argv = sys.argv if argv is None else argv
+    args = parser.parse_args(remove_ros_args(argv)[1:])
+    sys.exit(run_client(LearnTask, args.service, LearnTask.Request(bag_path=args.bag, task_name=args.task),
+                        timeout=args.timeout, wait=args.wait, args=argv))
+
+
+def execute(argv: list[str] | None = None) -> None:
+    parser = _parser("Execute a learned task (answers when it has finished).")
+    parser.add_argument("--task", required=True)
+    parser.add_argument("--tau", type=float, default=0.0, help="s of the first phase; 0 = as demonstrated")
+    parser.add_argument("--frame", default="learned", choices=["learned", "world", "tool"])
+    parser.add_argument("--force-mode", default="ours", help="ours | open_loop | pi | pi_ies | phase_halting")
+    parser.add_argument("--halting", nargs="*", default=[], help="subset of x y z (default: configured)")
+    parser.add_argument("--goal-offset", type=float, nargs=3, default=[0.0, 0.0, 0.0], metavar=("X", "Y", "Z"))
+    parser.add_argument("--service", default="/dmp_server/execute")
+    parser.set_defaults(timeout=600.0)
+    argv = sys.argv if argv is None else argv
+    args = parser.parse_args(remove_ros_args(argv)[1:])
+    request = ExecuteTask.Request(task_name=args.task, tau=args.tau, frame_mode=args.frame,
+                                  force_mode=args.force_mode, halting_dimensions=args.halting,
+                                  goal_offset=Vector3(x=args.goal_offset[0], y=args.goal_offset[1],
+                                                      z=args.goal_offset[2]))
+    sys.exit(run_client(ExecuteTask, args.service, request, timeout=args.timeout, wait=args.wait, args=argv))
+
+
+def list_tasks(argv: list[str] | None = None) -> None:
+    parser = _parser("List the learned tasks.")
+    parser.add_argument("--service", default="/dmp_server/list_tasks")
+    argv = sys.argv if argv is None else argv
+    args = parser.parse_args(remove_ros_args(argv)[1:])
+    sys.exit(run_client(ListTasks, args.service, ListTasks.Request(), timeout=args.timeout, wait=args.wait, args=argv))

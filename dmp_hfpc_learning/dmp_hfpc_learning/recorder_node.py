@@ -20,7 +20,12 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.validate_topic_name import validate_topic_name
 
 from dmp_hfpc.bag import BagError, BagWriter, make_typestore, register_msg_dir, reliable_qos
-from dmp_hfpc_msgs.srv import StartRecording, StopRecording
+from dmp_hfpc_msgs.srv import SegmentDemonstration, StartRecording, StopRecording
+
+from dmp_hfpc.contact import WINDOW, segment
+from dmp_hfpc.demonstration import load_bag, save_segments
+from dmp_hfpc_msgs.msg import PhaseInfo
+from dmp_hfpc_ros.service_guard import guarded
 
 
 class Recorder(Node):
@@ -36,8 +41,11 @@ class Recorder(Node):
         self._bag: BagWriter | None = None
         self._wanted: list[str] = []
         self._recorded: dict[str, object] = {}
-        self.create_service(StartRecording, "~/start", self._on_start)
-        self.create_service(StopRecording, "~/stop", self._on_stop)
+        self.create_service(StartRecording, "~/start", guarded(self, self._on_start))
+        self.create_service(StopRecording, "~/stop", guarded(self, self._on_stop))
+        self.create_service(SegmentDemonstration, "~/segment", guarded(self, self._on_segment))
+        self.declare_parameter("window", WINDOW)
+        self.declare_parameter("wrench_topic", "/ft_sensor/wrench")
         self.create_timer(float(self.get_parameter("discovery_period").value), self._discover)
 
     # -- services ---------------------------------------------------------
@@ -87,6 +95,25 @@ class Recorder(Node):
         response.message = f"wrote {sum(counts.values())} messages to {bag.path}" + (
             f"; no messages on {', '.join(missing)}" if missing else "")
         self.get_logger().info(response.message)
+        return response
+
+    def _on_segment(self, request: SegmentDemonstration.Request, response: SegmentDemonstration.Response):
+        try:
+            demo = load_bag(request.bag_path, wrench_topic=str(self.get_parameter("wrench_topic").value))
+            window = int(request.window) if request.window > 0 else int(self.get_parameter("window").value)
+            segments, mu0, _ = segment(demo.times, demo.forces, request.mu_0 if request.mu_0 > 0 else None, window)
+            path = save_segments(request.bag_path, demo, segments, mu0, window)
+        except (ValueError, OSError) as exc:
+            response.success, response.message = False, f"segment failed: {exc}"
+            return response
+        kinds = {"making_contact": 1, "in_contact": 2, "breaking_contact": 3}
+        response.phases = [PhaseInfo(name=s.name, type=kinds[s.type], start_time=float(demo.times[s.start]),
+                                     end_time=float(demo.times[s.end - 1]), samples=s.end - s.start)
+                           for s in segments]
+        response.segments_path = str(path)
+        response.success = True
+        response.message = (f"{len(segments)} phase(s), mu_0 = {mu0:.3f} N: " + ", ".join(
+            f"{s.type} {demo.times[s.start]:.2f}-{demo.times[s.end - 1]:.2f} s" for s in segments) + f" -> {path}")
         return response
 
     # -- recording --------------------------------------------------------

@@ -42,6 +42,7 @@ from dmp_hfpc.simulation import SimSession
 from dmp_hfpc.world import SceneConfig
 from dmp_hfpc_msgs.msg import JointEffortCommand
 from dmp_hfpc_msgs.srv import ResetScene, RunDemonstration
+from dmp_hfpc_ros.service_guard import guarded
 
 MODES = ("lockstep", "realtime")
 TIMING_WINDOW = 10_000      # steps per /sim/timing report
@@ -103,9 +104,9 @@ class SimBridge(Node):
         self.pub_timing = self.create_publisher(Float64MultiArray, "/sim/timing", qos)
         self.command_topic = "/hybrid_controller/effort_command"
         self.create_subscription(JointEffortCommand, self.command_topic, self._on_command, qos)
-        self.create_service(ResetScene, "/sim/reset_scene", self._on_reset)
-        self.create_service(RunDemonstration, "/sim/run_demonstration", self._on_demo)
-        self.create_service(Trigger, "/ft_sensor/tare", self._on_tare)
+        self.create_service(ResetScene, "/sim/reset_scene", guarded(self, self._on_reset))
+        self.create_service(RunDemonstration, "/sim/run_demonstration", guarded(self, self._on_demo))
+        self.create_service(Trigger, "/ft_sensor/tare", guarded(self, self._on_tare))
 
         self._command: JointEffortCommand | None = None
         self._command_wall = 0.0

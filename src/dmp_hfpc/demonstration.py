@@ -10,6 +10,7 @@ with the tool's weight removed and rotated into the base frame
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -17,7 +18,8 @@ import pinocchio as pin
 from .cdmp import check_quaternions, make_continuous, quat_from_matrix
 from .dmp import check_demo
 from .ft_sensor import contact_wrench
-from .robot import BaxterArm
+from .bag import make_typestore, read_messages
+from .robot import ARM_JOINTS, BaxterArm
 
 
 @dataclass
@@ -67,3 +69,60 @@ def from_robot_samples(times: np.ndarray, joint_positions: np.ndarray, wrenches:
         positions[k], rotations[k] = tool.translation, tool.rotation
         forces[k] = contact_wrench(wrenches[k], sensor_R, mass, com)[:3]
     return Demonstration(times, positions, quat_from_matrix(rotations), forces, source)
+
+
+def _ns(stamp) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def load_bag(bag, joint_topic: str = "/joint_states", wrench_topic: str = "/ft_sensor/wrench",
+             arm: BaxterArm | None = None) -> Demonstration:
+    """A Demonstration from a recorded bag: joint states and raw F/T readings paired
+    by header stamp.  BagError for unreadable bags, ValueError for missing topics,
+    joints or NaN (each message names the problem)."""
+    joints: dict[int, np.ndarray] = {}
+    wrenches: dict[int, np.ndarray] = {}
+    for m in read_messages(bag, make_typestore(), [joint_topic, wrench_topic]):
+        stamp = _ns(m.msg.header.stamp)
+        if m.topic == joint_topic:
+            names = list(m.msg.name)
+            try:
+                idx = [names.index(n) for n in ARM_JOINTS]
+            except ValueError:
+                raise ValueError(f"{joint_topic} in {bag} lacks the right-arm joints {ARM_JOINTS}") from None
+            joints[stamp] = np.asarray(m.msg.position, float)[idx]
+        else:
+            f, t = m.msg.wrench.force, m.msg.wrench.torque
+            wrenches[stamp] = np.array([f.x, f.y, f.z, t.x, t.y, t.z])
+    for topic, got in ((joint_topic, joints), (wrench_topic, wrenches)):
+        if not got:
+            raise ValueError(f"bag {bag} has no messages on {topic}")
+    stamps = sorted(set(joints) & set(wrenches))
+    if len(stamps) < 10:
+        raise ValueError(f"bag {bag}: only {len(stamps)} samples have both a joint state and a wrench "
+                         "with the same stamp")
+    w = np.array([wrenches[s] for s in stamps])
+    bad = ~np.all(np.isfinite(w), axis=1)
+    if bad.any():
+        raise ValueError(f"bag {bag}: NaN or inf in {bad.sum()} wrench sample(s), first at "
+                         f"t = {(stamps[int(np.argmax(bad))] - stamps[0]) * 1e-9:.3f} s")
+    times = (np.array(stamps) - stamps[0]) * 1e-9
+    return from_robot_samples(times, np.array([joints[s] for s in stamps]), w, arm, str(bag))
+
+
+SEGMENTS_FILE = "segments.yaml"
+
+
+def save_segments(bag, demo: Demonstration, segments, mu0: float, window: int) -> Path:
+    """Write the phase boundaries next to the bag (inside its directory) as YAML:
+    mu_0, window and per phase its name, type, sample range and times (s)."""
+    import yaml
+    bag = Path(bag)
+    directory = bag if bag.is_dir() else bag.parent
+    path = directory / SEGMENTS_FILE
+    data = {"mu0": float(mu0), "window": int(window), "samples": int(len(demo.times)),
+            "phases": [{"name": s.name, "type": s.type, "start_sample": int(s.start), "end_sample": int(s.end),
+                        "start_time": float(demo.times[s.start]), "end_time": float(demo.times[s.end - 1])}
+                       for s in segments]}
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path

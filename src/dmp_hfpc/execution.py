@@ -19,6 +19,7 @@ from .task_executor import Setpoint
 # A contact phase's last STEADY_WINDOW seconds define its steady-state force error.
 STEADY_WINDOW = 0.5
 CONTACT_FORCE = 0.5       # N, |F| above which a sample counts as in contact for the metrics
+IMPACT_WINDOW = 0.5       # s after the first contact in which the peak is the impact force
 
 
 def command_from_setpoint(sp: Setpoint) -> HybridCommandSet:
@@ -73,9 +74,10 @@ class ExecutionRecorder:
 def metrics(rec: ExecutionRecorder) -> dict[str, float]:
     """Pose error RMS and max (m; the position error on the position-controlled axes,
     i.e. with its component along C's z removed where S_z < 1), orientation error
-    RMS (rad), force error RMS along C's z while in contact (N), peak contact force
-    (N), steady-state force error (N, mean over the last STEADY_WINDOW s of the
-    in-contact phase), duration (s)."""
+    RMS and max (rad), force error RMS along C's z while in contact (N), peak
+    contact force and peak impact force (N, within IMPACT_WINDOW of the first
+    contact), contact losses during in-contact phases, steady-state force error
+    (N, mean over the last STEADY_WINDOW s of the in-contact phase), duration (s)."""
     a = rec.arrays()
     if len(a["times"]) < 2:
         raise ValueError("nothing was executed")
@@ -96,10 +98,21 @@ def metrics(rec: ExecutionRecorder) -> dict[str, float]:
         t_end = a["times"][in_contact[-1]]
         window = in_contact[a["times"][in_contact] >= t_end - STEADY_WINDOW]
         steady = float(np.mean(np.abs(f_des[window] - f_act[window])))
+    touching = magnitude > CONTACT_FORCE
+    first = int(np.argmax(touching)) if touching.any() else None
+    impact = 0.0
+    if first is not None:
+        window = a["times"] <= a["times"][first] + IMPACT_WINDOW
+        impact = float(magnitude[first:][window[first:]].max())
+    in_phase = a["phase_type"] == "in_contact"
+    lost = np.flatnonzero(in_phase[1:] & touching[:-1] & ~touching[1:])
     return {
         "pose_error_rms": float(np.sqrt(np.mean(pos_norm ** 2))),
         "pose_error_max": float(pos_norm.max()),
         "orientation_error_rms": float(np.sqrt(np.mean(a["rotation_error"] ** 2))),
+        "orientation_error_max": float(np.max(a["rotation_error"])),
+        "peak_impact_force": impact,
+        "contact_losses": int(len(lost)),
         "force_error_rms": float(np.sqrt(np.mean(f_err ** 2))) if len(f_err) else float("nan"),
         "peak_force": float(magnitude.max()),
         "steady_state_force_error": steady,

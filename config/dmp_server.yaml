@@ -1,0 +1,23 @@
+# DMP trajectory / constraint-frame server (dmp_hfpc_learning dmp_server).
+dmp_server:
+  ros__parameters:
+    # Where learned tasks (versioned JSON) and execution logs (npz) go; relative to the node's cwd.
+    task_dir: tasks
+    log_dir: logs
+    # Contact wrench source for the online extensions (raw: see controller.yaml).
+    wrench_topic: /ft_sensor/wrench
+    # DMPs (Ijspeert 2013): alpha_z (beta = alpha_z / 4), basis functions per DoF.
+    alpha_z: 25.0
+    n_basis: 50
+    # Contact-aware extensions (paper Sec. IV-B): halting gain alpha_f (eq. 11),
+    # goal rates alpha_c, alpha_nc (eq. 13), the goal push epsilon (m), and the
+    # base axes halted by default.
+    alpha_f: 10.0
+    alpha_c: 5.0
+    alpha_nc: 5.0
+    epsilon: 0.0005
+    halting_dimensions: [z]
+    # IES beta of the pi_ies force mode (the paper's 0.001).
+    pi_ies_beta: 0.001
+    # A run stops after this many times the task's duration (s of sim time).
+    timeout_factor: 3.0

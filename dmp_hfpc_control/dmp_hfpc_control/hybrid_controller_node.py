@@ -1,0 +1,227 @@
+"""Hybrid force/position controller node: answers every /joint_states with torques.
+
+Subscribes /joint_states, the F/T wrench (parameter `wrench_topic`) and
+/hybrid_controller/command (dmp_hfpc_msgs/HybridCommand).  Publishes
+/hybrid_controller/effort_command (JointEffortCommand, state_stamp = the joint
+state answered) and /hybrid_controller/state (ControllerState, every
+`state_decimation` ticks).  Service /hybrid_controller/set_mode (SetControlMode).
+
+The law, the modes and the setpoint watchdog are dmp_hfpc.supervisor's; this
+node converts messages and times things.  A wall-clock timer logs, and sends a
+gravity-only command for the last state, when no joint state arrived for
+`state_timeout` s.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pinocchio as pin
+import rclpy
+from geometry_msgs.msg import WrenchStamped
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+from dmp_hfpc.control import HybridCommandSet, HybridGains
+from dmp_hfpc.ft_sensor import contact_wrench
+from dmp_hfpc.robot import ARM_JOINTS, BaxterArm
+from dmp_hfpc.supervisor import MODE_NAMES, ControlSupervisor
+from dmp_hfpc_msgs.msg import ControllerState, HybridCommand, JointEffortCommand
+from dmp_hfpc_msgs.srv import SetControlMode
+from dmp_hfpc_ros.service_guard import guarded
+
+GAIN_NAMES = ("kp", "kd", "kf", "ki", "integral_window", "ies_beta", "null_kp", "null_kd", "force_limit")
+MODES = {"gravity_compensation": 0, "hold": 1, "hybrid": 2}
+
+
+def _ns(stamp) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def command_from_msg(msg: HybridCommand) -> HybridCommandSet:
+    """HybridCommand (quaternions x, y, z, w) -> the control law's setpoint."""
+    p, o = msg.pose.position, msg.pose.orientation
+    c = msg.constraint_frame
+    t, a, w = msg.twist, msg.accel, msg.wrench_desired
+    return HybridCommandSet(
+        pose=pin.SE3(pin.Quaternion(o.w, o.x, o.y, o.z).normalized().toRotationMatrix(), np.array([p.x, p.y, p.z])),
+        twist=np.array([t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z]),
+        accel=np.array([a.linear.x, a.linear.y, a.linear.z, a.angular.x, a.angular.y, a.angular.z]),
+        frame=pin.Quaternion(c.w, c.x, c.y, c.z).normalized().toRotationMatrix(),
+        selection=np.clip(np.array(msg.selection, dtype=float), 0.0, 1.0),
+        wrench=np.array([w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z]),
+        ies_beta=float(msg.ies_beta))
+
+
+class HybridControllerNode(Node):
+    def __init__(self) -> None:
+        super().__init__("hybrid_controller")
+        defaults = HybridGains()
+        for name in GAIN_NAMES:
+            value = getattr(defaults, name)
+            self.declare_parameter(name, value.tolist() if isinstance(value, np.ndarray) else float(value))
+        self.declare_parameter("command_timeout", 0.05)
+        self.declare_parameter("state_timeout", 0.5)
+        self.declare_parameter("state_decimation", 5)
+        self.declare_parameter("wrench_topic", "/ft_sensor/wrench")
+        self.declare_parameter("initial_mode", "gravity_compensation")
+        gains = HybridGains.from_parameters({n: self.get_parameter(n).value for n in GAIN_NAMES})
+        initial = str(self.get_parameter("initial_mode").value)
+        if initial not in MODES:
+            raise ValueError(f"initial_mode must be one of {sorted(MODES)}, got {initial!r}")
+        self.arm = BaxterArm()
+        self.supervisor = ControlSupervisor(self.arm, gains, command_timeout=float(
+            self.get_parameter("command_timeout").value), mode=MODES[initial])
+        self.state_timeout = float(self.get_parameter("state_timeout").value)
+        self.decimation = max(1, int(self.get_parameter("state_decimation").value))
+        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        self.pub_effort = self.create_publisher(JointEffortCommand, "/hybrid_controller/effort_command", qos)
+        self.pub_state = self.create_publisher(ControllerState, "/hybrid_controller/state", qos)
+        self.create_subscription(JointState, "/joint_states", self._on_state, qos)
+        self.create_subscription(WrenchStamped, str(self.get_parameter("wrench_topic").value), self._on_wrench, qos)
+        self.create_subscription(HybridCommand, "/hybrid_controller/command", self._on_command, qos)
+        self.create_service(SetControlMode, "/hybrid_controller/set_mode", guarded(self, self._on_set_mode))
+        self.create_timer(0.1, self._check_state_age)
+        self._reading = np.zeros(6)
+        self._effort = JointEffortCommand()
+        self._effort.name = list(ARM_JOINTS)
+        self._index = None
+        self._last_state_wall = None
+        self._last_q = None
+        self._stale_logged = False
+        self._ticks = 0
+        self.compute_times: list[float] = []
+        self.get_logger().info(f"hybrid controller up, mode {initial}, Kf {gains.kf[2]}, KI {gains.ki[2]}")
+
+    def _on_wrench(self, msg: WrenchStamped) -> None:
+        f, t = msg.wrench.force, msg.wrench.torque
+        reading = np.array([f.x, f.y, f.z, t.x, t.y, t.z])
+        if np.all(np.isfinite(reading)):          # a NaN reading is dropped, the last good one kept
+            self._reading = reading
+
+    def _on_command(self, msg: HybridCommand) -> None:
+        try:
+            cmd = command_from_msg(msg)
+        except (ValueError, RuntimeError) as exc:
+            self.get_logger().error(f"bad HybridCommand ignored: {exc}")
+            return
+        values = np.concatenate([cmd.pose.translation, cmd.twist, cmd.accel, cmd.wrench])
+        if not np.all(np.isfinite(values)):
+            self.get_logger().error("HybridCommand with NaN or inf ignored")
+            return
+        self.supervisor.set_command(cmd, _ns(msg.header.stamp) * 1e-9)
+
+    def _joint_arrays(self, msg: JointState):
+        if self._index is None or len(self._index) != len(msg.name):
+            where = {n: i for i, n in enumerate(msg.name)}
+            if not all(n in where for n in ARM_JOINTS):
+                return None
+            self._index = [where[n] for n in ARM_JOINTS]
+        q = np.array(msg.position)[self._index]
+        dq = np.array(msg.velocity)[self._index] if len(msg.velocity) == len(msg.name) else np.zeros(7)
+        return q, dq
+
+    def _on_state(self, msg: JointState) -> None:
+        start = time.perf_counter()
+        arrays = self._joint_arrays(msg)
+        if arrays is None:
+            return
+        q, dq = arrays
+        self._last_state_wall, self._last_q, self._stale_logged = time.monotonic(), q, False
+        pin.forwardKinematics(self.arm.model, self.arm.data, q)
+        sensor_R = pin.updateFramePlacement(self.arm.model, self.arm.data, self.arm.sensor_frame).rotation
+        wrench = contact_wrench(self._reading, sensor_R, self.arm.tool.mass_below_sensor,
+                                self.arm.tool.com_below_sensor)
+        t = _ns(msg.header.stamp) * 1e-9
+        result = self.supervisor.tick(t, q, dq, wrench)
+        e = self._effort
+        e.header.stamp = msg.header.stamp
+        e.state_stamp = msg.header.stamp
+        e.effort = result.tau.tolist()
+        self.pub_effort.publish(e)
+        elapsed = time.perf_counter() - start
+        self.compute_times.append(elapsed)
+        if len(self.compute_times) > 20000:
+            del self.compute_times[:10000]
+        self._ticks += 1
+        if self._ticks % self.decimation == 0:
+            self.pub_state.publish(self._state_msg(msg, result, wrench, elapsed))
+
+    def _state_msg(self, js: JointState, result, wrench: np.ndarray, elapsed: float) -> ControllerState:
+        s = ControllerState()
+        s.header.stamp = js.header.stamp
+        s.state_stamp = js.header.stamp
+        x = self.arm.tool_pose() if result.output is not None else None
+        if x is not None:
+            qt = pin.Quaternion(x.rotation)
+            s.tool_pose.position.x, s.tool_pose.position.y, s.tool_pose.position.z = x.translation.tolist()
+            s.tool_pose.orientation.x, s.tool_pose.orientation.y, s.tool_pose.orientation.z, \
+                s.tool_pose.orientation.w = qt.x, qt.y, qt.z, qt.w
+        f = s.wrench_base
+        f.force.x, f.force.y, f.force.z, f.torque.x, f.torque.y, f.torque.z = (float(v) for v in wrench)
+        cmd = result.command
+        if cmd is not None and result.output is not None:
+            R = cmd.frame
+            wc = np.concatenate([R.T @ wrench[:3], R.T @ wrench[3:]])
+            g = s.wrench_constraint
+            g.force.x, g.force.y, g.force.z, g.torque.x, g.torque.y, g.torque.z = (float(v) for v in wc)
+            err = result.output.error
+            s.position_error.x, s.position_error.y, s.position_error.z = err[:3].tolist()
+            s.orientation_error.x, s.orientation_error.y, s.orientation_error.z = err[3:].tolist()
+            s.force_error = float(R[:, 2] @ result.output.force_error[:3])
+            s.selection = cmd.selection.tolist()
+            qc = pin.Quaternion(R)
+            s.constraint_frame.x, s.constraint_frame.y, s.constraint_frame.z, s.constraint_frame.w = \
+                qc.x, qc.y, qc.z, qc.w
+        else:
+            s.selection = [1.0] * 6
+            s.constraint_frame.w = 1.0
+        s.mode = result.mode
+        s.safety_stop = result.mode == ControllerState.MODE_SAFETY_STOP
+        s.safety_reason = result.safety_reason
+        s.command_stale = result.command_stale
+        s.compute_time = elapsed
+        return s
+
+    def _check_state_age(self) -> None:
+        if self._last_state_wall is None or self._stale_logged:
+            return
+        age = time.monotonic() - self._last_state_wall
+        if age > self.state_timeout:
+            self._stale_logged = True
+            self.get_logger().error(f"no joint state for {age:.2f} s: sending gravity compensation only")
+            self.arm.update(self._last_q, np.zeros(7))
+            self._effort.effort = self.arm.holding_torque(self._last_q).tolist()
+            self.pub_effort.publish(self._effort)
+
+    def _on_set_mode(self, request: SetControlMode.Request, response: SetControlMode.Response):
+        try:
+            name = self.supervisor.set_mode(int(request.mode))
+        except ValueError as exc:
+            response.success, response.message = False, f"set_mode refused: {exc}"
+            return response
+        response.success, response.message = True, f"mode {name}"
+        self.get_logger().info(response.message)
+        return response
+
+
+def main(args: list[str] | None = None) -> None:
+    rclpy.init(args=args)
+    node = HybridControllerNode()
+    executor = EventsExecutor()
+    executor.add_node(node)
+    try:
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,36 @@
+#!/usr/bin/env bash
+# Bring up the whole graph: simulator bridge, hybrid controller, DMP server and
+# recorder, each from its scripts/<node>.sh.  Runs in the current directory (bags/,
+# tasks/ and logs/ are created there).  Ctrl-C or SIGTERM stops every node (with SIGTERM,
+# which rclpy handles: a backgrounded script ignores SIGINT); a node
+# that dies takes the others down.  Extra arguments go to the simulator
+# (e.g. -p surface:=sandpaper -p mode:=realtime).
+set -uo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+LOGS="${DMP_HFPC_GRAPH_LOGS:-graph_logs}"
+mkdir -p "$LOGS"
+pids=()
+stopping=0
+stop() {
+    stopping=1
+    trap - INT TERM EXIT
+    for pid in "${pids[@]}"; do kill -TERM "$pid" 2>/dev/null || true; done
+    for _ in $(seq 50); do
+        alive=0
+        for pid in "${pids[@]}"; do kill -0 "$pid" 2>/dev/null && alive=1; done
+        [ "$alive" = 0 ] && break
+        sleep 0.1
+    done
+    for pid in "${pids[@]}"; do kill -KILL "$pid" 2>/dev/null || true; done
+    wait 2>/dev/null
+    echo "[graph] stopped"
+}
+trap stop INT TERM EXIT
+"$ROOT/scripts/sim.sh" "$@" >"$LOGS/sim.log" 2>&1 & pids+=($!)
+"$ROOT/scripts/controller.sh" >"$LOGS/controller.log" 2>&1 & pids+=($!)
+"$ROOT/scripts/dmp_server.sh" >"$LOGS/dmp_server.log" 2>&1 & pids+=($!)
+"$ROOT/scripts/recorder.sh" >"$LOGS/recorder.log" 2>&1 & pids+=($!)
+echo "[graph] up: sim ${pids[0]}, controller ${pids[1]}, dmp_server ${pids[2]}, recorder ${pids[3]}; logs in $LOGS"
+wait -n "${pids[@]}"
+[ "$stopping" = 0 ] && echo "[graph] a node exited; stopping the others" >&2
+exit 0
