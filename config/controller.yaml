@@ -30,3 +30,7 @@ hybrid_controller:
     wrench_topic: /ft_sensor/wrench
     # Mode at start: gravity_compensation, hold or hybrid.
     initial_mode: gravity_compensation
+    # In hybrid mode answer each state with the setpoint computed for it (stamped
+    # with it) rather than the previous one; wait at most setpoint_wait s (wall) for it.
+    sync_setpoints: true
+    setpoint_wait: 0.01

@@ -9,7 +9,8 @@ state answered) and /hybrid_controller/state (ControllerState, every
 The law, the modes and the setpoint watchdog are dmp_hfpc.supervisor's; this
 node converts messages and times things.  A wall-clock timer logs, and sends a
 gravity-only command for the last state, when no joint state arrived for
-`state_timeout` s.
+`state_timeout` s.  With `sync_setpoints`, a state in hybrid mode is answered
+when the setpoint stamped with it arrives (at most `setpoint_wait` s later).
 """
 from __future__ import annotations
 
@@ -68,6 +69,8 @@ class HybridControllerNode(Node):
         self.declare_parameter("state_decimation", 5)
         self.declare_parameter("wrench_topic", "/ft_sensor/wrench")
         self.declare_parameter("initial_mode", "gravity_compensation")
+        self.declare_parameter("sync_setpoints", True)
+        self.declare_parameter("setpoint_wait", 0.01)
         gains = HybridGains.from_parameters({n: self.get_parameter(n).value for n in GAIN_NAMES})
         initial = str(self.get_parameter("initial_mode").value)
         if initial not in MODES:
@@ -94,6 +97,11 @@ class HybridControllerNode(Node):
         self._stale_logged = False
         self._ticks = 0
         self.compute_times: list[float] = []
+        self.sync = bool(self.get_parameter("sync_setpoints").value)
+        self.setpoint_wait = float(self.get_parameter("setpoint_wait").value)
+        self._pending: JointState | None = None
+        self._pending_wall = 0.0
+        self._command_stamp = -1
         self.get_logger().info(f"hybrid controller up, mode {initial}, Kf {gains.kf[2]}, KI {gains.ki[2]}")
 
     def _on_wrench(self, msg: WrenchStamped) -> None:
@@ -113,6 +121,18 @@ class HybridControllerNode(Node):
             self.get_logger().error("HybridCommand with NaN or inf ignored")
             return
         self.supervisor.set_command(cmd, _ns(msg.header.stamp) * 1e-9)
+        self._command_stamp = _ns(msg.header.stamp)
+        pending = self._pending
+        if pending is not None and _ns(pending.header.stamp) <= self._command_stamp:
+            self._pending = None
+            self._answer(pending)
+
+    def flush(self) -> None:
+        """Answer a state held for its setpoint once `setpoint_wait` s of wall time passed."""
+        pending = self._pending
+        if pending is not None and time.monotonic() - self._pending_wall > self.setpoint_wait:
+            self._pending = None
+            self._answer(pending)
 
     def _joint_arrays(self, msg: JointState):
         if self._index is None or len(self._index) != len(msg.name):
@@ -125,6 +145,18 @@ class HybridControllerNode(Node):
         return q, dq
 
     def _on_state(self, msg: JointState) -> None:
+        # In hybrid mode the setpoint for this very state is on its way from the DMP
+        # server (stamped with the state): waiting for it keeps the loop free of an
+        # extra tick of latency and, in lockstep, deterministic.
+        if (self.sync and self.supervisor.mode == ControllerState.MODE_HYBRID
+                and _ns(msg.header.stamp) > self._command_stamp):
+            if self._pending is not None:
+                self._answer(self._pending)
+            self._pending, self._pending_wall = msg, time.monotonic()
+            return
+        self._answer(msg)
+
+    def _answer(self, msg: JointState) -> None:
         start = time.perf_counter()
         arrays = self._joint_arrays(msg)
         if arrays is None:
@@ -215,7 +247,8 @@ def main(args: list[str] | None = None) -> None:
     executor.add_node(node)
     try:
         while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
+            executor.spin_once(timeout_sec=0.001)
+            node.flush()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -8,7 +8,8 @@ mode for the run and to hold afterwards.
 
 Threads: the 1 kHz path (subscriptions, publisher, the controller client) is one
 node on an EventsExecutor in the main thread; the services are a second node on
-its own executor thread, so that `execute` can wait for its run to end.
+a multi-threaded executor, so that `execute` can wait for its run to end while
+other requests are answered.
 """
 from __future__ import annotations
 
@@ -21,7 +22,8 @@ import numpy as np
 import pinocchio as pin
 import rclpy
 from geometry_msgs.msg import WrenchStamped
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -200,9 +202,12 @@ class DmpServices(Node):
     def __init__(self, server: DmpServer) -> None:
         super().__init__("dmp_server_services")
         self.server = server
-        self.create_service(LearnTask, "/dmp_server/learn", guarded(self, self._on_learn))
-        self.create_service(ExecuteTask, "/dmp_server/execute", guarded(self, self._on_execute))
-        self.create_service(ListTasks, "/dmp_server/list_tasks", guarded(self, self._on_list))
+        # Reentrant, on a multi-threaded executor: while one execute waits for its run,
+        # a second execute (refused) or a list_tasks is still answered.
+        group = ReentrantCallbackGroup()
+        self.create_service(LearnTask, "/dmp_server/learn", guarded(self, self._on_learn), callback_group=group)
+        self.create_service(ExecuteTask, "/dmp_server/execute", guarded(self, self._on_execute), callback_group=group)
+        self.create_service(ListTasks, "/dmp_server/list_tasks", guarded(self, self._on_list), callback_group=group)
 
     def _task_path(self, name: str) -> Path:
         if not name or "/" in name or name.startswith("."):
@@ -315,7 +320,7 @@ def main(args: list[str] | None = None) -> None:
     rclpy.init(args=args)
     server = DmpServer()
     services = DmpServices(server)
-    service_executor = SingleThreadedExecutor()
+    service_executor = MultiThreadedExecutor(num_threads=3)
     service_executor.add_node(services)
     thread = threading.Thread(target=service_executor.spin, daemon=True)
     thread.start()

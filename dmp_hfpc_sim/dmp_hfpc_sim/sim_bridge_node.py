@@ -46,6 +46,7 @@ from dmp_hfpc_ros.service_guard import guarded
 
 MODES = ("lockstep", "realtime")
 TIMING_WINDOW = 10_000      # steps per /sim/timing report
+PUBLISH_DEPTH = 1000        # messages of history per published topic (1 s at 1 kHz)
 
 
 def _stamp(t: float) -> Time:
@@ -93,7 +94,9 @@ class SimBridge(Node):
         self.truth_decimation = max(1, int(self._param("truth_decimation")))
         self._steps = 0
 
-        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        # Reliable delivery only holds within the writer's history: 1 s of it lets a
+        # subscriber (the recorder) stall for up to a second without losing a message.
+        qos = QoSProfile(depth=PUBLISH_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
         self.pub_clock = self.create_publisher(Clock, "/clock", qos)
         self.pub_joints = self.create_publisher(JointState, "/joint_states", qos)
         self.pub_wrench = self.create_publisher(WrenchStamped, "/ft_sensor/wrench", qos)

@@ -31,7 +31,10 @@ class NodeProcess:
 
     def stop(self, sig: int = signal.SIGINT, timeout: float = 10.0) -> int:
         if self.alive():
-            self.proc.send_signal(sig)
+            if sig == signal.SIGKILL:
+                os.killpg(self.proc.pid, signal.SIGKILL)     # the node, not just its wrapper
+            else:
+                self.proc.send_signal(sig)
             try:
                 self.proc.wait(timeout)
             except subprocess.TimeoutExpired:
