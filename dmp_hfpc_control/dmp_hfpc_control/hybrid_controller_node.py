@@ -20,8 +20,6 @@ import numpy as np
 import pinocchio as pin
 import rclpy
 from geometry_msgs.msg import WrenchStamped
-from rclpy.executors import ExternalShutdownException
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -33,6 +31,7 @@ from dmp_hfpc.supervisor import MODE_NAMES, ControlSupervisor
 from dmp_hfpc_msgs.msg import ControllerState, HybridCommand, JointEffortCommand
 from dmp_hfpc_msgs.srv import SetControlMode
 from dmp_hfpc_ros.service_guard import guarded
+from dmp_hfpc_ros.spinning import spin_events
 
 GAIN_NAMES = ("kp", "kd", "kf", "ki", "integral_window", "ies_beta", "null_kp", "null_kd", "force_limit")
 MODES = {"gravity_compensation": 0, "hold": 1, "hybrid": 2}
@@ -243,17 +242,7 @@ class HybridControllerNode(Node):
 def main(args: list[str] | None = None) -> None:
     rclpy.init(args=args)
     node = HybridControllerNode()
-    executor = EventsExecutor()
-    executor.add_node(node)
-    try:
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.001)
-            node.flush()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    spin_events(node, period=0.001, each=node.flush)
 
 
 if __name__ == "__main__":

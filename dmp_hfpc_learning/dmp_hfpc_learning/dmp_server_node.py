@@ -23,13 +23,12 @@ import pinocchio as pin
 import rclpy
 from geometry_msgs.msg import WrenchStamped
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
-from rclpy.experimental import EventsExecutor
+from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
-from dmp_hfpc.contact import IN_CONTACT, MAKING_CONTACT
+from dmp_hfpc.contact import IN_CONTACT, MAKING_CONTACT, NOISE_SIGMAS
 from dmp_hfpc.demonstration import load_bag
 from dmp_hfpc.dmp import DMPParameters
 from dmp_hfpc.execution import ExecutionRecorder, metrics
@@ -40,8 +39,10 @@ from dmp_hfpc.task_executor import Extensions, TaskExecutor, force_mode
 from dmp_hfpc_msgs.msg import ControllerState, ExecutionMetrics, HybridCommand, PhaseInfo
 from dmp_hfpc_msgs.srv import ExecuteTask, LearnTask, ListTasks, SetControlMode
 from dmp_hfpc_ros.service_guard import guarded
+from dmp_hfpc_ros.spinning import spin_events
 
 PHASE_TYPES = {MAKING_CONTACT: 1, IN_CONTACT: 2, "breaking_contact": 3}
+SETTLE = 0.3                # s of sim time holding the start pose before a run
 
 
 def _ns(stamp) -> int:
@@ -67,6 +68,7 @@ class Run:
     limit: float                       # s of sim time
     t0: float | None = None
     executor: TaskExecutor | None = None
+    settle: list | None = None         # |F| (N) while holding the start pose before the run
     status: str = "running"
     message: str = ""
 
@@ -160,6 +162,17 @@ class DmpServer(Node):
             # The task starts from where the arm is: a DMP generalises its start.
             quat = pin.Quaternion(tool.rotation)
             run.executor = run.make_executor(tool.translation.copy(), np.array([quat.w, quat.x, quat.y, quat.z]))
+        if run.settle is not None:
+            # Hold still for SETTLE s first: the contact threshold mu_0 must sit above what
+            # the sensor reads here and now (residual bias, noise), or the approach
+            # starts "in contact" and force control drives the tool down freely.
+            run.settle.append(float(np.linalg.norm(wrench[:3])))
+            self._publish(msg.header.stamp, run.executor.current_setpoint())
+            if t - run.t0 >= SETTLE:
+                level = np.array(run.settle[len(run.settle) // 2:])
+                run.executor.set_noise_level(max(run.executor.task.mu0, float(level.mean() + NOISE_SIGMAS * level.std())))
+                run.settle, run.t0 = None, t
+            return
         sp = run.executor.step(wrench[:3])
         run.recorder.add(t - run.t0, tool.translation, tool.rotation, wrench, sp)
         self._publish(msg.header.stamp, sp)
@@ -275,7 +288,7 @@ class DmpServices(Node):
                 response.success, response.message = False, f"execute refused: {exc}"
                 return response
             limit = float(s.param("timeout_factor")) * tau_scale * sum(p.tau for p in task.phases) + 1.0
-            run = Run(make_executor, ExecutionRecorder(), threading.Event(), limit)
+            run = Run(make_executor, ExecutionRecorder(), threading.Event(), limit, settle=[])
             s.run = run
         try:
             ok, message = s.set_mode(ControllerState.MODE_HYBRID)
@@ -322,22 +335,13 @@ def main(args: list[str] | None = None) -> None:
     services = DmpServices(server)
     service_executor = MultiThreadedExecutor(num_threads=3)
     service_executor.add_node(services)
-    thread = threading.Thread(target=service_executor.spin, daemon=True)
-    thread.start()
-    executor = EventsExecutor()
-    executor.add_node(server)
+    threading.Thread(target=service_executor.spin, daemon=True).start()
     try:
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        spin_events(server)
     finally:
         run = server.run
         if run is not None:
             server._finish(run, "error", "server shutting down")
-        services.destroy_node()
-        server.destroy_node()
-        rclpy.try_shutdown()
 
 
 if __name__ == "__main__":

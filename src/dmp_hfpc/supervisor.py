@@ -61,7 +61,9 @@ class ControlSupervisor:
         if mode == HOLD:
             if self._q is None:
                 raise ValueError("no joint state received yet: cannot latch a pose to hold")
-            self._hold = self._pose_here()
+            # Latched at the next state, not the last one seen: after a simulator reset
+            # the last one may be a pose the arm has just left.
+            self._hold = None
         self.mode = mode
         self.safety_reason = ""
         self.controller.reset_integral()
@@ -93,6 +95,8 @@ class ControlSupervisor:
                 self._stale_hold = None
                 cmd = self._command
         else:
+            if self._hold is None:
+                self._hold = self._pose_here()
             cmd = self._hold
         out = self.controller.compute(q, dq, cmd, wrench)
         if out.safety_stop and self.mode == HYBRID:

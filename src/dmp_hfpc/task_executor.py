@@ -195,6 +195,14 @@ class TaskExecutor:
         q = task.phases[0].orientation.q0 if start_orientation is None else np.asarray(start_orientation, float)
         self._start_phase(0, y.copy(), np.zeros(3), q, None, task.phases[0].force.y0[0])
 
+    def current_setpoint(self) -> Setpoint:
+        """The setpoint of the current state, without advancing (e.g. to hold before starting)."""
+        return self._setpoint(False)
+
+    def set_noise_level(self, mu0: float) -> None:
+        """Replace the contact classifier's mu_0 (N), e.g. with one measured just before the run."""
+        self.classifier = ContactClassifier(mu0, self.task.window, channels=4)
+
     # -- phase bookkeeping ------------------------------------------------------------------------
 
     def _start_phase(self, index: int, y: np.ndarray, yd: np.ndarray, q, frame, force: float) -> None:

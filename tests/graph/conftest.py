@@ -23,13 +23,14 @@ class NodeProcess:
                                      cwd=cwd, start_new_session=True)
 
     def output(self) -> str:
-        self._log.flush()
+        if not self._log.closed:
+            self._log.flush()
         return self.log_path.read_text()
 
     def alive(self) -> bool:
         return self.proc.poll() is None
 
-    def stop(self, sig: int = signal.SIGINT, timeout: float = 10.0) -> int:
+    def stop(self, sig: int = signal.SIGINT, timeout: float = 20.0) -> int:
         if self.alive():
             if sig == signal.SIGKILL:
                 os.killpg(self.proc.pid, signal.SIGKILL)     # the node, not just its wrapper

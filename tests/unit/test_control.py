@@ -122,7 +122,9 @@ def test_gains_from_the_shipped_config_carry_the_papers_values():
     import yaml
     from pathlib import Path
     cfg = yaml.safe_load((Path(__file__).parents[2] / "config" / "controller.yaml").read_text())
-    params = cfg["hybrid_controller"]["ros__parameters"]
+    import dataclasses
+    names = {f.name for f in dataclasses.fields(HybridGains)}
+    params = {k: v for k, v in cfg["hybrid_controller"]["ros__parameters"].items() if k in names}
     gains = HybridGains.from_parameters(params)
     np.testing.assert_array_equal(gains.kf, np.full(6, 0.2))
     np.testing.assert_array_equal(gains.ki, np.full(6, 70.0))

@@ -2,8 +2,6 @@
 /joint_states with the holding torque (gravity less the shoulder spring, from the
 core's Pinocchio model) stamped with the state it answers."""
 import rclpy
-from rclpy.executors import ExternalShutdownException
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -12,6 +10,7 @@ import numpy as np
 
 from dmp_hfpc.robot import ARM_JOINTS, BaxterArm
 from dmp_hfpc_msgs.msg import JointEffortCommand
+from dmp_hfpc_ros.spinning import spin_events
 
 
 def main() -> None:
@@ -32,15 +31,7 @@ def main() -> None:
         pub.publish(cmd)
 
     node.create_subscription(JointState, "/joint_states", answer, qos)
-    executor = EventsExecutor()
-    executor.add_node(node)
-    try:
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        rclpy.try_shutdown()
+    spin_events(node)
 
 
 if __name__ == "__main__":
