@@ -33,4 +33,4 @@ hybrid_controller:
     # In hybrid mode answer each state with the setpoint computed for it (stamped
     # with it) rather than the previous one; wait at most setpoint_wait s (wall) for it.
     sync_setpoints: true
-    setpoint_wait: 0.01
+    setpoint_wait: 0.05
