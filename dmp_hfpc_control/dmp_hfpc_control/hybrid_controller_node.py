@@ -10,7 +10,8 @@ The law, the modes and the setpoint watchdog are dmp_hfpc.supervisor's; this
 node converts messages and times things.  A wall-clock timer logs, and sends a
 gravity-only command for the last state, when no joint state arrived for
 `state_timeout` s.  With `sync_setpoints`, a state in hybrid mode is answered
-when the setpoint stamped with it arrives (at most `setpoint_wait` s later).
+when the setpoint stamped with it arrives (at most `setpoint_wait` s later; after
+a wait runs out, at once until setpoints come again).
 """
 from __future__ import annotations
 
@@ -69,7 +70,7 @@ class HybridControllerNode(Node):
         self.declare_parameter("wrench_topic", "/ft_sensor/wrench")
         self.declare_parameter("initial_mode", "gravity_compensation")
         self.declare_parameter("sync_setpoints", True)
-        self.declare_parameter("setpoint_wait", 0.05)
+        self.declare_parameter("setpoint_wait", 0.4)
         gains = HybridGains.from_parameters({n: self.get_parameter(n).value for n in GAIN_NAMES})
         initial = str(self.get_parameter("initial_mode").value)
         if initial not in MODES:
@@ -101,6 +102,7 @@ class HybridControllerNode(Node):
         self._pending: JointState | None = None
         self._pending_wall = 0.0
         self._command_stamp = -1
+        self._starved = False
         self.get_logger().info(f"hybrid controller up, mode {initial}, Kf {gains.kf[2]}, KI {gains.ki[2]}")
 
     def _on_wrench(self, msg: WrenchStamped) -> None:
@@ -121,6 +123,7 @@ class HybridControllerNode(Node):
             return
         self.supervisor.set_command(cmd, _ns(msg.header.stamp) * 1e-9)
         self._command_stamp = _ns(msg.header.stamp)
+        self._starved = False
         pending = self._pending
         if pending is not None and _ns(pending.header.stamp) <= self._command_stamp:
             self._pending = None
@@ -131,6 +134,7 @@ class HybridControllerNode(Node):
         pending = self._pending
         if pending is not None and time.monotonic() - self._pending_wall > self.setpoint_wait:
             self._pending = None
+            self._starved = True
             self._answer(pending)
 
     def _joint_arrays(self, msg: JointState):
@@ -147,7 +151,10 @@ class HybridControllerNode(Node):
         # In hybrid mode the setpoint for this very state is on its way from the DMP
         # server (stamped with the state): waiting for it keeps the loop free of an
         # extra tick of latency and, in lockstep, deterministic.
-        if (self.sync and self.supervisor.mode == ControllerState.MODE_HYBRID
+        # After one wait ran out (the server stalled or died) states are answered at
+        # once until a setpoint arrives again, so the stale-setpoint hold runs at
+        # full rate instead of one tick per setpoint_wait.
+        if (self.sync and not self._starved and self.supervisor.mode == ControllerState.MODE_HYBRID
                 and _ns(msg.header.stamp) > self._command_stamp):
             if self._pending is not None:
                 self._answer(self._pending)

@@ -14,7 +14,6 @@ from pathlib import Path
 
 import rclpy
 from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.validate_topic_name import validate_topic_name
@@ -26,6 +25,7 @@ from dmp_hfpc.contact import WINDOW, segment
 from dmp_hfpc.demonstration import load_bag, save_segments
 from dmp_hfpc_msgs.msg import PhaseInfo
 from dmp_hfpc_ros.service_guard import guarded
+from dmp_hfpc_ros.spinning import spin_events
 
 
 class Recorder(Node):
@@ -177,14 +177,9 @@ def _import_message(msgtype: str):
 def main(args: list[str] | None = None) -> None:
     rclpy.init(args=args)
     node = Recorder()
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
+    # The EventsExecutor dispatches several times faster than rclpy.spin: at 3-6
+    # topics of 1 kHz the default executor fell behind under load and lost messages.
+    spin_events(node, on_exit=node.shutdown)
 
 
 if __name__ == "__main__":

@@ -17,6 +17,10 @@ from .conftest import NodeProcess, call
 
 pytestmark = pytest.mark.graph
 
+# The four nodes in lockstep run at 0.3-0.5x real time on 2 cores (benchmarks/bench_graph.py),
+# and CI machines run this suite about 1.8x slower still: a 9 s task costs up to ~150 s of wall.
+ONE_RUN = 400
+
 ROOT = __import__("pathlib").Path(__file__).resolve().parents[2]
 TASK = "slide"
 
@@ -153,9 +157,10 @@ def _execute(node, frame="learned", **kw):
     from dmp_hfpc_msgs.srv import ExecuteTask
     _reset_to_start(node)
     return call(node, ExecuteTask, "/dmp_server/execute",
-                ExecuteTask.Request(task_name=TASK, frame_mode=frame, force_mode="ours", **kw), timeout=300)
+                ExecuteTask.Request(task_name=TASK, frame_mode=frame, force_mode="ours", **kw), timeout=ONE_RUN)
 
 
+@pytest.mark.timeout(2 * ONE_RUN + 100)
 def test_learned_frame_beats_the_world_frame_on_sandpaper(learned, node):
     assert [p.type for p in learned.phases] == [1, 2, 3]
     runs = {frame: _execute(node, frame) for frame in ("learned", "world")}
@@ -228,6 +233,7 @@ def test_execute_errors(learned, node):
     assert not r.success and "unknown frame mode" in r.message
 
 
+@pytest.mark.timeout(ONE_RUN + 100)
 def test_second_execute_is_refused_while_one_runs(learned, node):
     import rclpy
     from dmp_hfpc_msgs.srv import ExecuteTask
@@ -238,11 +244,12 @@ def test_second_execute_is_refused_while_one_runs(learned, node):
     _sim_time(node, 0.5)
     second = call(node, ExecuteTask, "/dmp_server/execute", ExecuteTask.Request(task_name=TASK))
     assert not second.success and "another execute is running" in second.message
-    rclpy.spin_until_future_complete(node, first, timeout_sec=300)
+    rclpy.spin_until_future_complete(node, first, timeout_sec=ONE_RUN)
     assert first.done() and first.result().success, first.result().message if first.done() else "no answer"
     node.destroy_client(client)
 
 
+@pytest.mark.timeout(ONE_RUN)
 def test_controller_holds_when_the_server_dies_mid_run(graph, learned, node):
     import rclpy
     from dmp_hfpc_msgs.msg import ControllerState

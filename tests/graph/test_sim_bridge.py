@@ -155,11 +155,20 @@ def test_tare_removes_the_bias(start_node, rclpy_node):
     from geometry_msgs.msg import WrenchStamped
     from std_srvs.srv import Trigger
     sim = _sim(start_node, "bias:=[0.5, -0.5, 1.0, 0.0, 0.0, 0.0]", "noise_force:=0.02")
-    _spin(rclpy_node, 1.0)
+    # Tare averages recent readings, so it needs the simulator to have stepped: wait
+    # for readings (a loaded machine takes seconds to start a node), then tare.
+    before = Collector(rclpy_node, WrenchStamped, "/ft_sensor/wrench")
+    end = time.monotonic() + 60.0
+    while len(before.items) < 500 and time.monotonic() < end:
+        _spin(rclpy_node, 0.1)
+    rclpy_node.destroy_subscription(before.sub)
+    assert len(before.items) >= 500, "the simulator published no wrench:\n" + sim.output()
     tared = call(rclpy_node, Trigger, "/ft_sensor/tare", Trigger.Request())
     assert tared.success, tared.message
     w = Collector(rclpy_node, WrenchStamped, "/ft_sensor/wrench")
-    _spin(rclpy_node, 1.0)
+    end = time.monotonic() + 60.0
+    while len(w.items) < 400 and time.monotonic() < end:
+        _spin(rclpy_node, 0.1)
     rclpy_node.destroy_subscription(w.sub)
     f = np.array([[m.wrench.force.x, m.wrench.force.y, m.wrench.force.z] for _, m in w.items[-200:]])
     # Tared: the free tool reads its own weight only (x, y ~ 0 with the tool pointing down).
