@@ -2,10 +2,12 @@
 # Vector gains are (x, y, z, rx, ry, rz) in the constraint frame's axes.
 hybrid_controller:
   ros__parameters:
-    # Position law, eq. 2 (ours: critically damped-ish for the arm's ~2-5 kg
-    # effective task-space mass with Lambda; 1/s^2 and 1/s).
-    kp: [400.0, 400.0, 400.0, 300.0, 300.0, 300.0]
-    kd: [40.0, 40.0, 40.0, 35.0, 35.0, 35.0]
+    # Position law, eq. 2 (ours; 1/s^2 and 1/s, multiplied by Lambda): critically
+    # damped, kd = 2 sqrt(kp).  Rotation is stiffer because Lambda's rotational part
+    # is tiny (~1e-3 kg m^2): at kp = 300 the uncompensated joint damping of the
+    # arm's self-motion tilted the tool by up to 18 degrees while sliding (2.5 at 2500).
+    kp: [400.0, 400.0, 400.0, 2500.0, 2500.0, 2500.0]
+    kd: [40.0, 40.0, 40.0, 100.0, 100.0, 100.0]
     # Force law, eq. 4: the paper's Kf = diag(0.2), KI = diag(70), the integral
     # over a window Delta t (s).
     kf: [0.2, 0.2, 0.2, 0.2, 0.2, 0.2]
@@ -19,6 +21,8 @@ hybrid_controller:
     null_kd: 1.0
     # Safety stop above this contact force (N).
     force_limit: 40.0
+    # ... averaged over this window (s): an impact's first-millisecond damper spike is not a push.
+    force_limit_window: 0.01
     # Setpoint watchdog: in hybrid mode a command older than this (s of sim time) -> hold the pose.
     command_timeout: 0.05
     # No joint state for this long (s of wall time) -> log and send gravity compensation only.

@@ -14,7 +14,7 @@ other requests are answered.
 from __future__ import annotations
 
 import threading
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
 
@@ -28,21 +28,21 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
-from dmp_hfpc.contact import IN_CONTACT, MAKING_CONTACT, NOISE_SIGMAS
+from dmp_hfpc.contact import IN_CONTACT, MAKING_CONTACT
 from dmp_hfpc.demonstration import load_bag
 from dmp_hfpc.dmp import DMPParameters
 from dmp_hfpc.execution import ExecutionRecorder, metrics
 from dmp_hfpc.ft_sensor import contact_wrench
 from dmp_hfpc.robot import ARM_JOINTS, BaxterArm
 from dmp_hfpc.task import TaskFormatError, learn_task, load_task, save_task
-from dmp_hfpc.task_executor import Extensions, TaskExecutor, force_mode
+from dmp_hfpc.task_executor import (EXTENSION_PARAMETERS, SETTLE_TIME, Extensions, TaskExecutor,
+                                    configured_extensions)
 from dmp_hfpc_msgs.msg import ControllerState, ExecutionMetrics, HybridCommand, PhaseInfo
 from dmp_hfpc_msgs.srv import ExecuteTask, LearnTask, ListTasks, SetControlMode
 from dmp_hfpc_ros.service_guard import guarded
 from dmp_hfpc_ros.spinning import spin_events
 
 PHASE_TYPES = {MAKING_CONTACT: 1, IN_CONTACT: 2, "breaking_contact": 3}
-SETTLE = 0.3                # s of sim time holding the start pose before a run
 
 
 def _ns(stamp) -> int:
@@ -105,13 +105,7 @@ class DmpServer(Node):
         return self.get_parameter(name).value
 
     def extensions(self, mode: str, halting: list[str]) -> Extensions:
-        ext = force_mode(mode or "ours")
-        changes = dict(alpha_f=float(self.param("alpha_f")), alpha_c=float(self.param("alpha_c")),
-                       alpha_nc=float(self.param("alpha_nc")), epsilon=float(self.param("epsilon")))
-        if ext.ies_beta < 1.0:
-            changes["ies_beta"] = float(self.param("pi_ies_beta"))
-        ext = replace(ext, **changes)
-        return ext.with_halting_axes(list(halting) or list(self.param("halting_dimensions")))
+        return configured_extensions(mode, {n: self.param(n) for n in EXTENSION_PARAMETERS}, halting)
 
     def set_mode(self, mode: int, wait: float = 5.0) -> tuple[bool, str]:
         """Ask the controller for a mode; safe to call from the services thread."""
@@ -163,14 +157,10 @@ class DmpServer(Node):
             quat = pin.Quaternion(tool.rotation)
             run.executor = run.make_executor(tool.translation.copy(), np.array([quat.w, quat.x, quat.y, quat.z]))
         if run.settle is not None:
-            # Hold still for SETTLE s first: the contact threshold mu_0 must sit above what
-            # the sensor reads here and now (residual bias, noise), or the approach
-            # starts "in contact" and force control drives the tool down freely.
             run.settle.append(float(np.linalg.norm(wrench[:3])))
             self._publish(msg.header.stamp, run.executor.current_setpoint())
-            if t - run.t0 >= SETTLE:
-                level = np.array(run.settle[len(run.settle) // 2:])
-                run.executor.set_noise_level(max(run.executor.task.mu0, float(level.mean() + NOISE_SIGMAS * level.std())))
+            if t - run.t0 >= SETTLE_TIME:
+                run.executor.calibrate_noise(run.settle)
                 run.settle, run.t0 = None, t
             return
         sp = run.executor.step(wrench[:3])

@@ -39,8 +39,8 @@ SINGULAR_DAMPING = 1e-6
 class HybridGains:
     """Gains of eq. 1-4; the paper gives Kf, KI and beta, the rest are ours."""
 
-    kp: np.ndarray = field(default_factory=lambda: np.array([400.0] * 3 + [300.0] * 3))   # 1/s^2
-    kd: np.ndarray = field(default_factory=lambda: np.array([40.0] * 3 + [35.0] * 3))     # 1/s
+    kp: np.ndarray = field(default_factory=lambda: np.array([400.0] * 3 + [2500.0] * 3))   # 1/s^2
+    kd: np.ndarray = field(default_factory=lambda: np.array([40.0] * 3 + [100.0] * 3))     # 1/s
     kf: np.ndarray = field(default_factory=lambda: np.full(6, 0.2))
     ki: np.ndarray = field(default_factory=lambda: np.full(6, 70.0))                       # 1/s
     integral_window: float = 1.0          # s, Delta t of eq. 4
@@ -48,6 +48,7 @@ class HybridGains:
     null_kp: float = 5.0                  # N m / rad
     null_kd: float = 1.0                  # N m s / rad
     force_limit: float = 40.0             # N; above it the controller stops
+    force_limit_window: float = 0.01      # s the force is averaged over for the stop
 
     @classmethod
     def from_parameters(cls, params: dict) -> "HybridGains":
@@ -127,6 +128,7 @@ class HybridController:
         self._window = max(1, int(round(gains.integral_window / dt)))
         self._errors: deque[np.ndarray] = deque(maxlen=self._window)
         self._integral = np.zeros(6)
+        self._force_history: deque[float] = deque(maxlen=max(1, int(round(gains.force_limit_window / dt))))
 
     def reset_integral(self) -> None:
         self._errors.clear()
@@ -158,11 +160,13 @@ class HybridController:
         return J, Minv, Lambda, Minv @ J.T @ Lambda
 
     def compute(self, q: np.ndarray, dq: np.ndarray, cmd: HybridCommandSet,
-                wrench: np.ndarray) -> ControlOutput:
-        """Torques (7,) for state (q, dq), setpoint cmd and sensed wrench (6,) in base."""
+                wrench: np.ndarray, update: bool = True) -> ControlOutput:
+        """Torques (7,) for state (q, dq), setpoint cmd and sensed wrench (6,) in base.
+        update=False when the caller has just run arm.update(q, dq) itself."""
         g = self.gains
         arm = self.arm
-        arm.update(q, dq)
+        if update:
+            arm.update(q, dq)
         J, Minv, Lambda, Jsharp = self.operational_space()
         x = arm.tool_pose()
         xd = J @ dq
@@ -180,8 +184,15 @@ class HybridController:
         tau_f = J.T @ (Om_f @ (g.kf * force_error + g.ki * integral))
         tau_0 = g.null_kp * (self.posture - q) - g.null_kd * dq
         null = np.eye(arm.nq) - J.T @ Jsharp.T
-        tau = tau_f + tau_x + null @ tau_0 + arm.holding_torque(q)
+        # The joint damping (0.7 N m s/rad) is left uncompensated: it is the plant's
+        # own damping, which the force loop (the paper's Kf, KI) relies on; compensating
+        # it on the position axes drove the sandpaper slide into the force limit.
+        tau = tau_f + tau_x + null @ tau_0 + arm.coriolis_gravity_torque(q)
         limit = arm.effort_limit
         saturated = bool(np.any(np.abs(tau) > limit))
-        stop = bool(np.linalg.norm(wrench[:3]) > g.force_limit)
+        # The stop looks at |F| averaged over force_limit_window: the first millisecond
+        # of an impact on the stiff simulated table reads c v (~45 N at 9 cm/s, the
+        # contact damper) and would trip it however gently the contact then goes on.
+        self._force_history.append(float(np.linalg.norm(wrench[:3])))
+        stop = sum(self._force_history) / len(self._force_history) > g.force_limit
         return ControlOutput(np.clip(tau, -limit, limit), err, force_error, saturated, stop)

@@ -18,7 +18,7 @@ kept perpendicular to the table (tool z pointing down):
   `slide_length` along `slide_direction` pressing `push_force`, lift off;
 - "bowl": descend into the bowl and circle its inner wall pressing outwards
   against the curved surface;
-- "straight_down": from `approach_height` (0.20 m) straight down onto the
+- "straight_down": from `drop_height` (0.20 m) straight down onto the
   contact point, hold there pressing;
 - "angled": from 0.25 m above, along a slanted line to the contact point, hold.
 Segments are minimum-jerk in time.
@@ -49,6 +49,7 @@ class DemoScript:
     task: str = "slide"
     contact_point: tuple[float, float, float] = (0.62, -0.45, 0.0)   # z replaced by the surface + radius
     approach_height: float = 0.10
+    drop_height: float = 0.20           # straight_down: start above the contact point
     approach_time: float = 2.5
     slide_length: float = 0.30
     slide_direction: tuple[float, float, float] = (0.0, 1.0, 0.0)
@@ -133,7 +134,7 @@ class Demonstrator:
                     Segment(end, end, sc.push_ramp, F, 0.0),
                     Segment(end, end + sc.approach_height * up, sc.lift_time)]
         if sc.task == "straight_down":
-            start = contact + 0.20 * up
+            start = contact + sc.drop_height * up
         else:
             start = contact + np.array([sc.angled_offset[0], sc.angled_offset[1], 0.25])
         return [Segment(start, start, sc.rest_time),

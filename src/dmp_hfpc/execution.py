@@ -12,7 +12,6 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from .cdmp import matrix_from_quat
 from .control import HybridCommandSet
 from .task_executor import Setpoint
 
@@ -22,15 +21,21 @@ CONTACT_FORCE = 0.5       # N, |F| above which a sample counts as in contact for
 IMPACT_WINDOW = 0.5       # s after the first contact in which the peak is the impact force
 
 
+def _matrix(q: tuple) -> np.ndarray:
+    """Rotation (3, 3) of a unit quaternion (w, x, y, z); per tick, where scipy's
+    Rotation costs ~40 us a call and Pinocchio's ~2 us."""
+    w, x, y, z = q
+    return pin.Quaternion(w, x, y, z).normalized().toRotationMatrix()
+
+
 def command_from_setpoint(sp: Setpoint) -> HybridCommandSet:
     """The control law's setpoint (base frame) from the executor's."""
-    w, x, y, z = sp.orientation
-    rotation = pin.Quaternion(w, x, y, z).toRotationMatrix()
+    rotation = _matrix(sp.orientation)
     return HybridCommandSet(
         pose=pin.SE3(rotation, np.array(sp.position)),
         twist=np.array(sp.linear_velocity + sp.angular_velocity),
         accel=np.array(sp.linear_acceleration + sp.angular_acceleration),
-        frame=matrix_from_quat(np.array(sp.frame)),
+        frame=_matrix(sp.frame),
         selection=np.array(sp.selection),
         wrench=np.array(sp.wrench),
         ies_beta=sp.ies_beta)
@@ -38,15 +43,18 @@ def command_from_setpoint(sp: Setpoint) -> HybridCommandSet:
 
 @dataclass
 class ExecutionRecorder:
-    """Per tick: time s; actual and desired tool position (3,) m; rotation error (rad);
-    actual and desired force (3,) N, base, tool on environment; C's z (3,); S_z; phase."""
+    """Per tick: time s; actual and desired tool position (3,) m; tool rotation
+    base_R_tool (3, 3) and the rotation error (rad); actual and desired force (3,) N,
+    base, tool on environment; C as base_R_C (3, 3) and its z (3,); S_z; phase."""
 
     times: list = field(default_factory=list)
     position: list = field(default_factory=list)
     desired_position: list = field(default_factory=list)
+    rotation: list = field(default_factory=list)
     rotation_error: list = field(default_factory=list)
     force: list = field(default_factory=list)
     desired_force: list = field(default_factory=list)
+    frame: list = field(default_factory=list)
     frame_z: list = field(default_factory=list)
     selection_z: list = field(default_factory=list)
     phase: list = field(default_factory=list)
@@ -56,13 +64,14 @@ class ExecutionRecorder:
         self.times.append(t)
         self.position.append(np.asarray(position, float).copy())
         self.desired_position.append(np.array(sp.position))
-        w, x, y, z = sp.orientation
-        R_d = pin.Quaternion(w, x, y, z).toRotationMatrix()
+        R_d = _matrix(sp.orientation)
+        self.rotation.append(np.array(rotation, float))
         self.rotation_error.append(float(np.linalg.norm(pin.log3(R_d @ rotation.T))))
         self.force.append(np.asarray(force, float)[:3].copy())
         self.desired_force.append(np.array(sp.wrench[:3]))
-        fw, fx, fy, fz = sp.frame
-        self.frame_z.append(np.array([2 * (fx * fz + fw * fy), 2 * (fy * fz - fw * fx), 1 - 2 * (fx * fx + fy * fy)]))
+        C = _matrix(sp.frame)
+        self.frame.append(C)
+        self.frame_z.append(C[:, 2].copy())
         self.selection_z.append(sp.selection[2])
         self.phase.append(sp.phase_index)
         self.phase_type.append(sp.phase_type)

@@ -17,6 +17,7 @@ from __future__ import annotations
 import importlib.metadata
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -68,9 +69,9 @@ class ToolSpec:
         """What the sensor carries (kg): shaft and sphere, for gravity compensation of F/T."""
         return self.shaft_mass + self.sphere_mass
 
-    @property
+    @cached_property
     def com_below_sensor(self) -> np.ndarray:
-        """Centre of mass (3,) m of shaft and sphere in the sensor frame."""
+        """Centre of mass (3,) m of shaft and sphere in the sensor frame (read every tick)."""
         return self.below_sensor()[1]
 
     def below_sensor(self) -> tuple[float, np.ndarray, np.ndarray]:
@@ -203,6 +204,10 @@ class BaxterArm:
     def holding_torque(self, q: np.ndarray) -> np.ndarray:
         """(7,) motor torque that holds the arm still at q: g(q) minus the spring, after update()."""
         return self.data.g - self.spring_torque(q)
+
+    def coriolis_gravity_torque(self, q: np.ndarray) -> np.ndarray:
+        """(7,) N m: C(q, dq) dq + g(q) less the spring, after update(q, dq)."""
+        return self.data.nle - self.spring_torque(q)
 
     def inverse_kinematics(self, position: np.ndarray, rotation: np.ndarray, q0: np.ndarray,
                            tolerance: float = 1e-6, max_iterations: int = 500) -> np.ndarray:

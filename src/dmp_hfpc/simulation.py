@@ -12,11 +12,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
+import pinocchio as pin
+
 from .cdmp import matrix_from_quat
+from .control import HybridCommandSet, HybridController, HybridGains
 from .demonstration import Demonstration, from_robot_samples
 from .demonstrator import TOOL_DOWN, DemoScript, Demonstrator
+from .execution import ExecutionRecorder, command_from_setpoint
 from .ft_sensor import LOWPASS_CUTOFF, LowPass, SensorNoise, contact_wrench
 from .robot import BaxterArm
+from .task import Task
+from .task_executor import FORCE_MODES, SETTLE_TIME, Extensions, TaskExecutor
 from .world import SceneConfig, World
 
 # Seed posture for inverse kinematics over the table: elbow up, wrist bent down.
@@ -226,13 +232,12 @@ class SimSession:
                         self.lowpass(reading), p, quat, w.contact_force())
 
 
-SETTLE_TIME = 0.5          # s of holding the start pose before a task runs (filters settle)
 TIMEOUT_FACTOR = 3.0       # a run is stopped after this many times the task's duration
 
 
 @dataclass
 class RunOutcome:
-    recorder: "ExecutionRecorder"
+    recorder: ExecutionRecorder
     status: str              # "done" | "timeout" | "safety_stop"
     message: str
 
@@ -244,37 +249,44 @@ def contact_wrench_from_state(arm: BaxterArm, state: "SimState", filtered: bool 
     return contact_wrench(reading, sensor_R, arm.tool.mass_below_sensor, arm.tool.com_below_sensor)
 
 
-def execute_task(session: SimSession, task: "Task", extensions: "Extensions | None" = None,
-                 frame_mode: str = "learned", tau_scale: float = 1.0, gains: "HybridGains | None" = None,
+def execute_task(session: SimSession, task: Task, extensions: Extensions | None = None,
+                 frame_mode: str = "learned", tau_scale: float = 1.0, gains: HybridGains | None = None,
                  goal_offset: np.ndarray | None = None, timeout_factor: float = TIMEOUT_FACTOR,
-                 filtered: bool = False) -> RunOutcome:
-    """Run a task on the simulator in process: start at the demonstrated start pose,
-    settle, then step executor -> control law -> physics at 1 kHz until done.
+                 filtered: bool = False, start_offset: np.ndarray | None = None) -> RunOutcome:
+    """Run a task on the simulator in process: start at the demonstrated start pose
+    (plus goal_offset and start_offset (3,) m, base), settle, then step executor ->
+    control law -> physics at 1 kHz until done.  goal_offset also moves every goal.
 
     The executor and the control law see the raw (unfiltered) contact wrench: with
     the paper's KI = 70 the 1.5 Hz low-pass's ~0.1 s lag inside the force loop
     makes it oscillate into the force limit within a second of contact (measured
     here); filtered=True reproduces that."""
-    from .control import HybridCommandSet, HybridController, HybridGains
-    from .execution import ExecutionRecorder, command_from_setpoint
-    from .task_executor import FORCE_MODES, TaskExecutor
-    import pinocchio as pin
-
     extensions = extensions or FORCE_MODES["ours"]
     arm = session.arm
     first = task.phases[0]
     start_R = matrix_from_quat(first.orientation.q0)
-    q0 = start_configuration(arm, first.position.y0 + (0 if goal_offset is None else goal_offset), start_R)
+    start = first.position.y0 + (0 if goal_offset is None else goal_offset) + (0 if start_offset is None
+                                                                              else start_offset)
+    q0 = start_configuration(arm, start, start_R)
     session.reset(joint_positions=q0)
     ctl = HybridController(arm, gains or HybridGains(), posture=q0)
-    hold = HybridCommandSet(pose=pin.SE3(start_R, first.position.y0.copy()))
-    for _ in range(int(SETTLE_TIME / DT)):
+    hold = HybridCommandSet(pose=pin.SE3(start_R, start.copy()))
+    free_space = []
+    for _ in range(int(round(SETTLE_TIME / DT))):
         st = session.state()
         arm.update(st.positions, st.velocities)
-        out = ctl.compute(st.positions, st.velocities, hold, contact_wrench_from_state(arm, st))
-        session.step(out.tau)
+        wrench = contact_wrench_from_state(arm, st, filtered)
+        free_space.append(float(np.linalg.norm(wrench[:3])))
+        session.step(ctl.compute(st.positions, st.velocities, hold, wrench, update=False).tau)
     ctl.reset_integral()
-    executor = TaskExecutor(task, extensions, frame_mode, DT, tau_scale, goal_offset=goal_offset)
+    # As the DMP server does: the task starts from where the arm is, with mu_0 measured here.
+    st = session.state()
+    arm.update(st.positions, st.velocities)
+    tool = arm.tool_pose()
+    quat = pin.Quaternion(tool.rotation)
+    executor = TaskExecutor(task, extensions, frame_mode, DT, tau_scale, start_position=tool.translation.copy(),
+                            start_orientation=np.array([quat.w, quat.x, quat.y, quat.z]), goal_offset=goal_offset)
+    executor.calibrate_noise(free_space)
     rec = ExecutionRecorder()
     limit = timeout_factor * tau_scale * sum(p.tau for p in task.phases) + 1.0
     t0 = session.world.time
@@ -283,7 +295,7 @@ def execute_task(session: SimSession, task: "Task", extensions: "Extensions | No
         arm.update(st.positions, st.velocities)
         wrench = contact_wrench_from_state(arm, st, filtered)
         sp = executor.step(wrench[:3])
-        out = ctl.compute(st.positions, st.velocities, command_from_setpoint(sp), wrench)
+        out = ctl.compute(st.positions, st.velocities, command_from_setpoint(sp), wrench, update=False)
         tool = arm.tool_pose()
         rec.add(st.time - t0, tool.translation, tool.rotation, wrench, sp)
         if out.safety_stop:

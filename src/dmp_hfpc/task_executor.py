@@ -47,11 +47,12 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from .cdmp import qdist1, qintegrate1
-from .contact import IN_CONTACT, MAKING_CONTACT, ContactClassifier
+from .contact import IN_CONTACT, MAKING_CONTACT, ContactClassifier, estimate_mu0
 from .contact_dmp import (ALPHA_C, ALPHA_F, ALPHA_NC, EPSILON, DynamicGoal, EpsilonPush, Halting,
                           IncrementalSelection, PhaseHalting)
 from .task import Task
 
+SETTLE_TIME = 0.3            # s of holding the start pose before a run (mu_0 calibration)
 SELECTION_DONE = 0.01        # S_z below this ends a making-contact phase
 GOAL_REACHED = 1e-4          # m, |y - g| that ends it without eq. 14
 HALTING_MODES = ("none", "dims", "phase")
@@ -109,6 +110,20 @@ def force_mode(name: str) -> Extensions:
     if name not in FORCE_MODES:
         raise ValueError(f"unknown force mode {name!r}; known: {sorted(FORCE_MODES)}")
     return FORCE_MODES[name]
+
+
+EXTENSION_PARAMETERS = ("alpha_f", "alpha_c", "alpha_nc", "epsilon", "pi_ies_beta", "halting_dimensions")
+
+
+def configured_extensions(mode: str, params: dict, halting: list[str] | tuple[str, ...] = ()) -> Extensions:
+    """A force mode with the configured paper parameters (config/dmp_server.yaml:
+    alpha_f, alpha_c, alpha_nc, epsilon, pi_ies_beta, halting_dimensions); `halting`
+    (base axes) overrides halting_dimensions when given."""
+    ext = force_mode(mode or "ours")
+    changes = {name: float(params[name]) for name in ("alpha_f", "alpha_c", "alpha_nc", "epsilon")}
+    if ext.ies_beta < 1.0:
+        changes["ies_beta"] = float(params["pi_ies_beta"])
+    return replace(ext, **changes).with_halting_axes(list(halting) or list(params["halting_dimensions"]))
 
 
 @dataclass
@@ -203,6 +218,17 @@ class TaskExecutor:
         """Replace the contact classifier's mu_0 (N), e.g. with one measured just before the run."""
         self.classifier = ContactClassifier(mu0, self.task.window, channels=4)
 
+    def calibrate_noise(self, free_space: "list[float] | np.ndarray") -> float:
+        """Set mu_0 (N) from |f| (T,) sensed while holding still in free space before
+        the run: the threshold must sit above what the sensor reads here and now
+        (residual bias, noise), or the approach starts "in contact" and force control
+        drives the tool down freely.  The first half is dropped (the hold settling);
+        it never goes below the demonstration's mu_0.  Returns the mu_0 used."""
+        level = np.asarray(free_space, dtype=float)
+        mu0 = max(self.task.mu0, estimate_mu0(level[len(level) // 2:]))
+        self.set_noise_level(mu0)
+        return mu0
+
     # -- phase bookkeeping ------------------------------------------------------------------------
 
     def _start_phase(self, index: int, y: np.ndarray, yd: np.ndarray, q, frame, force: float) -> None:
@@ -265,6 +291,11 @@ class TaskExecutor:
         g = self.g
         if making and self._push is not None:
             g = self._push.goal(g, self.y, self.yd, in_contact)
+            if self._push.active:
+                # The push moves the goal itself (and eq. 13's original goal): otherwise,
+                # at contact, the goal left behind where the surface was expected pulls
+                # the tool back up, the contact flickers and S falls with the tool in the air.
+                self.g, self.g0 = list(g), list(g)
         y, v, y0, yd, ydd = self.y, self.v, self.y0, self.yd, self.ydd
         for i in (0, 1, 2):
             gi = g[i]

@@ -70,6 +70,7 @@ class SceneConfig:
     bowl_radius: float = 0.15                                 # m, of the bowl's sphere
     bowl_height: float = -0.05                                # m, rim plane above the sphere's centre
     bowl_thickness: float = 0.005                             # m, half the wall
+    friction_scale: float = 1.0                               # x the surface's friction (perturbations)
 
     def __post_init__(self) -> None:
         if self.scene not in SCENES:
@@ -78,6 +79,8 @@ class SceneConfig:
             raise ValueError(f"unknown surface {self.surface!r}; known: {sorted(SURFACES)}")
         if not (np.isfinite(self.table_height) and 0.3 <= self.table_height <= 1.2):
             raise ValueError(f"table_height must be in [0.3, 1.2] m above the floor, got {self.table_height}")
+        if not (np.isfinite(self.friction_scale) and 0.0 <= self.friction_scale <= 3.0):
+            raise ValueError(f"friction_scale must be in [0, 3], got {self.friction_scale}")
 
     @property
     def surface_z(self) -> float:
@@ -142,7 +145,7 @@ def _scene_xml(cfg: SceneConfig) -> str:
 
 def scene_surfaces(cfg: SceneConfig) -> list:
     """The contact surfaces of a scene, base frame (see surface_contact.py)."""
-    mu = SURFACES[cfg.surface]["friction"]
+    mu = SURFACES[cfg.surface]["friction"] * cfg.friction_scale
     half = (cfg.table_size[0] / 2, cfg.table_size[1] / 2)
     surfaces = [Plane(cfg.surface_z, cfg.table_center, half, mu)]
     if cfg.scene == "bowl":

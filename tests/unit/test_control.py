@@ -64,7 +64,9 @@ def test_full_selection_equals_the_osc_position_law(arm):
                         pin.log3(target.rotation @ arm.tool_pose().rotation.T)])
     a = gains.kp * e + gains.kd * (cmd.twist - J @ dq) + cmd.accel - arm.jdot_qdot()
     tau0 = gains.null_kp * (Q - Q) - gains.null_kd * dq
-    expected = J.T @ Lam @ a + (np.eye(7) - J.T @ Js.T) @ tau0 + arm.holding_torque(Q)
+    # Coriolis and gravity (RNEA at zero acceleration) less the spring, written out.
+    nle = pin.rnea(arm.model, arm.data, Q, dq, np.zeros(7))
+    expected = J.T @ Lam @ a + (np.eye(7) - J.T @ Js.T) @ tau0 + nle - arm.spring_torque(Q)
     # The controller regularises J M^-1 J^T by 1e-6 I before inverting; that moves
     # torques by ~1e-4 N m here, far below anything the arm resolves.
     assert np.allclose(np.clip(expected, -arm.effort_limit, arm.effort_limit), out.tau, atol=1e-3)
