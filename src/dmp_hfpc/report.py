@@ -70,3 +70,84 @@ def metrics_table(rows: dict[str, dict], keys: list[tuple[str, str, float]]) -> 
             cells.append("n/a" if v is None or (isinstance(v, float) and not np.isfinite(v)) else f"{v * scale:.3f}")
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def plot_frame_path(log: dict, path: str | Path, every: float = 0.25, title: str = "") -> Path:
+    """The executed path (x-y and x-z views, base, m) with the constraint frame's z
+    drawn along it every `every` s where force-controlled (the paper's Fig. 3a)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    p, z = log["position"], log["frame_z"]
+    dt = float(np.median(np.diff(log["times"])))
+    idx = np.arange(0, len(p), max(1, int(round(every / dt))))
+    idx = idx[log["selection_z"][idx] < 0.5]
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.5))
+    for ax, (i, j, names) in zip(axes, [(0, 1, "xy"), (1, 2, "yz")]):
+        ax.plot(p[:, i], p[:, j], color="0.3", lw=1)
+        if len(idx):
+            ax.quiver(p[idx, i], p[idx, j], z[idx, i], z[idx, j], color="C3", angles="xy",
+                      scale_units="xy", scale=1 / 0.03, width=0.004, label="C's z (3 cm)")
+        ax.set_xlabel(f"{names[0]} (m)")
+        ax.set_ylabel(f"{names[1]} (m)")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="best", fontsize=8)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_contact_sequence(runs: dict[str, dict], path: str | Path, title: str = "") -> Path:
+    """|F| (N), the tool's height (mm) and S_z over time per run: the contact
+    sequence of the paper's Fig. 2b, phases shaded for the first run."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    shades = {"making_contact": "C0", "in_contact": "C2", "breaking_contact": "C1"}
+    for k, (label, log) in enumerate(runs.items()):
+        t = log["times"]
+        axes[0].plot(t, np.linalg.norm(log["force"], axis=1), color=f"C{k}", label=label)
+        axes[1].plot(t, (log["position"][:, 2] - log["position"][-1, 2]) * 1e3, color=f"C{k}")
+        axes[2].plot(t, log["selection_z"], color=f"C{k}")
+        if k == 0:
+            kinds = log["phase_type"]
+            change = np.flatnonzero(kinds[1:] != kinds[:-1]) + 1
+            for a, b in zip(np.r_[0, change], np.r_[change, len(t)]):
+                for ax in axes:
+                    ax.axvspan(t[a], t[b - 1], color=shades.get(str(kinds[a]), "0.8"), alpha=0.08)
+    axes[0].set_ylabel("|F| (N)")
+    axes[1].set_ylabel("z - final z (mm)")
+    axes[2].set_ylabel("S_z")
+    axes[-1].set_xlabel("time (s)")
+    axes[0].legend(loc="upper right", fontsize=8)
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_frame_forces(forces: dict[str, np.ndarray], times: np.ndarray, path: str | Path, title: str = "") -> Path:
+    """A force (T, 3) expressed in several frames (e.g. world, tool, constraint): the paper's Fig. 4b."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig, axes = plt.subplots(len(forces), 1, figsize=(9, 2.6 * len(forces)), sharex=True)
+    for ax, (name, f) in zip(np.atleast_1d(axes), forces.items()):
+        for i, axis in enumerate(AXES):
+            ax.plot(times, f[:, i], label=f"F{axis}")
+        ax.set_ylabel(f"{name} (N)")
+        ax.grid(alpha=0.3)
+        ax.legend(loc="upper right", fontsize=8, ncol=3)
+    np.atleast_1d(axes)[-1].set_xlabel("time (s)")
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

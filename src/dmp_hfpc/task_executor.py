@@ -289,7 +289,8 @@ class TaskExecutor:
         f = self._basis.forcing_at(self.s, self._weights[self.index]).tolist()
         s = self.s
         g = self.g
-        if making and self._push is not None:
+        # The push stops at the first contact: from then on eq. 13 moves the goal.
+        if making and self._push is not None and not self.contact_seen:
             g = self._push.goal(g, self.y, self.yd, in_contact)
             if self._push.active:
                 # The push moves the goal itself (and eq. 13's original goal): otherwise,

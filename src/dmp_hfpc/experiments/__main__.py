@@ -1,0 +1,34 @@
+"""python -m dmp_hfpc.experiments [--seeds N] [--only NAME ...] [--out DIR]"""
+from __future__ import annotations
+
+import argparse
+import sys
+
+from .catalogue import EXPERIMENTS
+from .report_writer import write_report
+from .runner import Runner
+from .sweep import run_experiment
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m dmp_hfpc.experiments",
+                                     description="Reproduce the paper's experiments and write a report.")
+    parser.add_argument("--seeds", type=int, default=3, help="runs per condition (seed 0 is nominal)")
+    parser.add_argument("--only", nargs="*", default=None, help=f"experiments to run, of {sorted(EXPERIMENTS)}")
+    parser.add_argument("--out", default="report", help="folder for report.md and the figures")
+    args = parser.parse_args(argv)
+    names = args.only or list(EXPERIMENTS)
+    unknown = [n for n in names if n not in EXPERIMENTS]
+    if unknown:
+        parser.error(f"unknown experiment(s) {unknown}; known: {sorted(EXPERIMENTS)}")
+    if args.seeds < 1:
+        parser.error("--seeds must be at least 1")
+    runner = Runner()
+    sweeps = [run_experiment(EXPERIMENTS[n], args.seeds, runner) for n in names]
+    path = write_report(sweeps, args.out, args.seeds)
+    print(f"report: {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

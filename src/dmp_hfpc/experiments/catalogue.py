@@ -1,0 +1,155 @@
+"""The paper's experiments (Sec. VII, ../shared/DESIGN.md's table): what is
+demonstrated where, which methods run, and the claims they are judged by.
+
+Each experiment has named setups (a demonstration and the scene it runs in) and
+conditions (the method and its baselines).  A claim reads the aggregated
+figures (mean over seeds, `Summary`) and returns what we measured and a
+verdict: "reproduced", "partly reproduced" or "not reproduced".
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from ..demonstrator import DemoScript
+from ..world import SceneConfig
+from .runner import Condition, Setup
+
+NOMINAL = SceneConfig()
+# The contact experiments: a straight-down demonstration onto the 0.77 m table pressing
+# about 2 N (the paper's "initial force of approximately 2N"), from 10 cm above.
+STRAIGHT_DOWN = DemoScript("straight_down", push_force=2.0, drop_height=0.10)
+# The angled approach starts 25 cm above; approached in 8 s, because at the default
+# 2.5 s the table 9 cm higher is hit at 0.2 m/s, an elastic impact of ~100 N.
+ANGLED = DemoScript("angled", approach_time=8.0)
+TAUS = (2.0, 4.0, 6.0)
+
+# Summary: {setup: {condition: {metric: (mean, std)}}}; plus {setup: {condition: [status]}}.
+Summary = dict
+
+
+@dataclass(frozen=True)
+class Claim:
+    text: str                                  # the paper's claim
+    judge: Callable[[Summary, dict], tuple[str, str]]   # -> (what we measured, verdict)
+
+
+@dataclass(frozen=True)
+class Experiment:
+    name: str
+    title: str
+    setups: dict[str, Setup]
+    conditions: tuple[Condition, ...]
+    claims: tuple[Claim, ...] = field(default_factory=tuple)
+
+
+def _m(summary: Summary, setup: str, cond: str, key: str) -> float:
+    return summary[setup][cond][key][0]
+
+
+def _verdict(ok: bool, partly: bool = False) -> str:
+    return "reproduced" if ok else ("partly reproduced" if partly else "not reproduced")
+
+
+def _stops(statuses: dict, setup: str, cond: str) -> float:
+    runs = statuses[setup][cond]
+    return sum(s == "safety_stop" for s in runs) / len(runs)
+
+
+def _slide_ratio(s, st):
+    learned, world = _m(s, "sandpaper", "learned", "pose_error_rms"), _m(s, "sandpaper", "world", "pose_error_rms")
+    return (f"sandpaper: world {world * 1e3:.2f} mm vs CF {learned * 1e3:.2f} mm (x{world / learned:.1f}); plastic: "
+            f"world {_m(s, 'plastic', 'world', 'pose_error_rms') * 1e3:.2f} mm vs CF "
+            f"{_m(s, 'plastic', 'learned', 'pose_error_rms') * 1e3:.2f} mm"), _verdict(world >= 3 * learned, world > learned)
+
+
+def _slide_force(s, st):
+    worst = max(_m(s, k, "learned", "force_error_rms") for k in ("plastic", "sandpaper"))
+    return f"CF force-z RMS error: plastic {_m(s, 'plastic', 'learned', 'force_error_rms'):.2f} N, sandpaper " \
+           f"{_m(s, 'sandpaper', 'learned', 'force_error_rms'):.2f} N", _verdict(worst < 0.5, worst < 1.0)
+
+
+def _bowl(s, st):
+    f = _m(s, "bowl", "learned", "force_error_rms")
+    w = _m(s, "bowl", "world", "force_error_rms")
+    return (f"CF force RMS error {f:.2f} N, pose {_m(s, 'bowl', 'learned', 'pose_error_rms') * 1e3:.2f} mm; "
+            f"world frame: force {w:.2f} N, pose {_m(s, 'bowl', 'world', 'pose_error_rms') * 1e3:.2f} mm, "
+            f"safety stops {_stops(st, 'bowl', 'world'):.0%}"), _verdict(f < 0.5, f < 1.0)
+
+
+def _low(s, st):
+    gap = _m(s, "table_0.74", "open_loop", "final_gap")
+    ours_gap = _m(s, "table_0.74", "ours", "final_gap")
+    force = _m(s, "table_0.74", "ours", "final_force")
+    ttc = _m(s, "table_0.74", "ours", "time_to_contact")
+    ok = 0.02 <= gap <= 0.04 and abs(ours_gap) < 0.002 and abs(force - 2.0) < 0.5
+    return (f"open loop hovers {gap * 1e3:.1f} mm above; epsilon push: gap {ours_gap * 1e3:.1f} mm, contact after "
+            f"{ttc:.1f} s, steady force {force:.2f} N (desired ~2 N)"), _verdict(ok)
+
+
+def _high_pi(s, st):
+    rates = [_stops(st, "table_0.80", f"pi tau={t:g}") for t in TAUS]
+    return "PI safety stops: " + ", ".join(f"tau={t:g}: {r:.0%}" for t, r in zip(TAUS, rates)), \
+        _verdict(all(r == 1.0 for r in rates), any(r > 0 for r in rates))
+
+
+def _high_impact(s, st):
+    parts, wins = [], []
+    for t in TAUS:
+        ours, ies = _m(s, "table_0.80", f"ours tau={t:g}", "filtered_impact"), _m(s, "table_0.80", f"pi_ies tau={t:g}",
+                                                                                "filtered_impact")
+        stopped = _stops(st, "table_0.80", f"ours tau={t:g}")
+        parts.append(f"tau={t:g}: ours {ours:.1f} N vs PI+IES {ies:.1f} N" + (f" (ours stopped {stopped:.0%})" if stopped else ""))
+        wins.append(ours < ies and stopped == 0)
+    return "; ".join(parts) + " (1.5 Hz-filtered |F|, the paper's sensor state)", _verdict(all(wins), any(wins))
+
+
+def _high_steady(s, st):
+    errs = [_m(s, "table_0.80", f"ours tau={t:g}", "steady_state_force_error") for t in TAUS]
+    ies = [_m(s, "table_0.80", f"pi_ies tau={t:g}", "steady_state_force_error") for t in TAUS]
+    ok = [np.isfinite(e) and e < 0.3 for e in errs]
+    return ("steady-state error ours " + ", ".join(f"{e:.2f}" for e in errs) + " N; PI+IES "
+            + ", ".join(f"{e:.2f}" for e in ies) + " N (tau 2, 4, 6)"), _verdict(all(ok), any(ok))
+
+
+def _angled(s, st):
+    z = _m(s, "table_0.86", "z only", "making_contact_xy_error")
+    a = _m(s, "table_0.86", "all dims", "making_contact_xy_error")
+    zf = _m(s, "table_0.86", "z only", "goal_xy_error")
+    af = _m(s, "table_0.86", "all dims", "goal_xy_error")
+    return (f"x, y from the goal when contact is made: z only {z * 1e3:.1f} mm, all dims (phase) {a * 1e3:.1f} mm; "
+            f"at the end: {zf * 1e3:.1f} vs {af * 1e3:.1f} mm"), _verdict(zf < 0.005 and af >= 0.005, zf < 0.005)
+
+
+EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
+    Experiment("slide", "Sliding on low friction and on sandpaper: learned CF vs world frame",
+               {"plastic": Setup(DemoScript("slide"), NOMINAL, NOMINAL),
+                "sandpaper": Setup(DemoScript("slide"), SceneConfig(surface="sandpaper"), SceneConfig(surface="sandpaper"))},
+               (Condition("learned"), Condition("world", frame_mode="world")),
+               (Claim("On sandpaper the world frame's pose error is at least 3x the learned CF's", _slide_ratio),
+                Claim("The learned CF tracks the force along its z within 0.5 N RMS", _slide_force))),
+    Experiment("bowl", "Mixing in a bowl: one force DoF along the learned CF",
+               {"bowl": Setup(DemoScript("bowl"), SceneConfig(scene="bowl"), SceneConfig(scene="bowl"))},
+               (Condition("learned"), Condition("world", frame_mode="world")),
+               (Claim("The learned CF tracks the bowl's varying normal force with one force DoF", _bowl),)),
+    Experiment("low_table", "Contact with the table 3 cm lower (0.74 m; demonstrated at 0.77 m)",
+               {"table_0.74": Setup(STRAIGHT_DOWN, NOMINAL, SceneConfig(table_height=0.74))},
+               (Condition("open_loop", force_mode="open_loop"),
+                # The push moves at alpha_v eps / (beta_v tau) ~ 1 mm/s: 3 cm take ~30 s.
+                Condition("ours", timeout_factor=12.0)),
+               (Claim("Open loop hovers ~3 cm above; the epsilon push makes contact and tracks ~2 N", _low),)),
+    Experiment("high_table", "Contact with the table 3 cm higher (0.80 m), tau in {2, 4, 6}",
+               {"table_0.80": Setup(STRAIGHT_DOWN, NOMINAL, SceneConfig(table_height=0.80))},
+               tuple(Condition(f"{mode} tau={t:g}", force_mode=mode, tau=t)
+                     for t in TAUS for mode in ("pi", "pi_ies", "ours")),
+               (Claim("PI alone goes unstable / is stopped for safety at every speed", _high_pi),
+                Claim("Ours has a lower impact force than PI+IES at every tau", _high_impact),
+                Claim("Ours reaches steady-state force tracking (error < 0.3 N) at every tau", _high_steady))),
+    Experiment("angled", "Angled approach onto a table 9 cm higher (0.86 m): halting all dims vs z only",
+               {"table_0.86": Setup(ANGLED, NOMINAL, SceneConfig(table_height=0.86))},
+               (Condition("all dims", force_mode="phase_halting", halting=("x", "y", "z")),
+                Condition("z only", halting=("z",))),
+               (Claim("Halting z only reaches the x, y goal (within 5 mm); halting all dims does not", _angled),)),
+)}

@@ -1,0 +1,97 @@
+"""The report folder: report.md (a section per experiment, metric tables with
+mean +- std over seeds, the verdict table) and its PNG figures."""
+from __future__ import annotations
+
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .. import report as plots
+from .measures import frame_forces
+from .sweep import SweepResult
+
+TABLE = [("pose_error_rms", "pose error RMS (mm)", 1e3), ("pose_error_max", "pose error max (mm)", 1e3),
+         ("orientation_error_rms", "orientation error RMS (deg)", 180 / np.pi),
+         ("orientation_error_max", "orientation error max (deg)", 180 / np.pi),
+         ("force_error_rms", "force error RMS along C's z (N)", 1.0),
+         ("force_rms_x", "force error RMS x (N)", 1.0), ("force_rms_y", "force error RMS y (N)", 1.0),
+         ("force_rms_z", "force error RMS z (N)", 1.0), ("force_max_z", "force error max z (N)", 1.0),
+         ("peak_impact_force", "impact peak, raw (N)", 1.0), ("filtered_impact", "impact peak, 1.5 Hz (N)", 1.0),
+         ("bounces", "bounces", 1.0), ("time_to_contact", "time to contact (s)", 1.0),
+         ("final_gap", "final gap to the surface (mm)", 1e3), ("final_force", "final force (N)", 1.0),
+         ("steady_state_force_error", "steady-state force error (N)", 1.0),
+         ("goal_xy_error", "final x, y goal error (mm)", 1e3),
+         ("making_contact_xy_error", "x, y goal error at contact (mm)", 1e3),
+         ("safety_stop", "safety stops (share)", 1.0), ("duration", "duration (s)", 1.0)]
+
+
+def _table(summary: dict, statuses: dict) -> str:
+    lines = []
+    for setup, conds in summary.items():
+        names = list(conds)
+        lines += [f"**{setup}**", "", "| metric | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
+        for key, label, scale in TABLE:
+            cells = []
+            for n in names:
+                mean, std = conds[n].get(key, (float("nan"), float("nan")))
+                cells.append("n/a" if not np.isfinite(mean) else f"{mean * scale:.2f} ± {std * scale:.2f}")
+            lines.append(f"| {label} | " + " | ".join(cells) + " |")
+        lines.append("| runs (status) | " + " | ".join(
+            ", ".join(f"{s} x{statuses[setup][n].count(s)}" for s in sorted(set(statuses[setup][n])))
+            for n in names) + " |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def _figures(sweep: SweepResult, out: Path) -> list[str]:
+    exp = sweep.experiment
+    made = []
+    for setup in exp.setups:
+        runs = {label: t.log for label, t in sweep.nominal(setup).items()}
+        if not runs:
+            continue
+        made.append(plots.plot_runs(runs, out / f"{exp.name}_{setup}_pose_force.png",
+                                    f"{exp.title}: {setup} (seed 0)").name)
+        made.append(plots.plot_contact_sequence(runs, out / f"{exp.name}_{setup}_contact.png",
+                                                f"contact sequence: {setup}").name)
+        learned = next((t for t in sweep.nominal(setup).values() if t.log["selection_z"].min() < 0.5), None)
+        if learned is not None and exp.name in ("slide", "bowl"):
+            made.append(plots.plot_frame_path(learned.log, out / f"{exp.name}_{setup}_frame_path.png",
+                                              title=f"learned constraint frame along the path: {setup}").name)
+            made.append(plots.plot_frame_forces(frame_forces(learned.log), learned.log["times"],
+                                                out / f"{exp.name}_{setup}_frames.png",
+                                                f"sensed force in the world, tool and constraint frames: {setup}").name)
+    return made
+
+
+def write_report(sweeps: list[SweepResult], out: str | Path, seeds: int) -> Path:
+    """Write report.md and figures into `out`; returns the report's path."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    verdicts = ["| experiment | the paper's claim | measured here | verdict |", "|---|---|---|---|"]
+    sections = []
+    for sweep in sweeps:
+        exp = sweep.experiment
+        summary, statuses = sweep.summary(), sweep.statuses()
+        for claim in exp.claims:
+            try:
+                measured, verdict = claim.judge(summary, statuses)
+            except (KeyError, ValueError, ZeroDivisionError) as exc:
+                measured, verdict = f"could not be judged: {exc!r}", "not reproduced"
+            verdicts.append(f"| {exp.name} | {claim.text} | {measured} | **{verdict}** |")
+        figures = _figures(sweep, out)
+        rtf = [t.real_time_factor for t in sweep.trials]
+        sections += [f"## {exp.title}", "",
+                     f"{len(sweep.trials)} runs; in-process real-time factor median {np.median(rtf):.1f}x.", "",
+                     _table(summary, statuses), ""] + [f"![{f}]({f})" for f in figures] + [""]
+    text = ["# dmp_hfpc: the paper's experiments in simulation", "",
+            f"Generated {time.strftime('%Y-%m-%d %H:%M:%S')} on {platform.node()} by "
+            f"`python -m dmp_hfpc.experiments`, {seeds} seed(s) per condition (seed 0 nominal; "
+            "the others perturb the start pose by 3 mm, the table height by 2 mm, the friction by 5 % "
+            "and reseed the sensor noise). Values are mean ± std over seeds.", "",
+            "## Verdicts", ""] + verdicts + [""] + sections
+    path = out / "report.md"
+    path.write_text("\n".join(text))
+    return path

@@ -1,0 +1,172 @@
+"""One trial of an experiment, in process: demonstrate, learn, execute, measure.
+
+A `Setup` is a demonstration script with the scene it is demonstrated in and
+the scene it is executed in (the paper moves the table between the two).  A
+`Condition` is the method under test (force mode, frame mode, tau, halting
+dimensions).  A `Perturbation` is one seed's randomisation of the execution:
+sensor noise, start pose, table height and friction.
+
+The gains and the extensions' parameters are read from config/controller.yaml
+and config/dmp_server.yaml, the files the ROS nodes read, and the closed loop is
+simulation.execute_task: the executor, the control law and the MuJoCo world the
+nodes run, without the messages in between.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from ..control import HybridGains
+from ..demonstration import Demonstration
+from ..demonstrator import DemoScript
+from ..dmp import DMPParameters
+from ..execution import metrics
+from ..ft_sensor import SensorNoise
+from ..robot import BaxterArm
+from ..simulation import TIMEOUT_FACTOR, SimSession, execute_task, record_demonstration
+from ..task import Task, learn_task
+from ..task_executor import EXTENSION_PARAMETERS, Extensions, configured_extensions
+from ..world import SceneConfig
+from .measures import trial_measures
+
+CONFIG_DIR = Path(__file__).resolve().parents[3] / "config"
+
+# One seed's perturbation spread (1 sigma): the start pose (m, each base axis), the
+# table height (m) and the friction coefficient (relative).  Small against what each
+# experiment varies on purpose (3-9 cm of table, a factor 5 of friction).
+START_SIGMA = 0.003
+TABLE_SIGMA = 0.002
+FRICTION_SIGMA = 0.05
+
+
+def node_parameters(file: str, node: str, config_dir: Path = CONFIG_DIR) -> dict:
+    """The `node: ros__parameters:` mapping of config/<file>."""
+    path = config_dir / file
+    try:
+        return yaml.safe_load(path.read_text())[node]["ros__parameters"]
+    except (OSError, KeyError, TypeError) as exc:
+        raise ValueError(f"{path} has no {node}: ros__parameters: ({exc})") from exc
+
+
+def configured_gains(config_dir: Path = CONFIG_DIR) -> HybridGains:
+    """The hybrid controller's gains as the controller node reads them."""
+    params = node_parameters("controller.yaml", "hybrid_controller", config_dir)
+    known = {f for f in HybridGains.__dataclass_fields__}
+    return HybridGains.from_parameters({k: v for k, v in params.items() if k in known})
+
+
+@dataclass(frozen=True)
+class Setup:
+    """What is demonstrated where, and where it is executed."""
+
+    script: DemoScript
+    demo_scene: SceneConfig = SceneConfig()
+    exec_scene: SceneConfig = SceneConfig()
+
+
+@dataclass(frozen=True)
+class Condition:
+    """The method under test.  force_mode / frame_mode as in task_executor; tau (s)
+    the first phase's duration (None: as demonstrated); halting base axes (None:
+    the configured default); any paper parameter given overrides the config's."""
+
+    label: str
+    force_mode: str = "ours"
+    frame_mode: str = "learned"
+    tau: float | None = None
+    halting: tuple[str, ...] | None = None
+    alpha_f: float | None = None
+    epsilon: float | None = None
+    ies_beta: float | None = None
+    timeout_factor: float = TIMEOUT_FACTOR      # x the task's duration before a run is stopped
+
+    def extensions(self, params: dict) -> Extensions:
+        ext = configured_extensions(self.force_mode, params, self.halting or ())
+        changes = {k: getattr(self, k) for k in ("alpha_f", "epsilon", "ies_beta") if getattr(self, k) is not None}
+        return replace(ext, **changes)
+
+
+@dataclass(frozen=True)
+class Perturbation:
+    """One seed's randomisation: noise seed, start offset (3,) m base, table height
+    offset m, friction scale.  Seed 0 is the nominal trial (no perturbation)."""
+
+    seed: int = 0
+    start_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    table_offset: float = 0.0
+    friction_scale: float = 1.0
+
+    @classmethod
+    def draw(cls, seed: int) -> "Perturbation":
+        if seed == 0:
+            return cls()
+        rng = np.random.default_rng(seed)
+        return cls(seed, tuple(float(v) for v in rng.normal(0.0, START_SIGMA, 3)),
+                   float(rng.normal(0.0, TABLE_SIGMA)), float(max(0.2, rng.normal(1.0, FRICTION_SIGMA))))
+
+    def scene(self, cfg: SceneConfig) -> SceneConfig:
+        return cfg.with_updates(table_height=cfg.table_height + self.table_offset,
+                                friction_scale=cfg.friction_scale * self.friction_scale)
+
+
+@dataclass
+class TrialResult:
+    """A run's status, its metrics (execution.metrics plus the experiment's own),
+    its log (ExecutionRecorder.arrays()), and its cost: wall s, simulated s."""
+
+    condition: str
+    seed: int
+    status: str
+    message: str
+    metrics: dict
+    log: dict = field(repr=False)
+    wall_time: float
+    sim_time: float
+    surface_z: float
+    setup: str = ""
+
+    @property
+    def real_time_factor(self) -> float:
+        return self.sim_time / self.wall_time if self.wall_time > 0 else float("nan")
+
+
+class Runner:
+    """Runs trials; demonstrations and learned tasks are cached per (script, scene)."""
+
+    def __init__(self, config_dir: Path = CONFIG_DIR):
+        self.gains = configured_gains(config_dir)
+        server = node_parameters("dmp_server.yaml", "dmp_server", config_dir)
+        self.params = {k: server[k] for k in EXTENSION_PARAMETERS}
+        self.alpha_z, self.n_basis = float(server["alpha_z"]), int(server["n_basis"])
+        self.arm = BaxterArm()
+        self._learned: dict = {}
+
+    def learned(self, setup: Setup) -> tuple[Task, Demonstration]:
+        key = (setup.script, setup.demo_scene)
+        if key not in self._learned:
+            rec = record_demonstration(setup.script, setup.demo_scene, noise=SensorNoise(seed=0))
+            demo = rec.demonstration(self.arm, source=f"{setup.script.task} on {setup.demo_scene}")
+            task = learn_task(setup.script.task, demo, DMPParameters(alpha_z=self.alpha_z, n_basis=self.n_basis))
+            self._learned[key] = (task, demo)
+        return self._learned[key]
+
+    def run(self, setup: Setup, condition: Condition, perturbation: Perturbation = Perturbation()) -> TrialResult:
+        task, _ = self.learned(setup)
+        scene = perturbation.scene(setup.exec_scene)
+        session = SimSession(scene, noise=SensorNoise(seed=perturbation.seed))
+        tau_scale = 1.0 if condition.tau is None else condition.tau / task.phases[0].tau
+        start = time.perf_counter()
+        outcome = execute_task(session, task, condition.extensions(self.params), condition.frame_mode,
+                               tau_scale, gains=self.gains, start_offset=np.array(perturbation.start_offset),
+                               timeout_factor=condition.timeout_factor)
+        wall = time.perf_counter() - start
+        log = outcome.recorder.arrays()
+        m = metrics(outcome.recorder)
+        m.update(trial_measures(log, task, scene.surface_z, session.world.tool.sphere_radius))
+        m["safety_stop"] = float(outcome.status == "safety_stop")
+        return TrialResult(condition.label, perturbation.seed, outcome.status, outcome.message, m, log, wall,
+                           float(log["times"][-1]), scene.surface_z)

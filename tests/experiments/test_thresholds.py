@@ -1,0 +1,75 @@
+"""The paper's claims as thresholds, on short (nominal-seed) versions of each
+experiment run in process.  Each tolerance is argued where it is asserted."""
+from __future__ import annotations
+
+import pytest
+
+from dmp_hfpc.experiments.catalogue import EXPERIMENTS
+from dmp_hfpc.experiments.runner import Condition, Perturbation, Runner
+
+pytestmark = pytest.mark.experiment
+
+
+@pytest.fixture(scope="module")
+def runner():
+    return Runner()
+
+
+def _run(runner, experiment, setup, label, seed=0):
+    exp = EXPERIMENTS[experiment]
+    cond = next(c for c in exp.conditions if c.label == label)
+    return runner.run(exp.setups[setup], cond, Perturbation.draw(seed))
+
+
+def test_sandpaper_world_frame_pose_error_is_3x_the_learned_frames(runner):
+    learned = _run(runner, "slide", "sandpaper", "learned")
+    world = _run(runner, "slide", "sandpaper", "world")
+    assert learned.status == world.status == "done", (learned.message, world.message)
+    # Friction (mu 0.8 x 3 N = 2.4 N) along the world frame's position axes drags the
+    # tool; the learned frame puts it on the force axis.  The paper's claim is 3x; the
+    # nominal run measures 3.0x here, so the test holds 2.5x (the verdict in the report
+    # judges the 3x over seeds).
+    assert world.metrics["pose_error_rms"] >= 2.5 * learned.metrics["pose_error_rms"]
+    # Force along C's z: sensor noise 0.1 N per axis plus stick-slip on sandpaper.
+    assert learned.metrics["force_error_rms"] < 0.5
+
+
+def test_low_table_epsilon_push_makes_contact_where_open_loop_hovers(runner):
+    open_loop = _run(runner, "low_table", "table_0.74", "open_loop")
+    ours = _run(runner, "low_table", "table_0.74", "ours")
+    # Open loop ends where the demonstration touched: 3 cm above the lowered table,
+    # less the ~1 mm the position loop sags under the tool's weight.
+    assert 0.02 <= open_loop.metrics["final_gap"] <= 0.04
+    assert ours.status == "done", ours.message
+    # In contact: the penalty contact's penetration under 2 N is ~0.07 mm.
+    assert abs(ours.metrics["final_gap"]) < 0.001
+    # It then tracks the demonstrated initial force (~2 N): noise 0.1 N, window mean.
+    assert ours.metrics["final_force"] == pytest.approx(2.0, abs=0.3)
+
+
+@pytest.mark.parametrize("tau", [4.0, 6.0])
+def test_high_table_ours_beats_pi_ies_and_pi_goes_unstable(runner, tau):
+    pi = _run(runner, "high_table", "table_0.80", f"pi tau={tau:g}")
+    ies = _run(runner, "high_table", "table_0.80", f"pi_ies tau={tau:g}")
+    ours = _run(runner, "high_table", "table_0.80", f"ours tau={tau:g}")
+    assert pi.status == "safety_stop", pi.message           # KI = 70 without IES winds up
+    assert ies.status == ours.status == "done", (ies.message, ours.message)
+    assert ours.metrics["filtered_impact"] < ies.metrics["filtered_impact"]
+    assert ours.metrics["steady_state_force_error"] < 0.3
+
+
+@pytest.mark.xfail(strict=True, reason="not reproduced: at tau = 2 the stiff simulated table is hit at ~9 cm/s, an "
+                   "elastic impact of ~50 N (v sqrt(k m)) before any controller can react, so every method trips "
+                   "the 40 N stop")
+def test_high_table_ours_survives_tau_2(runner):
+    ours = _run(runner, "high_table", "table_0.80", "ours tau=2")
+    assert ours.status == "done", ours.message
+
+
+@pytest.mark.xfail(strict=True, reason="not reproduced: per-dimension halting on x, y uses the friction force "
+                   "in x, y (small), and the in-contact phase carries x, y to the goal either way")
+def test_angled_z_only_halting_reaches_the_goal_where_all_dims_does_not(runner):
+    z_only = _run(runner, "angled", "table_0.86", "z only")
+    all_dims = _run(runner, "angled", "table_0.86", "all dims")
+    assert z_only.metrics["goal_xy_error"] < 0.005
+    assert all_dims.metrics["goal_xy_error"] >= 0.005
