@@ -17,6 +17,21 @@ import numpy as np  # noqa: E402
 AXES = ("x", "y", "z")
 
 
+def _save(fig, path: Path, title: str) -> Path:
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _new_file(path: str | Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return path
+
+
 def load_log(path: str | Path) -> dict[str, np.ndarray]:
     with np.load(path, allow_pickle=False) as data:
         return {k: data[k] for k in data.files}
@@ -33,8 +48,7 @@ def pose_error_norm(log: dict) -> np.ndarray:
 
 def plot_runs(runs: dict[str, dict], path: str | Path, title: str = "") -> Path:
     """Pose-error norm and x/y/z forces (desired dashed, actual solid) of several runs."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    path = _new_file(path)
     fig, axes = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
     for k, (label, log) in enumerate(runs.items()):
         color = f"C{k}"
@@ -51,12 +65,7 @@ def plot_runs(runs: dict[str, dict], path: str | Path, title: str = "") -> Path:
     axes[1].legend(loc="upper right", fontsize=7, ncol=2)
     for ax in axes:
         ax.grid(alpha=0.3)
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path, title)
 
 
 def metrics_table(rows: dict[str, dict], keys: list[tuple[str, str, float]]) -> str:
@@ -75,8 +84,7 @@ def metrics_table(rows: dict[str, dict], keys: list[tuple[str, str, float]]) -> 
 def plot_frame_path(log: dict, path: str | Path, every: float = 0.25, title: str = "") -> Path:
     """The executed path (x-y and x-z views, base, m) with the constraint frame's z
     drawn along it every `every` s where force-controlled (the paper's Fig. 3a)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    path = _new_file(path)
     p, z = log["position"], log["frame_z"]
     dt = float(np.median(np.diff(log["times"])))
     idx = np.arange(0, len(p), max(1, int(round(every / dt))))
@@ -92,19 +100,13 @@ def plot_frame_path(log: dict, path: str | Path, every: float = 0.25, title: str
         ax.set_aspect("equal", adjustable="datalim")
         ax.grid(alpha=0.3)
     axes[0].legend(loc="best", fontsize=8)
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path, title)
 
 
 def plot_contact_sequence(runs: dict[str, dict], path: str | Path, title: str = "") -> Path:
     """|F| (N), the tool's height (mm) and S_z over time per run: the contact
     sequence of the paper's Fig. 2b, phases shaded for the first run."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    path = _new_file(path)
     fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
     shades = {"making_contact": "C0", "in_contact": "C2", "breaking_contact": "C1"}
     for k, (label, log) in enumerate(runs.items()):
@@ -125,18 +127,12 @@ def plot_contact_sequence(runs: dict[str, dict], path: str | Path, title: str = 
     axes[0].legend(loc="upper right", fontsize=8)
     for ax in axes:
         ax.grid(alpha=0.3)
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path, title)
 
 
 def plot_frame_forces(forces: dict[str, np.ndarray], times: np.ndarray, path: str | Path, title: str = "") -> Path:
     """A force (T, 3) expressed in several frames (e.g. world, tool, constraint): the paper's Fig. 4b."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    path = _new_file(path)
     fig, axes = plt.subplots(len(forces), 1, figsize=(9, 2.6 * len(forces)), sharex=True)
     for ax, (name, f) in zip(np.atleast_1d(axes), forces.items()):
         for i, axis in enumerate(AXES):
@@ -145,9 +141,4 @@ def plot_frame_forces(forces: dict[str, np.ndarray], times: np.ndarray, path: st
         ax.grid(alpha=0.3)
         ax.legend(loc="upper right", fontsize=8, ncol=3)
     np.atleast_1d(axes)[-1].set_xlabel("time (s)")
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path, title)
