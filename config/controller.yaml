@@ -13,6 +13,9 @@ hybrid_controller:
     kf: [0.2, 0.2, 0.2, 0.2, 0.2, 0.2]
     ki: [70.0, 70.0, 70.0, 70.0, 70.0, 70.0]
     integral_window: 1.0
+    # Ours, not the paper's: a velocity damper on the force-controlled axes (1/s, times
+    # Lambda); without it a bounce can fling the free tool off along C's z (control.py).
+    force_damping: [20.0, 20.0, 20.0, 20.0, 20.0, 20.0]
     # Integral error scaling beta; 1 disables it.  A HybridCommand carries its own
     # beta (the pi_ies mode sends the paper's 0.001); this is used before any command.
     ies_beta: 1.0

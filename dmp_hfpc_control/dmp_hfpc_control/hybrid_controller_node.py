@@ -34,7 +34,7 @@ from dmp_hfpc_msgs.srv import SetControlMode
 from dmp_hfpc_ros.service_guard import guarded
 from dmp_hfpc_ros.spinning import spin_events
 
-GAIN_NAMES = ("kp", "kd", "kf", "ki", "integral_window", "ies_beta", "null_kp", "null_kd", "force_limit",
+GAIN_NAMES = ("kp", "kd", "kf", "force_damping", "ki", "integral_window", "ies_beta", "null_kp", "null_kd", "force_limit",
               "force_limit_window")
 MODES = {"gravity_compensation": 0, "hold": 1, "hybrid": 2}
 

@@ -159,14 +159,16 @@ class SimBridge(Node):
         stamp = _stamp(state.time)
         clock.clock = stamp
         self.pub_clock.publish(clock)
-        js.header.stamp = stamp
-        js.position, js.velocity, js.effort = state.positions.tolist(), state.velocities.tolist(), state.efforts.tolist()
-        self.pub_joints.publish(js)
+        # The wrench goes out before the joint state: the state triggers the controller
+        # and the DMP server, which should then hold this step's reading, not the last.
         for msg, v in ((w, state.wrench), (wf, state.wrench_filtered)):
             msg.header.stamp = stamp
             f, t = msg.wrench.force, msg.wrench.torque
             f.x, f.y, f.z, t.x, t.y, t.z = (float(x) for x in v)
             (self.pub_wrench if msg is w else self.pub_filtered).publish(msg)
+        js.header.stamp = stamp
+        js.position, js.velocity, js.effort = state.positions.tolist(), state.velocities.tolist(), state.efforts.tolist()
+        self.pub_joints.publish(js)
         self._steps += 1
         if self._steps % self.truth_decimation:
             return _ns(stamp)

@@ -1,15 +1,23 @@
 """Operational-space hybrid force/position control (paper eq. 1-4, Khatib 1987).
 
-    tau   = tau_f + tau_x + [I - (J# J)^T] tau_0 + g                                 (1)
+    tau   = tau_f + tau_x + [I - (J# J)^T] tau_0 + C dq + g                          (1)
     tau_x = J^T Lambda Omega(S) (Kp (x_d - x) + Kd (xd_d - xd) + xdd_d - dJ dq)       (2)
     Omega(S) = blockdiag(R^T S R, R^T S R),  R = C_R_0 (base -> constraint frame)    (3)
     tau_f = J^T Omega(I - S) (Kf (F_d - F) + KI sum_{t - Dt}^{t} (F_d - F) dt)        (4)
 
-Lambda = (J M^-1 J^T)^-1, J# = M^-1 J^T Lambda.  g is the holding torque: gravity
+Lambda = (J M^-1 J^T)^-1, J# = M^-1 J^T Lambda.  C dq + g: Coriolis and gravity
 less Baxter's shoulder spring (robot.GravitySpring).  tau_0 is a low-gain joint PD
 towards a posture.  The sum in eq. 4 is read as an integral over the last
 `integral_window` seconds (samples times dt): with the paper's KI = 70, a plain
 sum of 1 kHz samples would command tens of kN.
+
+Ours, beyond the paper: `force_damping` Kv (1/s) adds J^T Lambda Omega(I - S) Kv (xd_d - xd),
+a damper on the force-controlled axes' velocity error.  (Against the desired twist, not
+zero: sliding along the surface moves along a tilted C's z too.)  Eq. 4 alone leaves them undamped
+but for the joints' friction: in the ROS graph a bounce at the sandpaper slide's
+start banked -2.6 N of integral, flung the free tool 3 cm off the table along C's z
+and slammed it back at 400 N.  In contact the normal velocity is ~0, so it leaves
+force tracking alone.
 
 Integral error scaling (IES, Wilfinger 1992): an error that opposes the desired
 force direction (the tool pushes harder than asked) enters the integral scaled
@@ -33,6 +41,7 @@ import pinocchio as pin
 from .robot import BaxterArm
 
 SINGULAR_DAMPING = 1e-6
+_EYE6 = np.eye(6)
 
 
 @dataclass(frozen=True)
@@ -42,6 +51,7 @@ class HybridGains:
     kp: np.ndarray = field(default_factory=lambda: np.array([400.0] * 3 + [2500.0] * 3))   # 1/s^2
     kd: np.ndarray = field(default_factory=lambda: np.array([40.0] * 3 + [100.0] * 3))     # 1/s
     kf: np.ndarray = field(default_factory=lambda: np.full(6, 0.2))
+    force_damping: np.ndarray = field(default_factory=lambda: np.full(6, 20.0))            # 1/s
     ki: np.ndarray = field(default_factory=lambda: np.full(6, 70.0))                       # 1/s
     integral_window: float = 1.0          # s, Delta t of eq. 4
     ies_beta: float = 1.0                 # 1 = IES off; the paper uses 0.001
@@ -62,7 +72,7 @@ class HybridGains:
             raise ValueError(f"unknown gain(s) {sorted(unknown)}; known: {sorted(known)}")
         values = {}
         for name, value in params.items():
-            if name in ("kp", "kd", "kf", "ki"):
+            if name in ("kp", "kd", "kf", "ki", "force_damping"):
                 arr = np.broadcast_to(np.asarray(value, dtype=float).reshape(-1), (6,)).copy() \
                     if np.size(value) in (1, 6) else None
                 if arr is None:
@@ -128,7 +138,8 @@ class HybridController:
         self._window = max(1, int(round(gains.integral_window / dt)))
         self._errors: deque[np.ndarray] = deque(maxlen=self._window)
         self._integral = np.zeros(6)
-        self._force_history: deque[float] = deque(maxlen=max(1, int(round(gains.force_limit_window / dt))))
+        n = max(1, int(round(gains.force_limit_window / dt)))
+        self._force_history: deque[float] = deque([0.0] * n, maxlen=n)
 
     def reset_integral(self) -> None:
         self._errors.clear()
@@ -172,7 +183,7 @@ class HybridController:
         xd = J @ dq
         err = pose_error(cmd.pose, x)
         Om = omega(cmd.selection, cmd.frame)
-        Om_f = omega(1.0 - cmd.selection, cmd.frame)
+        Om_f = _EYE6 - Om                               # = omega(1 - S): R (I - S) R^T = I - R S R^T
         accel = g.kp * err + g.kd * (cmd.twist - xd) + cmd.accel - arm.jdot_qdot()
         tau_x = J.T @ (Lambda @ (Om @ accel))
         force_error = cmd.wrench - wrench
@@ -181,7 +192,8 @@ class HybridController:
         beta = g.ies_beta if cmd.ies_beta is None else cmd.ies_beta
         integral_C = self.integrate(to_C(force_error), to_C(cmd.wrench), beta, 1.0 - cmd.selection)
         integral = np.concatenate([cmd.frame @ integral_C[:3], cmd.frame @ integral_C[3:]])
-        tau_f = J.T @ (Om_f @ (g.kf * force_error + g.ki * integral))
+        tau_f = J.T @ (Om_f @ (g.kf * force_error + g.ki * integral)
+                       + Lambda @ (Om_f @ (g.force_damping * (cmd.twist - xd))))
         tau_0 = g.null_kp * (self.posture - q) - g.null_kd * dq
         null = np.eye(arm.nq) - J.T @ Jsharp.T
         # The joint damping (0.7 N m s/rad) is left uncompensated: it is the plant's
@@ -194,5 +206,5 @@ class HybridController:
         # of an impact on the stiff simulated table reads c v (~45 N at 9 cm/s, the
         # contact damper) and would trip it however gently the contact then goes on.
         self._force_history.append(float(np.linalg.norm(wrench[:3])))
-        stop = sum(self._force_history) / len(self._force_history) > g.force_limit
+        stop = sum(self._force_history) / self._force_history.maxlen > g.force_limit
         return ControlOutput(np.clip(tau, -limit, limit), err, force_error, saturated, stop)

@@ -34,12 +34,17 @@ LOWPASS_CUTOFF = 1.5                    # Hz, the paper's online filter
 LOWPASS_ORDER = 2
 
 
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b for two 3-vectors (np.cross costs ~15 us a call; this runs every tick)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
 def weight_reading(base_R_sensor: np.ndarray, mass: float, com: np.ndarray) -> np.ndarray:
     """(6,) the uncompensated reading of a tool of mass (kg) with centre of mass com (3,)
     (sensor frame, m) in free space, for sensor orientation base_R_sensor (3, 3)."""
     g_s = base_R_sensor.T @ GRAVITY
     force = -mass * g_s
-    return np.concatenate([force, np.cross(com, force)])
+    return np.concatenate([force, cross3(com, force)])
 
 
 def contact_wrench(reading: np.ndarray, base_R_sensor: np.ndarray, mass: float, com: np.ndarray) -> np.ndarray:

@@ -41,11 +41,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from scipy.signal import sosfiltfilt
 
 from .cdmp import QuaternionDMP, angle_between
 from .demonstration import Demonstration
 from .constraint_frame import MIN_FORCE, frame_quaternions, frames_from_forces
 from .contact import IN_CONTACT, MAKING_CONTACT, PHASE_TYPES, WINDOW, segment
+from .ft_sensor import LOWPASS_CUTOFF, LowPass
 from .dmp import DMP, DMPParameters, MIN_SAMPLES, check_demo, derivatives, fit_weights
 
 FORMAT = "dmp_hfpc.task"
@@ -132,6 +134,17 @@ def _rollout_rmse(phase: Phase, pos: np.ndarray, quat: np.ndarray, frames: np.nd
             "force_rmse": float(np.sqrt(np.mean((fs[idx, 0] - magnitude) ** 2)))}
 
 
+def _smoothed_per_segment(forces: np.ndarray, segments, sos: np.ndarray) -> np.ndarray:
+    """(T, 3) forces low-passed with zero phase within each segment (scipy's padded
+    forward-backward filter); segments too short to pad are kept raw."""
+    out = forces.copy()
+    pad = 3 * (2 * len(sos) + 1)              # sosfiltfilt's default padlen
+    for seg in segments:
+        if seg.end - seg.start > pad:
+            out[seg.start:seg.end] = sosfiltfilt(sos, forces[seg.start:seg.end], axis=0)
+    return out
+
+
 def learn_task(name: str, demo: Demonstration, params: DMPParameters = DMPParameters(),
                mu0: float | None = None, window: int = WINDOW, min_force: float = MIN_FORCE,
                evaluate: bool = True, metadata: dict | None = None) -> Task:
@@ -143,15 +156,23 @@ def learn_task(name: str, demo: Demonstration, params: DMPParameters = DMPParame
     # Only in-contact samples define the frame: a noise spike in free space must not
     # tilt the approach's frame.  The hold rule of frames_from_forces then gives the
     # making-contact phase the onset frame and the breaking-contact phase the release frame.
+    # Frame and force DMPs learn the intended force: the paper learns from its 1.5 Hz
+    # filtered sensor state; here the same Butterworth runs forwards and backwards (zero
+    # phase), so forces keep their timing against positions.  Raw, the bowl's 10 N
+    # touch-down spike at the phase start made weights of +-2e4 and a 44 N rollout.
+    # Each phase is filtered on its own, so the step of touching down stays a step.
+    dt = float(np.median(np.diff(demo.times)))
+    smooth = _smoothed_per_segment(demo.forces, segments, LowPass(1.0 / dt, LOWPASS_CUTOFF).sos)
     contact = next(s for s in segments if s.type == IN_CONTACT)
     contact_forces = np.zeros_like(demo.forces)
-    contact_forces[contact.start:contact.end] = demo.forces[contact.start:contact.end]
+    contact_forces[contact.start:contact.end] = smooth[contact.start:contact.end]
     frames = frame_quaternions(frames_from_forces(contact_forces, demo.orientations, min_force)[0])
-    magnitude = np.linalg.norm(demo.forces, axis=1)
-    onset_force = float(np.mean(magnitude[contact.start:contact.start + window]))
+    magnitude = np.linalg.norm(smooth, axis=1)
+    # The onset force from the raw samples (the filter smears the step of touching down
+    # over both sides), their median so that a touch-down spike does not count.
+    onset_force = float(np.median(np.linalg.norm(demo.forces[contact.start:contact.start + window], axis=1)))
     direction = demo.forces[contact.start:contact.start + window].mean(axis=0)
     direction = direction / max(np.linalg.norm(direction), 1e-12)
-    dt = float(np.median(np.diff(demo.times)))
     # Pose and frame are continuous across phase boundaries: differentiate them once.
     whole = {"position": derivatives(demo.times, demo.positions),
              "orientation": QuaternionDMP.kinematics(demo.times, demo.orientations),

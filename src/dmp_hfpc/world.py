@@ -41,7 +41,7 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 
-from .ft_sensor import SensorNoise, weight_reading
+from .ft_sensor import SensorNoise, cross3, weight_reading
 from .robot import ARM_JOINTS, HAND_FRAME, GravitySpring, ToolSpec, baxter_urdf_text
 from .surface_contact import ContactModel, Plane, SphericalBowl
 
@@ -333,7 +333,7 @@ class World:
         self._contact_force = -force
         com = d.xipos[self._tool_body] - self._base
         d.xfrc_applied[self._tool_body, :3] = force
-        d.xfrc_applied[self._tool_body, 3:] = _cross(point - com, force)
+        d.xfrc_applied[self._tool_body, 3:] = cross3(point - com, force)
         mujoco.mj_step2(m, d)
         mujoco.mj_step1(m, d)
 
@@ -349,7 +349,7 @@ class World:
         point = self.data.site_xpos[self._site]
         com = self.data.xipos[self._wrist]
         self.data.xfrc_applied[self._wrist, :3] = f
-        self.data.xfrc_applied[self._wrist, 3:] = t + _cross(point - com, f)
+        self.data.xfrc_applied[self._wrist, 3:] = t + cross3(point - com, f)
 
     def joint_positions(self) -> np.ndarray:
         return self.data.qpos[self._qadr].copy()
@@ -394,8 +394,3 @@ class World:
 # Multiplies MuJoCo's site sensor values into ft_sensor.py's convention; fixed by
 # the free-space check in tests/unit/test_world.py.
 SENSOR_SIGN = 1.0
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a x b for two 3-vectors (np.cross costs ~15 us a call; this runs every step)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])

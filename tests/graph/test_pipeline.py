@@ -160,10 +160,14 @@ def _execute(node, frame="learned", **kw):
                 ExecuteTask.Request(task_name=TASK, frame_mode=frame, force_mode="ours", **kw), timeout=ONE_RUN)
 
 
+@pytest.fixture(scope="module")
+def runs(learned, node):
+    return {frame: _execute(node, frame) for frame in ("learned", "world")}
+
+
 @pytest.mark.timeout(2 * ONE_RUN + 100)
-def test_learned_frame_beats_the_world_frame_on_sandpaper(learned, node):
+def test_learned_frame_beats_the_world_frame_on_sandpaper(learned, runs):
     assert [p.type for p in learned.phases] == [1, 2, 3]
-    runs = {frame: _execute(node, frame) for frame in ("learned", "world")}
     for frame, r in runs.items():
         assert r.success, f"{frame}: {r.message} (log {r.log_path})"
         assert not r.metrics.safety_stop
@@ -177,6 +181,31 @@ def test_learned_frame_beats_the_world_frame_on_sandpaper(learned, node):
     # 1 N RMS is a third of the 3 N pressed (measured 0.4-0.65 N).
     assert learned_m.force_error_rms < 1.0
     assert runs["learned"].log_path.endswith(".npz")
+
+
+def test_the_in_process_runner_follows_the_graphs_trajectory(graph, learned, runs):
+    """The experiments' in-process loop and the four nodes in lockstep run the same
+    core code; on the same learned task they must trace the same path."""
+    from dmp_hfpc.experiments.runner import Condition, Runner
+    from dmp_hfpc.report import load_log
+    from dmp_hfpc.simulation import SimSession, execute_task
+    from dmp_hfpc.task import load_task
+    from dmp_hfpc.world import SceneConfig
+    task = load_task(graph.work / learned.task_path)
+    runner = Runner()
+    outcome = execute_task(SimSession(SceneConfig(surface="sandpaper")), task,
+                           Condition("ours").extensions(runner.params), "learned", gains=runner.gains)
+    assert outcome.status == "done", outcome.message
+    here, there = outcome.recorder.arrays(), load_log(graph.work / runs["learned"].log_path)
+    # Same phases, same durations within 2 %: both end on the same DMP clock (s).
+    assert abs(here["times"][-1] - there["times"][-1]) < 0.02 * there["times"][-1]
+    t = there["times"][there["times"] <= here["times"][-1]]
+    p = np.column_stack([np.interp(t, here["times"], here["position"][:, i]) for i in range(3)])
+    gap = np.linalg.norm(p - there["position"][: len(t)], axis=1)
+    # What differs: the start (the graph resets to the demonstrator's named start pose,
+    # the runner to the learned y0: ~1 mm apart), the sensor noise realisation, and the
+    # graph's tared bias residual; the contact then pins z.  2 mm RMS covers these.
+    assert np.sqrt(np.mean(gap ** 2)) < 0.002, f"RMS {np.sqrt(np.mean(gap ** 2)) * 1e3:.2f} mm"
 
 
 def test_bad_bags_are_refused_and_the_server_keeps_running(graph, node, demo_bag, tmp_path):

@@ -115,9 +115,23 @@ def test_torques_saturate_and_force_limit_stops(arm):
     ctl = HybridController(arm)
     arm.update(Q, np.zeros(7))
     far = pin.SE3(np.eye(3), arm.tool_pose().translation + np.array([1.0, 1.0, 1.0]))
-    out = ctl.compute(Q, np.zeros(7), HybridCommandSet(pose=far), np.array([0, 0, -50.0, 0, 0, 0]))
-    assert out.saturated and np.all(np.abs(out.tau) <= arm.effort_limit + 1e-12)
-    assert out.safety_stop
+    push = np.array([0, 0, -50.0, 0, 0, 0])
+    outs = [ctl.compute(Q, np.zeros(7), HybridCommandSet(pose=far), push) for _ in range(10)]
+    assert outs[-1].saturated and np.all(np.abs(outs[-1].tau) <= arm.effort_limit + 1e-12)
+    # 50 N held for the 10 ms window stops it; its first millisecond alone does not.
+    assert outs[-1].safety_stop and not outs[0].safety_stop
+
+
+def test_an_impact_spike_does_not_trip_the_force_limit(arm):
+    """A 2 ms, 100 N spike averages 20 N over the 10 ms window: under the 40 N limit."""
+    ctl = HybridController(arm)
+    arm.update(Q, np.zeros(7))
+    hold = HybridCommandSet(pose=arm.tool_pose())
+    forces = [0.0] * 20 + [100.0, 100.0] + [3.0] * 20
+    stops = [ctl.compute(Q, np.zeros(7), hold, np.array([0, 0, -f, 0, 0, 0])).safety_stop for f in forces]
+    assert not any(stops)
+    sustained = [ctl.compute(Q, np.zeros(7), hold, np.array([0, 0, -45.0, 0, 0, 0])).safety_stop for _ in range(12)]
+    assert sustained[-1] and not sustained[0]
 
 
 def test_gains_from_the_shipped_config_carry_the_papers_values():

@@ -79,6 +79,13 @@ def test_epsilon_push_reaches_a_lower_table_and_tracks_the_force(task):
     k_touch = int(np.argmax(z < TABLE_Z - 0.025))
     measured = 0.015 / ((k_touch - k_hover) * DT)
     assert measured == pytest.approx(speed, rel=0.1)
+    # Once touched, the making-contact goal stays at the surface: the push moved the goal
+    # itself, so eq. 13 has nothing 3 cm up to pull the tool back to (measured: it stays
+    # 0.1 mm into the spring; with the goal left behind it rose 1.0 mm on this plant,
+    # and on the simulated arm lifted off by a centimetre).
+    making = [sp for sp in log if sp.phase_type == "making_contact"]
+    first = next(i for i, sp in enumerate(making) if sp.in_contact)
+    assert max(sp.position[2] for sp in making[first:]) < (TABLE_Z - 0.03) + 0.0005
     # The sliding phase's goals follow the real surface: shifted 3 cm down along the contact direction.
     sliding = [sp for sp in log if sp.phase_type == "in_contact"]
     assert ex.phase.type == "breaking_contact"
