@@ -13,7 +13,8 @@
   whose steady state is dy/dt = alpha_v epsilon / (beta_v tau): a constant
   approach speed (1.6 mm/s for epsilon = 0.0005 m, tau = 2 s).
 - `IncrementalSelection`, eq. 14: S(i,i) = exp(1 - |y_c - g_c| / |y - g|),
-  1 at contact and falling to 0 as the goal reaches the state.
+  1 at contact and falling to 0 as the goal reaches the state, along the
+  dimension i that moves to force control (the contact direction).
 
 Vectors are (n,) sequences over the DMP's DoFs (positions in m, base frame);
 sigma and f are the contact classifier's output and the sensed force per DoF
@@ -33,7 +34,7 @@ ALPHA_NC = 5.0
 EPSILON = 0.0005
 CONVERGED_DISTANCE = 1e-3     # m; |g - y| below this counts as converged
 CONVERGED_SPEED = 2e-3        # m/s
-MIN_CONTACT_DISTANCE = 1e-3   # m; floor of |y_c - g_c| in eq. 14
+MIN_CONTACT_DISTANCE = 1e-5   # m; floor of |y_c - g_c| in eq. 14 (only to keep it finite)
 
 
 def _per_dim(x, n: int) -> tuple:
@@ -122,20 +123,28 @@ class EpsilonPush:
 
 @dataclass
 class IncrementalSelection:
-    """eq. 14 for the dimension that moves to force control."""
+    """eq. 14 for the dimension that moves to force control: y and g are read along
+    `direction` (unit (n,), the expected contact direction, i.e. C's z), the paper's
+    "Cartesian dimension i"; None reads the whole vector's distance."""
 
+    direction: tuple | None = None
     min_distance: float = MIN_CONTACT_DISTANCE
     contact_distance: float | None = field(default=None, init=False)
 
+    def _gap(self, y, g) -> float:
+        if self.direction is None:
+            return _distance(y, g)
+        return abs(sum(d * (yi - gi) for d, yi, gi in zip(self.direction, y, g)))
+
     def on_contact(self, y_c, g_c) -> None:
         """Record |y_c - g_c| at the moment contact is first classified."""
-        self.contact_distance = max(_distance(y_c, g_c), self.min_distance)
+        self.contact_distance = max(self._gap(y_c, g_c), self.min_distance)
 
     def value(self, y, g) -> float:
         """S(i,i) in [0, 1]; 1 before contact."""
         if self.contact_distance is None:
             return 1.0
-        distance = _distance(y, g)
+        distance = self._gap(y, g)
         if distance <= 1e-12:
             return 0.0
         return min(1.0, math.exp(1.0 - self.contact_distance / distance))

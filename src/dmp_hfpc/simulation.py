@@ -252,10 +252,12 @@ def contact_wrench_from_state(arm: BaxterArm, state: "SimState", filtered: bool 
 def execute_task(session: SimSession, task: Task, extensions: Extensions | None = None,
                  frame_mode: str = "learned", tau_scale: float = 1.0, gains: HybridGains | None = None,
                  goal_offset: np.ndarray | None = None, timeout_factor: float = TIMEOUT_FACTOR,
-                 filtered: bool = False, start_offset: np.ndarray | None = None) -> RunOutcome:
+                 filtered: bool = False, start_offset: np.ndarray | None = None,
+                 start_joints: np.ndarray | None = None) -> RunOutcome:
     """Run a task on the simulator in process: start at the demonstrated start pose
-    (plus goal_offset and start_offset (3,) m, base), settle, then step executor ->
-    control law -> physics at 1 kHz until done.  goal_offset also moves every goal.
+    (plus goal_offset and start_offset (3,) m, base) or at start_joints (7,) rad,
+    settle, then step executor -> control law -> physics at 1 kHz until done.
+    goal_offset also moves every goal.
 
     The executor and the control law see the raw (unfiltered) contact wrench: with
     the paper's KI = 70 the 1.5 Hz low-pass's ~0.1 s lag inside the force loop
@@ -267,10 +269,15 @@ def execute_task(session: SimSession, task: Task, extensions: Extensions | None 
     start_R = matrix_from_quat(first.orientation.q0)
     start = first.position.y0 + (0 if goal_offset is None else goal_offset) + (0 if start_offset is None
                                                                               else start_offset)
-    q0 = start_configuration(arm, start, start_R)
+    if start_joints is None:
+        q0 = start_configuration(arm, start, start_R)
+        hold = HybridCommandSet(pose=pin.SE3(start_R, start.copy()))
+    else:
+        q0 = np.asarray(start_joints, dtype=float)
+        arm.update(q0, np.zeros(arm.nq))
+        hold = HybridCommandSet(pose=arm.tool_pose().copy())
     session.reset(joint_positions=q0)
     ctl = HybridController(arm, gains or HybridGains(), posture=q0)
-    hold = HybridCommandSet(pose=pin.SE3(start_R, start.copy()))
     free_space = []
     for _ in range(int(round(SETTLE_TIME / DT))):
         st = session.state()

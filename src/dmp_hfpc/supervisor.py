@@ -10,7 +10,9 @@ Modes (the ControllerState constants):
 
 Watchdog: in HYBRID a setpoint older than `command_timeout` (s of the state's
 clock) switches to holding the current pose (reported as command_stale) until
-a fresh setpoint arrives.  The stale-*state* watchdog is the node's: without
+a fresh setpoint arrives.  A joint jump of more than JOINT_JUMP between two
+states (a simulator reset) re-latches the holds at the new pose.  The
+stale-*state* watchdog is the node's: without
 states there is nothing to compute from.
 """
 from __future__ import annotations
@@ -27,6 +29,7 @@ GRAVITY_COMPENSATION, HOLD, HYBRID, SAFETY_STOP = 0, 1, 2, 3
 MODE_NAMES = {GRAVITY_COMPENSATION: "gravity_compensation", HOLD: "hold", HYBRID: "hybrid",
               SAFETY_STOP: "safety_stop"}
 COMMAND_TIMEOUT = 0.05       # s
+JOINT_JUMP = 0.05            # rad between two states (50 rad/s at 1 kHz): a teleport, not motion
 
 
 @dataclass
@@ -79,6 +82,12 @@ class ControlSupervisor:
 
     def tick(self, t: float, q: np.ndarray, dq: np.ndarray, wrench: np.ndarray) -> TickResult:
         """Torques (7,) for the state at time t (s) with the sensed wrench (6,), base frame."""
+        if self._q is not None and np.max(np.abs(q - self._q)) > JOINT_JUMP:
+            # No arm moves this far in one tick: the simulator was reset under us.  Hold
+            # where the arm now is, not where it was (that pull flung it across the room).
+            self._hold = None
+            self._stale_hold = None
+            self.controller.reset_integral()
         self._q = q
         stale = False
         if self.mode == GRAVITY_COMPENSATION:

@@ -320,7 +320,9 @@ def task_from_dict(d: dict) -> Task:
         rmse = pd_.get("fit_rmse", {})
         if not isinstance(rmse, dict):
             raise TaskFormatError(f"{where}.fit_rmse: expected an object")
-        phases.append(Phase(_get(pd_, "name", where, str), kind, contact_direction=direction / norm,
+        if abs(norm - 1.0) > 1e-12:           # a saved unit vector loads bit for bit
+            direction = direction / norm
+        phases.append(Phase(_get(pd_, "name", where, str), kind, contact_direction=direction,
                             start_time=float(pd_.get("start_time", 0.0)), end_time=float(pd_.get("end_time", 0.0)),
                             samples=int(pd_.get("samples", 0)), fit_rmse=rmse, **prims))
     return Task(name, phases, params, mu0, window, metadata)

@@ -21,8 +21,10 @@ making-contact phases only, and each is switched by `Extensions`:
 `FORCE_MODES` names the combinations the paper compares.
 
 Phase transitions.  A making-contact phase ends, once contact has been
-classified, when S_z has fallen below `SELECTION_DONE` (incremental), when the
-goal has reached the state (dynamic goal without eq. 14), or when its phase
+classified, when S_z (eq. 14 along the contact direction) has fallen below
+`SELECTION_DONE` and the free dimensions are within `FREE_GOAL_REACHED` of their
+goal (incremental), when the goal has reached the state (dynamic goal without
+eq. 14), or when its phase
 has run out (otherwise); without contact it does not end (open loop excepted),
 so a surface that is never reached leaves the arm hovering, as in the paper's
 open-loop baseline; the caller's timeout decides.  Other phases end when
@@ -55,6 +57,7 @@ from .task import Task
 SETTLE_TIME = 0.3            # s of holding the start pose before a run (mu_0 calibration)
 SELECTION_DONE = 0.01        # S_z below this ends a making-contact phase
 GOAL_REACHED = 1e-4          # m, |y - g| that ends it without eq. 14
+FREE_GOAL_REACHED = 1e-3     # m, and with it: |y - g| across the contact direction
 HALTING_MODES = ("none", "dims", "phase")
 SELECTION_MODES = ("incremental", "switch", "position")
 FRAME_MODES = ("learned", "world", "tool")
@@ -250,7 +253,7 @@ class TaskExecutor:
         self.contact_seen = False
         # Force control on C's z only while in contact; lifting off is position-controlled.
         self.selection_z = 0.0 if (ph.type == IN_CONTACT and self.ext.selection != "position") else 1.0
-        self._incremental = IncrementalSelection()
+        self._incremental = IncrementalSelection(tuple(float(v) for v in ph.contact_direction))
         self._push = EpsilonPush(tuple(ph.contact_direction), self.ext.epsilon) if self.ext.epsilon_push else None
 
     def _next_phase(self) -> None:
@@ -274,17 +277,18 @@ class TaskExecutor:
         sigma = self.classifier.update((fx, fy, fz, math.sqrt(fx * fx + fy * fy + fz * fz)))
         in_contact = sigma[3] > 0.5
         if not self.done:
-            self._advance((fx, fy, fz), sigma[:3], in_contact)
+            self._advance((fx, fy, fz), sigma, in_contact)
         return self._setpoint(in_contact)
 
     def _advance(self, fxyz: tuple, sigma: tuple, in_contact: bool) -> None:
+        """One tick of every primitive; sigma (4,) is the classifier's x, y, z, |f|."""
         ext, dt, av, bv = self.ext, self.dt, self._av, self._bv
         making = self.making
         div, phase_div = _ONES, 1.0
         if making and ext.halting == "dims":
-            div = self._halting.divisor(sigma, fxyz)
+            div = self._halting.divisor(sigma[:3], fxyz)
         elif making and ext.halting == "phase":
-            phase_div = self._phase_halting.divisor(sigma, fxyz)
+            phase_div = self._phase_halting.divisor(sigma[:3], fxyz)
         tau = self.tau * phase_div
         f = self._basis.forcing_at(self.s, self._weights[self.index]).tolist()
         s = self.s
@@ -307,7 +311,11 @@ class TaskExecutor:
             ydd[i] = vd / scale
             y[i] += yd[i] * dt
         if making and ext.dynamic_goal:
-            self.g = list(self._dynamic_goal.step(self.g, y, self.g0, sigma, dt))
+            # Halting through the phase treats contact as one event of the whole system
+            # (the paper's "equivalent to applying the change on the canonical system"):
+            # its goal follows the state in every dimension once contact is classified.
+            goal_sigma = (sigma[3],) * 3 if ext.halting == "phase" else sigma[:3]
+            self.g = list(self._dynamic_goal.step(self.g, y, self.g0, goal_sigma, dt))
         self.ori.step(f[3:6], s, tau, av, bv, dt)
         self.cf.step(f[6:9], s, tau, av, bv, dt)
         fvd = (av * (self.fg - self.f - (self.fg - self.f0) * s + f[9]) - bv * self.fv) / tau
@@ -335,10 +343,19 @@ class TaskExecutor:
         if not self.contact_seen:
             return False
         if self.ext.selection == "incremental":
-            return self.selection_z <= SELECTION_DONE
+            # The paper: the phase ends "once the goal and state coincide", so the free
+            # dimensions must have converged too, not only the one handed to force control.
+            return self.selection_z <= SELECTION_DONE and self._free_gap() <= FREE_GOAL_REACHED
         if self.ext.dynamic_goal:
             return math.dist(self.y, self.g) <= GOAL_REACHED
         return self.s <= self._s_end
+
+    def _free_gap(self) -> float:
+        """m: |y - g| across the contact direction (the dimensions left to position control)."""
+        n = self.phase.contact_direction
+        d = [yi - gi for yi, gi in zip(self.y, self.g)]
+        along = sum(a * b for a, b in zip(n, d))
+        return math.sqrt(max(0.0, sum(v * v for v in d) - along * along))
 
     def _setpoint(self, in_contact: bool) -> Setpoint:
         f_des = self.f

@@ -193,8 +193,9 @@ def test_the_in_process_runner_follows_the_graphs_trajectory(graph, learned, run
     from dmp_hfpc.world import SceneConfig
     task = load_task(graph.work / learned.task_path)
     runner = Runner()
-    outcome = execute_task(SimSession(SceneConfig(surface="sandpaper")), task,
-                           Condition("ours").extensions(runner.params), "learned", gains=runner.gains)
+    session = SimSession(SceneConfig(surface="sandpaper"))
+    outcome = execute_task(session, task, Condition("ours").extensions(runner.params), "learned",
+                           gains=runner.gains, start_joints=session.start_configuration("slide"))
     assert outcome.status == "done", outcome.message
     here, there = outcome.recorder.arrays(), load_log(graph.work / runs["learned"].log_path)
     # Same phases, same durations within 2 %: both end on the same DMP clock (s).
@@ -202,9 +203,9 @@ def test_the_in_process_runner_follows_the_graphs_trajectory(graph, learned, run
     t = there["times"][there["times"] <= here["times"][-1]]
     p = np.column_stack([np.interp(t, here["times"], here["position"][:, i]) for i in range(3)])
     gap = np.linalg.norm(p - there["position"][: len(t)], axis=1)
-    # What differs: the start (the graph resets to the demonstrator's named start pose,
-    # the runner to the learned y0: ~1 mm apart), the sensor noise realisation, and the
-    # graph's tared bias residual; the contact then pins z.  2 mm RMS covers these.
+    # Both start from the named start pose; what differs is the sensor noise realisation,
+    # the graph's tared bias residual and its settling in hold mode: through the contact
+    # classifier they shift the moment of touch-down by a few ms, at ~2 cm/s.
     assert np.sqrt(np.mean(gap ** 2)) < 0.002, f"RMS {np.sqrt(np.mean(gap ** 2)) * 1e3:.2f} mm"
 
 

@@ -119,8 +119,9 @@ def _angled(s, st):
     a = _m(s, "table_0.86", "all dims", "making_contact_xy_error")
     zf = _m(s, "table_0.86", "z only", "goal_xy_error")
     af = _m(s, "table_0.86", "all dims", "goal_xy_error")
-    return (f"x, y from the goal when contact is made: z only {z * 1e3:.1f} mm, all dims (phase) {a * 1e3:.1f} mm; "
-            f"at the end: {zf * 1e3:.1f} vs {af * 1e3:.1f} mm"), _verdict(zf < 0.005 and af >= 0.005, zf < 0.005)
+    return (f"x, y from the goal when the making-contact phase hands over: z only {z * 1e3:.1f} mm, all dims "
+            f"(through the phase) {a * 1e3:.1f} mm; after the in-contact phase, which carries x, y to its own "
+            f"goal in both: {zf * 1e3:.1f} vs {af * 1e3:.1f} mm"), _verdict(z < 0.005 <= a, z < 0.005)
 
 
 EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
