@@ -39,8 +39,8 @@ hybrid_controller:
     initial_mode: gravity_compensation
     # In hybrid mode answer each state with the setpoint computed for it (stamped
     # with it) rather than the previous one; wait at most setpoint_wait s (wall) for it.
-    # In lockstep the simulator waits for us anyway (its lockstep_timeout, 0.5 s), so a
-    # long wait costs nothing and rides out scheduling stalls of a loaded machine; in
-    # realtime the next state (1 ms later) answers a held one, so it never waits long.
-    sync_setpoints: true
-    setpoint_wait: 0.4
+    # The DMP server misses about one state in ten on the EventsExecutor (measured: 9431
+    # setpoints for 10634 states); a missed state's setpoint never comes, so each wait
+    # costs its full length: at 0.4 s a 10 s task took 380 s of wall.  After a wait runs
+    # out the controller answers at once (the previous setpoint) until setpoints resume.
+    setpoint_wait: 0.01

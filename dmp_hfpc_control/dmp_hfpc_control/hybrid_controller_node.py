@@ -71,7 +71,7 @@ class HybridControllerNode(Node):
         self.declare_parameter("wrench_topic", "/ft_sensor/wrench")
         self.declare_parameter("initial_mode", "gravity_compensation")
         self.declare_parameter("sync_setpoints", True)
-        self.declare_parameter("setpoint_wait", 0.4)
+        self.declare_parameter("setpoint_wait", 0.01)
         gains = HybridGains.from_parameters({n: self.get_parameter(n).value for n in GAIN_NAMES})
         initial = str(self.get_parameter("initial_mode").value)
         if initial not in MODES:

@@ -109,9 +109,13 @@ def _high_impact(s, st):
 def _high_steady(s, st):
     errs = [_m(s, "table_0.80", f"ours tau={t:g}", "steady_state_force_error") for t in TAUS]
     ies = [_m(s, "table_0.80", f"pi_ies tau={t:g}", "steady_state_force_error") for t in TAUS]
-    ok = [np.isfinite(e) and e < 0.3 for e in errs]
-    return ("steady-state error ours " + ", ".join(f"{e:.2f}" for e in errs) + " N; PI+IES "
-            + ", ".join(f"{e:.2f}" for e in ies) + " N (tau 2, 4, 6)"), _verdict(all(ok), any(ok))
+    stops = [_stops(st, "table_0.80", f"ours tau={t:g}") for t in TAUS]
+    # A run stopped for safety never reaches a steady state: it fails the claim at that tau.
+    ok = [np.isfinite(e) and e < 0.3 and stop == 0 for e, stop in zip(errs, stops)]
+    return ("steady-state error ours " + ", ".join(f"{e:.2f}" + (f" ({stop:.0%} stopped)" if stop else "")
+                                                   for e, stop in zip(errs, stops))
+            + " N; PI+IES " + ", ".join(f"{e:.2f}" for e in ies) + " N (tau 2, 4, 6; over the runs that "
+            "reached it)"), _verdict(all(ok), any(ok))
 
 
 def _angled(s, st):
