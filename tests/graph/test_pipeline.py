@@ -198,13 +198,14 @@ def test_the_in_process_runner_follows_the_graphs_trajectory(graph, learned, run
                            gains=runner.gains, start_joints=session.start_configuration("slide"))
     assert outcome.status == "done", outcome.message
     here, there = outcome.recorder.arrays(), load_log(graph.work / runs["learned"].log_path)
-    # The executor steps once per state it sees, so each phase takes the same number of
-    # steps in both (the contact moment may shift a few ms with the noise).  The graph's
-    # sim clock runs further: its server misses some states, which the controller bridges.
-    for phase in ("making_contact", "in_contact", "breaking_contact"):
+    # The executor steps once per state it sees, so the phases after contact, which run on
+    # its own clock, take the same number of steps in both (measured: equal).  Making
+    # contact does not: the touch-down happens in sim time, and the graph's server misses
+    # some states on the way down (the controller bridges them), so it has stepped less.
+    for phase in ("in_contact", "breaking_contact"):
         n_here, n_there = np.sum(here["phase_type"] == phase), np.sum(there["phase_type"] == phase)
-        assert abs(n_here - n_there) <= 0.02 * n_there + 20, (phase, n_here, n_there)
-    # The same path: each sample of one within 2 mm RMS of the other's (measured 0.4 mm;
+        assert abs(n_here - n_there) <= 0.01 * n_there + 5, (phase, n_here, n_there)
+    # The same path: each sample of one within 2 mm RMS of the other's (measured 0.4-0.6 mm;
     # sensor noise and the tared bias residual shift the touch-down and the sliding force).
     from scipy.spatial import cKDTree
     for a, b in ((here, there), (there, here)):
