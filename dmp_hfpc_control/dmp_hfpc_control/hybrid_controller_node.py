@@ -25,7 +25,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
-from dmp_hfpc.control import HybridCommandSet, HybridGains
+from dmp_hfpc.control import GAIN_NAMES, HybridCommandSet, HybridGains
 from dmp_hfpc.ft_sensor import contact_wrench
 from dmp_hfpc.robot import ARM_JOINTS, BaxterArm
 from dmp_hfpc.supervisor import MODE_NAMES, ControlSupervisor
@@ -34,8 +34,6 @@ from dmp_hfpc_msgs.srv import SetControlMode
 from dmp_hfpc_ros.service_guard import guarded
 from dmp_hfpc_ros.spinning import spin_events
 
-GAIN_NAMES = ("kp", "kd", "kf", "force_damping", "ki", "integral_window", "ies_beta", "null_kp", "null_kd", "force_limit",
-              "force_limit_window")
 MODES = {"gravity_compensation": 0, "hold": 1, "hybrid": 2}
 
 

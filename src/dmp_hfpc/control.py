@@ -89,6 +89,10 @@ class HybridGains:
         return cls(**values)
 
 
+# The parameter names of the gains (config/controller.yaml), in field order.
+GAIN_NAMES = tuple(f.name for f in dataclasses.fields(HybridGains))
+
+
 def omega(S: np.ndarray, base_R_C: np.ndarray) -> np.ndarray:
     """Omega(S) (6, 6) of eq. 3 for the selection diagonal S (6,) and frame base_R_C (3, 3).
 

@@ -32,6 +32,11 @@ def _new_file(path: str | Path) -> Path:
     return path
 
 
+def sample_period(log: dict) -> float:
+    """s between a log's samples (its median step; 1 ms for a log of one sample)."""
+    return float(np.median(np.diff(log["times"]))) if len(log["times"]) > 1 else 1e-3
+
+
 def load_log(path: str | Path) -> dict[str, np.ndarray]:
     with np.load(path, allow_pickle=False) as data:
         return {k: data[k] for k in data.files}
@@ -86,7 +91,7 @@ def plot_frame_path(log: dict, path: str | Path, every: float = 0.25, title: str
     drawn along it every `every` s where force-controlled (the paper's Fig. 3a)."""
     path = _new_file(path)
     p, z = log["position"], log["frame_z"]
-    dt = float(np.median(np.diff(log["times"])))
+    dt = sample_period(log)
     idx = np.arange(0, len(p), max(1, int(round(every / dt))))
     idx = idx[log["selection_z"][idx] < 0.5]
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.5))

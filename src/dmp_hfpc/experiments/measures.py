@@ -10,6 +10,7 @@ from scipy.signal import sosfilt
 
 from ..execution import CONTACT_FORCE, IMPACT_WINDOW, STEADY_WINDOW
 from ..ft_sensor import LOWPASS_CUTOFF, LowPass
+from ..report import sample_period
 from ..task import Task
 
 FINAL_WINDOW = 0.2      # s at the end of a run averaged for its final position
@@ -20,7 +21,7 @@ def first_contact_time(log: dict, sustained: float = 0.02) -> float:
     """s until |F| first exceeds CONTACT_FORCE for `sustained` s on end (a single
     noise sample crossing it is not contact); nan if it never does."""
     touching = np.linalg.norm(log["force"], axis=1) > CONTACT_FORCE
-    dt = float(np.median(np.diff(log["times"]))) if len(log["times"]) > 1 else 1e-3
+    dt = sample_period(log)
     n = max(1, int(round(sustained / dt)))
     if len(touching) < n:
         return float("nan")
@@ -41,7 +42,7 @@ def bounces(log: dict) -> int:
     seg = touching[first:last].astype(int)
     edges = np.diff(seg)
     downs, ups = np.flatnonzero(edges == -1), np.flatnonzero(edges == 1)
-    dt = float(np.median(np.diff(log["times"]))) if len(log["times"]) > 1 else 1e-3
+    dt = sample_period(log)
     count = 0
     for d in downs:
         later = ups[ups > d]
@@ -52,7 +53,7 @@ def bounces(log: dict) -> int:
 
 def filtered_magnitude(log: dict, cutoff: float = LOWPASS_CUTOFF) -> np.ndarray:
     """|F| (T,) through the paper's online 1.5 Hz low-pass (its F/T state), from rest."""
-    dt = float(np.median(np.diff(log["times"])))
+    dt = sample_period(log)
     return sosfilt(LowPass(1.0 / dt, cutoff).sos, np.linalg.norm(log["force"], axis=1))
 
 

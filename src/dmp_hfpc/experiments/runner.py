@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from ..control import HybridGains
+from ..control import GAIN_NAMES, HybridGains
 from ..demonstration import Demonstration
 from ..demonstrator import DemoScript
 from ..dmp import DMPParameters
@@ -55,8 +55,7 @@ def node_parameters(file: str, node: str, config_dir: Path = CONFIG_DIR) -> dict
 def configured_gains(config_dir: Path = CONFIG_DIR) -> HybridGains:
     """The hybrid controller's gains as the controller node reads them."""
     params = node_parameters("controller.yaml", "hybrid_controller", config_dir)
-    known = {f for f in HybridGains.__dataclass_fields__}
-    return HybridGains.from_parameters({k: v for k, v in params.items() if k in known})
+    return HybridGains.from_parameters({k: v for k, v in params.items() if k in GAIN_NAMES})
 
 
 @dataclass(frozen=True)
