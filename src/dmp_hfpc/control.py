@@ -144,10 +144,16 @@ class HybridController:
         self._integral = np.zeros(6)
         n = max(1, int(round(gains.force_limit_window / dt)))
         self._force_history: deque[float] = deque([0.0] * n, maxlen=n)
+        self.mean_contact_force = 0.0     # N, |F| averaged over force_limit_window
 
     def reset_integral(self) -> None:
         self._errors.clear()
         self._integral[:] = 0.0
+
+    def reset_force_limit(self) -> None:
+        """Forget the forces averaged for the stop: a re-armed controller starts from 0 N."""
+        self._force_history.extend([0.0] * self._force_history.maxlen)
+        self.mean_contact_force = 0.0
 
     def integrate(self, force_error_C: np.ndarray, desired_C: np.ndarray, beta: float,
                   force_share: np.ndarray | float = 1.0) -> np.ndarray:
@@ -210,5 +216,6 @@ class HybridController:
         # of an impact on the stiff simulated table reads c v (~45 N at 9 cm/s, the
         # contact damper) and would trip it however gently the contact then goes on.
         self._force_history.append(float(np.linalg.norm(wrench[:3])))
-        stop = sum(self._force_history) / self._force_history.maxlen > g.force_limit
+        self.mean_contact_force = sum(self._force_history) / self._force_history.maxlen
+        stop = self.mean_contact_force > g.force_limit
         return ControlOutput(np.clip(tau, -limit, limit), err, force_error, saturated, stop)

@@ -70,6 +70,7 @@ class ControlSupervisor:
         self.mode = mode
         self.safety_reason = ""
         self.controller.reset_integral()
+        self.controller.reset_force_limit()
         self._stale_hold = None
         return MODE_NAMES[mode]
 
@@ -110,8 +111,9 @@ class ControlSupervisor:
         out = self.controller.compute(q, dq, cmd, wrench)
         if out.safety_stop and self.mode == HYBRID:
             self.mode = SAFETY_STOP
-            self.safety_reason = (f"contact force {np.linalg.norm(wrench[:3]):.1f} N above the limit "
-                                  f"{self.controller.gains.force_limit:.1f} N")
+            gains = self.controller.gains
+            self.safety_reason = (f"contact force {self.controller.mean_contact_force:.1f} N (mean over "
+                                  f"{gains.force_limit_window * 1e3:.0f} ms) above the limit {gains.force_limit:.1f} N")
             self._hold = self._pose_here()
             self.controller.reset_integral()
             out = self.controller.compute(q, dq, self._hold, wrench)

@@ -15,7 +15,8 @@ ZERO = np.zeros(7)
 
 @pytest.fixture()
 def sup():
-    return ControlSupervisor(BaxterArm())
+    # Posture = Q: at Q the null-space PD adds nothing, so a hold torque is the holding torque.
+    return ControlSupervisor(BaxterArm(), posture=Q)
 
 
 def _pose(arm, q):
@@ -60,22 +61,67 @@ def test_stale_setpoint_holds_and_a_fresh_one_resumes(sup):
     target = _pose(sup.arm, Q)
     target.translation += np.array([0.0, 0.0, 0.01])
     sup.set_command(HybridCommandSet(pose=target), 0.0)
-    assert not sup.tick(0.01, Q, ZERO, np.zeros(6)).command_stale
+    r = sup.tick(0.01, Q, ZERO, np.zeros(6))
+    assert not r.command_stale
+    np.testing.assert_allclose(r.output.error[:3], [0.0, 0.0, 0.01], atol=1e-12)
     r = sup.tick(0.01 + 2 * sup.command_timeout, Q, ZERO, np.zeros(6))
     assert r.command_stale and np.abs(r.output.error).max() < 1e-9
-    sup.set_command(HybridCommandSet(pose=target), 0.2)
-    assert not sup.tick(0.2, Q, ZERO, np.zeros(6)).command_stale
+    # The stale hold is position control of the pose here: no push towards the old target.
+    np.testing.assert_allclose(r.tau, sup.arm.holding_torque(Q), atol=1e-9)
+    farther = _pose(sup.arm, Q)
+    farther.translation += np.array([0.02, 0.0, 0.0])
+    sup.set_command(HybridCommandSet(pose=farther), 0.2)
+    r = sup.tick(0.2, Q, ZERO, np.zeros(6))
+    assert not r.command_stale and r.command.pose == farther
+    np.testing.assert_allclose(r.output.error[:3], [0.02, 0.0, 0.0], atol=1e-12)
+    # The watchdog fires at command_timeout of the state's clock, not before.
+    assert not sup.tick(0.2 + 0.99 * sup.command_timeout, Q, ZERO, np.zeros(6)).command_stale
+    assert sup.tick(0.2 + 1.01 * sup.command_timeout, Q, ZERO, np.zeros(6)).command_stale
 
 
-def test_force_limit_stops_and_holds_until_a_mode_is_set(sup):
+def _stop(sup, push):
     sup.tick(0.0, Q, ZERO, np.zeros(6))
     sup.set_mode(HYBRID)
-    sup.set_command(HybridCommandSet(pose=_pose(sup.arm, Q)), 0.0)
+    target = _pose(sup.arm, Q)
+    target.translation += np.array([0.0, 0.0, -0.02])       # pressing down into the surface
+    sup.set_command(HybridCommandSet(pose=target), 0.0)
+    return [sup.tick(k * 1e-3, Q, ZERO, push) for k in range(15)]
+
+
+def test_force_limit_stops_and_holds_the_pose_of_the_stop(sup):
     push = np.array([0.0, 0.0, -60.0, 0.0, 0.0, 0.0])
-    results = [sup.tick(k * 1e-3, Q, ZERO, push) for k in range(15)]
-    assert results[-1].mode == SAFETY_STOP and "above the limit" in results[-1].safety_reason
+    results = _stop(sup, push)
+    window = round(sup.controller.gains.force_limit_window / 1e-3)
+    modes = [r.mode for r in results]
+    # 60 N averaged over a 10 ms window passes the 40 N limit on the 7th tick (7 x 60 / 10 = 42).
+    assert modes.index(SAFETY_STOP) + 1 == int(np.ceil(40.0 / 60.0 * window))
+    assert "above the limit 40.0 N" in results[-1].safety_reason and "42.0 N" in results[modes.index(SAFETY_STOP)].safety_reason
+    stopped = results[-1]
+    # The hold is the pose at the stop, position-controlled on all six axes: no error,
+    # no force command, and the torque that only holds the arm up.
+    np.testing.assert_allclose(stopped.command.pose.translation, _pose(sup.arm, Q).translation, atol=1e-12)
+    np.testing.assert_array_equal(stopped.command.selection, np.ones(6))
+    assert np.abs(stopped.output.error).max() < 1e-9
+    np.testing.assert_allclose(stopped.tau, sup.arm.holding_torque(Q), atol=1e-9)
     assert sup.tick(0.02, Q, ZERO, push).mode == SAFETY_STOP
+    # A new setpoint does not leave the stop: only setting a mode does.
+    sup.set_command(HybridCommandSet(pose=_pose(sup.arm, Q + 0.01)), 0.02)
+    assert sup.tick(0.021, Q, ZERO, np.zeros(6)).mode == SAFETY_STOP
     sup.set_mode(HOLD)
     assert sup.tick(0.03, Q, ZERO, np.zeros(6)).mode == HOLD
     with pytest.raises(ValueError, match="mode must be"):
         sup.set_mode(SAFETY_STOP)
+
+
+def test_rearming_after_a_safety_stop_starts_from_zero_force(sup):
+    results = _stop(sup, np.array([0.0, 0.0, -60.0, 0.0, 0.0, 0.0]))
+    assert results[-1].mode == SAFETY_STOP
+    sup.set_mode(HYBRID)
+    target = _pose(sup.arm, Q)
+    sup.set_command(HybridCommandSet(pose=target), 0.1)
+    # The 60 N of before the stop are forgotten: 0 N keeps it in hybrid mode...
+    rearmed = [sup.tick(0.1 + k * 1e-3, Q, ZERO, np.zeros(6)) for k in range(20)]
+    assert all(r.mode == HYBRID for r in rearmed), rearmed[0].safety_reason
+    # ...and a fresh sustained 60 N stops it again after the same 7 ticks.
+    again = [sup.tick(0.2 + k * 1e-3, Q, ZERO, np.array([0.0, 0.0, -60.0, 0, 0, 0])) for k in range(10)]
+    assert [r.mode for r in again].index(SAFETY_STOP) == 6
