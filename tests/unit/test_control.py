@@ -1,6 +1,8 @@
 """Hybrid force/position control law (eq. 1-4) on the Pinocchio Baxter arm."""
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -156,3 +158,97 @@ def test_gains_from_the_shipped_config_carry_the_papers_values():
 def test_bad_gains_are_rejected(params, match):
     with pytest.raises(ValueError, match=match):
         HybridGains.from_parameters(params)
+
+
+def _reference_torque(arm, gains, q, dq, cmds, wrenches, posture):
+    """Eq. 1-4 plus the force-axis damper, written out from the module docstring for the
+    last of a sequence of ticks: the integral of eq. 4 sums, over the window, each
+    tick's force error in C, scaled by beta where it opposes the desired force (IES)
+    and by that tick's 1 - S (no windup on position-controlled axes)."""
+    window = int(round(gains.integral_window / 1e-3))
+    samples = []
+    for cmd, F in zip(cmds, wrenches):
+        R = cmd.frame.T
+        e_C = np.concatenate([R @ (cmd.wrench - F)[:3], R @ (cmd.wrench - F)[3:]])
+        d_C = np.concatenate([R @ cmd.wrench[:3], R @ cmd.wrench[3:]])
+        beta = gains.ies_beta if cmd.ies_beta is None else cmd.ies_beta
+        scaled = np.where(e_C * np.sign(d_C) < 0, beta * e_C, e_C)
+        samples.append(scaled * (1.0 - cmd.selection) * 1e-3)
+    integral_C = np.sum(samples[-window:], axis=0)
+    cmd, F = cmds[-1], wrenches[-1]
+    C = cmd.frame
+    integral = np.concatenate([C @ integral_C[:3], C @ integral_C[3:]])
+    arm.update(q, dq)
+    J, M = arm.jacobian(), arm.mass_matrix()
+    Minv = np.linalg.inv(M)
+    Lam = np.linalg.inv(J @ Minv @ J.T + 1e-6 * np.eye(6))
+    Js = Minv @ J.T @ Lam
+    Om = np.zeros((6, 6))
+    for k in (0, 3):
+        Om[k:k + 3, k:k + 3] = C @ np.diag(cmd.selection[k:k + 3]) @ C.T
+    Om_f = np.eye(6) - Om
+    xd = J @ dq
+    x = arm.tool_pose()
+    e = np.concatenate([cmd.pose.translation - x.translation, pin.log3(cmd.pose.rotation @ x.rotation.T)])
+    a = gains.kp * e + gains.kd * (cmd.twist - xd) + cmd.accel - arm.jdot_qdot()
+    tau_x = J.T @ Lam @ Om @ a
+    tau_f = J.T @ (Om_f @ (gains.kf * (cmd.wrench - F) + gains.ki * integral)
+                   + Lam @ Om_f @ (gains.force_damping * (cmd.twist - xd)))
+    tau_0 = gains.null_kp * (posture - q) - gains.null_kd * dq
+    nle = pin.rnea(arm.model, arm.data, q, dq, np.zeros(7))
+    return tau_x + tau_f + (np.eye(7) - J.T @ Js.T) @ tau_0 + nle - arm.spring_torque(q)
+
+
+@pytest.mark.parametrize("ies_beta", [1.0, 0.001])
+def test_hybrid_law_with_a_fractional_selection_matches_the_written_out_law(arm, ies_beta):
+    """A making-contact hand-over: S_z falls 1 -> 0.2 over 60 ticks while the sensed force
+    wanders around the desired 3 N, tool moving.  Every term of eq. 1-4 and the damper
+    matter here: flipping the damper's sign, dropping KI's integral or its 1 - S weight,
+    or IES, each moves tau by > 0.05 N m (checked: the tolerance is 1e-6)."""
+    gains = HybridGains(integral_window=0.05, ies_beta=ies_beta)
+    posture = Q + 0.1
+    ctl = HybridController(arm, gains, posture=posture)
+    rng = np.random.default_rng(4)
+    R = _frame(5)
+    dq = np.linspace(0.1, -0.1, 7)
+    arm.update(Q, dq)
+    target = arm.tool_pose() * pin.SE3(pin.exp3(np.array([0.002, 0.004, -0.002])), np.array([0.001, -0.002, 0.004]))
+    desired = np.concatenate([R[:, 2] * 3.0, np.zeros(3)])
+    cmds, wrenches = [], []
+    for k in range(60):
+        S = np.array([1, 1, 1.0 - 0.8 * k / 59, 1, 1, 1])
+        cmds.append(HybridCommandSet(pose=target, twist=np.array([0.02, -0.01, 0.0, 0.0, 0.1, 0.0]),
+                                     accel=np.full(6, 0.05), frame=R, selection=S, wrench=desired))
+        wrenches.append(desired + np.concatenate([rng.normal(0, 1.5, 3), rng.normal(0, 0.1, 3)]))
+        out = ctl.compute(Q, dq, cmds[-1], wrenches[-1])
+    expected = _reference_torque(arm, gains, Q, dq, cmds, wrenches, posture)
+    assert not out.saturated
+    np.testing.assert_allclose(out.tau, expected, atol=1e-6)
+    # The comparison has teeth: the same run without the damper, KI or the 1 - S weight.
+    for change in (dict(force_damping=np.zeros(6)), dict(ki=np.zeros(6))):
+        other = _reference_torque(arm, dataclasses.replace(gains, **change), Q, dq, cmds, wrenches, posture)
+        assert np.abs(other - expected).max() > 0.05
+    unweighted = [dataclasses.replace(c, selection=np.where(np.arange(6) == 2, 0.0, 1.0)) for c in cmds[:-1]]
+    other = _reference_torque(arm, gains, Q, dq, unweighted + cmds[-1:], wrenches, posture)
+    assert np.abs(other - expected).max() > 0.05
+
+
+def test_no_integral_winds_up_while_an_axis_is_position_controlled(arm):
+    """500 ms of a 5 N force error with S_z = 1 (approaching), then S_z = 0: the first
+    force-controlled tick carries Kf e only, none of the 0.5 N s an unweighted sum banks."""
+    gains = HybridGains(force_damping=np.zeros(6))
+    ctl = HybridController(arm, gains, posture=Q)
+    arm.update(Q, np.zeros(7))
+    pose = arm.tool_pose().copy()
+    desired = np.array([0.0, 0.0, -5.0, 0, 0, 0])
+    free = HybridCommandSet(pose=pose, wrench=desired)
+    for _ in range(500):
+        ctl.compute(Q, np.zeros(7), free, np.zeros(6))
+    np.testing.assert_allclose(ctl._integral, 0.0, atol=1e-15)
+    S = np.array([1, 1, 0, 1, 1, 1.0])
+    out = ctl.compute(Q, np.zeros(7), HybridCommandSet(pose=pose, selection=S, wrench=desired), np.zeros(6))
+    arm.update(Q, np.zeros(7))
+    Om_f = np.diag(1.0 - S)
+    # One tick's own sample (5 N x 1 ms) is the whole integral.
+    expected = arm.jacobian().T @ (Om_f @ (gains.kf * desired + gains.ki * desired * 1e-3)) + arm.holding_torque(Q)
+    np.testing.assert_allclose(out.tau, expected, atol=1e-9)
