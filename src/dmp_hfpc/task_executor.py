@@ -155,16 +155,17 @@ class Setpoint:
 
 
 class _QuatState:
-    """A quaternion DMP's online state as floats; d0 = delta(q0, g) is fixed per phase."""
+    """A quaternion DMP's online state as floats; d0 = delta(q0, g) is fixed per phase.
+    It starts turning at omega (3,) rad/s, so eta = tau omega."""
 
     __slots__ = ("q", "eta", "goal", "d0", "omega", "omega_dot")
 
-    def __init__(self, q, goal):
+    def __init__(self, q, goal, omega=(0.0, 0.0, 0.0), tau: float = 1.0):
         self.q = tuple(float(v) for v in q)
         self.goal = tuple(float(v) for v in goal)
         self.d0 = qdist1(self.q, self.goal)
-        self.eta = [0.0, 0.0, 0.0]
-        self.omega = [0.0, 0.0, 0.0]
+        self.omega = [float(w) for w in omega]
+        self.eta = [w * tau for w in self.omega]
         self.omega_dot = [0.0, 0.0, 0.0]
 
     def step(self, f, s: float, tau: float, av: float, bv: float, dt: float) -> None:
@@ -234,7 +235,11 @@ class TaskExecutor:
 
     # -- phase bookkeeping ------------------------------------------------------------------------
 
-    def _start_phase(self, index: int, y: np.ndarray, yd: np.ndarray, q, frame, force: float) -> None:
+    def _start_phase(self, index: int, y: np.ndarray, yd: np.ndarray, q, frame, force: float,
+                     rates: tuple = ((0.0,) * 3, (0.0,) * 3, 0.0)) -> None:
+        """Start phase `index` from the state y (3,) m, yd (3,) m/s, orientation q (4,),
+        frame (4,) or None (the phase's own), force (N), and the rates (orientation's
+        and frame's angular velocity (3,) rad/s, df/dt N/s) the last phase ended with."""
         ph = self.task.phases[index]
         self.index, self.phase = index, ph
         self.tau = ph.tau * self.tau_scale
@@ -246,9 +251,11 @@ class TaskExecutor:
         self.ydd = [0.0, 0.0, 0.0]
         self.g0 = [float(v) for v in ph.position.goal + self._shift + self.goal_offset]
         self.g = list(self.g0)
-        self.ori = _QuatState(q, ph.orientation.goal)
-        self.cf = _QuatState(ph.frame.q0 if frame is None else frame, ph.frame.goal)
-        self.f, self.fv, self.f0, self.fg = float(force), 0.0, float(force), float(ph.force.goal[0])
+        omega, frame_omega, force_rate = rates
+        self.ori = _QuatState(q, ph.orientation.goal, omega, self.tau)
+        self.cf = _QuatState(ph.frame.q0 if frame is None else frame, ph.frame.goal, frame_omega, self.tau)
+        self.f, self.f0, self.fg = float(force), float(force), float(ph.force.goal[0])
+        self.fv = float(force_rate) * self.tau
         self.making = ph.type == MAKING_CONTACT
         self.contact_seen = False
         # Force control on C's z only while in contact; lifting off is position-controlled.
@@ -265,7 +272,8 @@ class TaskExecutor:
         if self.index + 1 >= len(self.task.phases):
             self.done = True
             return
-        self._start_phase(self.index + 1, y, np.array(self.yd), self.ori.q, self.cf.q, self.f)
+        self._start_phase(self.index + 1, y, np.array(self.yd), self.ori.q, self.cf.q, self.f,
+                          (self.ori.omega, self.cf.omega, self.fv / self.tau))
 
     # -- one tick ---------------------------------------------------------------------------------
 

@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from dmp_hfpc.cdmp import QuaternionDMP, angle_between, matrix_from_quat
 from dmp_hfpc.contact_dmp import EPSILON
-from dmp_hfpc.dmp import DMPParameters
+from dmp_hfpc.dmp import DMPParameters, DMPState
 from dmp_hfpc.task import learn_task
 from dmp_hfpc.task_executor import FORCE_MODES, Extensions, TaskExecutor, force_mode
 
@@ -143,3 +144,136 @@ def test_halting_axes_and_bad_input(task):
     ex = TaskExecutor(task)
     with pytest.raises(ValueError, match="not finite"):
         ex.step(np.array([0.0, np.nan, 0.0]))
+
+
+@pytest.fixture(scope="module")
+def turning_demo():
+    """The slide with the tool turning 90 degrees and a press that swells 2 -> 4 -> 2 N."""
+    return contact_demo(turn_deg=90.0, press_bump=2.0)
+
+
+@pytest.fixture(scope="module")
+def turning_task(turning_demo):
+    return learn_task("turn", turning_demo)
+
+
+def test_learning_a_turning_demo_fits_its_orientation(turning_task):
+    for phase in turning_task.phases:
+        # The quaternion DMP's reproduction from the phase's own start (at rest): the
+        # in-contact phase starts turning at 14 deg/s, which a rollout from rest lags.
+        assert np.rad2deg(phase.fit_rmse["orientation_rmse"]) < 1.0
+    assert np.rad2deg(turning_task.phases[0].fit_rmse["orientation_rmse"]) < 0.01
+
+
+def test_open_loop_reproduces_a_turning_demonstration(turning_task, turning_demo):
+    """Orientation and angular velocity follow the demo through all three phases: the
+    phases hand over their angular velocity as they do their linear one."""
+    ex, log = run(turning_task, "open_loop", surface=-np.inf)
+    assert ex.done
+    demo = turning_demo
+    n = min(len(log), len(demo.times))
+    q = np.array([sp.orientation for sp in log[:n]])
+    err = np.rad2deg(angle_between(q, demo.orientations[:n]))
+    assert np.rad2deg(angle_between(demo.orientations[0], demo.orientations[-1])) == pytest.approx(90.0)
+    assert np.sqrt(np.mean(err ** 2)) < 0.2 and err.max() < 0.5        # deg (measured 0.07, 0.12)
+    _, omega, _ = QuaternionDMP.kinematics(demo.times, demo.orientations)
+    w = np.array([sp.angular_velocity for sp in log[:n]])
+    assert np.rad2deg(np.sqrt(np.mean(np.sum((w - omega[:n]) ** 2, axis=1)))) < 1.0   # deg/s of a 26 deg/s peak
+
+
+def test_the_learned_force_profile_is_followed_in_contact(turning_task, turning_demo):
+    """The press swells to 4 N mid-slide: the force DMP's forcing term carries it (a
+    DMP without one would go straight from 2 to 2 N)."""
+    ex, log = run(turning_task, "open_loop", surface=-np.inf)
+    phase = turning_task.phases[1]
+    sliding = np.array([sp.force for sp in log if sp.phase_type == "in_contact"])
+    t = np.linspace(0.0, 1.0, len(sliding))
+    # The demo's press along the tilted frame: |(0.3 f, 0, f)| for f = 2 + 2 sin(pi u).
+    expected = np.hypot(1.0, 0.3) * (2.0 + 2.0 * np.sin(np.pi * t))
+    assert sliding.max() == pytest.approx(4.0 * np.hypot(1.0, 0.3), abs=0.15)
+    assert np.sqrt(np.mean((sliding - expected) ** 2)) < 0.1
+    # The phase lasts until s, stepped by explicit Euler, is below exp(-alpha_s).
+    a_s = turning_task.params.alpha_s
+    assert len(sliding) == int(np.ceil(-a_s / np.log1p(-a_s * DT / phase.tau)))
+
+
+def _reference_rollout(task):
+    """The whole task open loop, stepped with DMP.step and QuaternionDMP.step on the
+    executor's phase schedule (s by explicit Euler, a phase ends at s <= exp(-alpha_s),
+    the next starts from the last state and its rates)."""
+    p = task.params
+    y, yd = task.phases[0].position.y0.copy(), np.zeros(3)
+    q, omega = task.phases[0].orientation.q0.copy(), np.zeros(3)
+    c, c_omega = task.phases[0].frame.q0.copy(), np.zeros(3)
+    f, f_rate = task.phases[0].force.y0.copy(), np.zeros(1)
+    out = []
+    for phase in task.phases:
+        tau = phase.tau
+        pos = DMPState(y.copy(), yd * tau, phase.position.goal.copy())
+        force = DMPState(f.copy(), f_rate * tau, phase.force.goal.copy())
+        y0, q0, c0, f0 = y.copy(), q.copy(), c.copy(), f.copy()
+        eta, c_eta = omega * tau, c_omega * tau
+        s = 1.0
+        while True:
+            phase.position.step(pos, s, DT, tau, y0)
+            q, eta, omega, _ = phase.orientation.step(q, eta, phase.orientation.goal, s, DT, tau, q0)
+            c, c_eta, c_omega, _ = phase.frame.step(c, c_eta, phase.frame.goal, s, DT, tau, c0)
+            phase.force.step(force, s, DT, tau, f0)
+            s = s - p.alpha_s * s / tau * DT
+            out.append(np.concatenate([pos.y, q, c, force.y]))
+            if s <= np.exp(-p.alpha_s):
+                break
+        y, yd, f, f_rate = pos.y, pos.yd, force.y, force.yd
+    return np.array(out)
+
+
+def test_the_online_step_equals_the_primitives_own_step(turning_task):
+    """The executor's float fast path is the same maths as DMP.step and
+    QuaternionDMP.step: over the whole 6.5 s task they agree to round-off."""
+    ex, log = run(turning_task, "open_loop", surface=-np.inf)
+    reference = _reference_rollout(turning_task)
+    online = np.array([np.concatenate([sp.position, sp.orientation, sp.frame, [sp.force]]) for sp in log])
+    assert online.shape == reference.shape
+    np.testing.assert_allclose(online, reference, rtol=0, atol=1e-12)
+
+
+def test_tool_frame_mode_uses_the_desired_orientation_and_projects_the_force(turning_task):
+    ex = TaskExecutor(turning_task, FORCE_MODES["open_loop"], frame_mode="tool")
+    learned = TaskExecutor(turning_task, FORCE_MODES["open_loop"])
+    for k in range(4000):                      # into the slide, the tool turned ~40 deg
+        a, b = ex.step(np.zeros(3)), learned.step(np.zeros(3))
+    assert a.phase_type == "in_contact"
+    assert a.frame == a.orientation and a.orientation == b.orientation
+    z_tool = matrix_from_quat(np.array(a.orientation))[:, 2]
+    z_cf = matrix_from_quat(np.array(b.frame))[:, 2]
+    assert a.force == pytest.approx(b.force * float(z_cf @ z_tool), rel=1e-9)
+    np.testing.assert_allclose(a.wrench[:3], a.force * z_tool, atol=1e-12)
+
+
+def test_goal_offset_moves_every_phase_goal(task):
+    offset = np.array([0.02, -0.01, 0.005])
+    ex, log = run(task, "open_loop", surface=-np.inf, goal_offset=offset)
+    plain, plain_log = run(task, "open_loop", surface=-np.inf)
+    assert ex.done and len(log) == len(plain_log)
+    # Each phase ends at its goal plus the offset, which a DMP reaches within 1 mm at s = 1 %.
+    np.testing.assert_allclose(np.array(log[-1].position) - plain_log[-1].position, offset, atol=1e-3)
+    assert abs(log[-1].position[2] - task.phases[-1].position.goal[2] - offset[2]) < 1e-3
+    with pytest.raises(ValueError, match="goal_offset"):
+        TaskExecutor(task, goal_offset=np.array([0.0, np.nan, 0.0]))
+    with pytest.raises(ValueError, match="goal_offset"):
+        TaskExecutor(task, goal_offset=np.zeros(2))
+
+
+def test_calibrate_noise_sets_mu0_from_the_settled_half_and_never_below_the_demo(task):
+    ex = TaskExecutor(task)
+    rng = np.random.default_rng(3)
+    settle = np.concatenate([np.full(100, 5.0), np.abs(rng.normal(0.6, 0.05, 100))])   # first half: settling
+    mu0 = ex.calibrate_noise(settle)
+    assert mu0 == pytest.approx(np.mean(settle[100:]) + 4.0 * np.std(settle[100:]), rel=1e-12)
+    assert ex.classifier.mu0 == (mu0,) * 4
+    quiet = ex.calibrate_noise(np.full(200, 1e-3))
+    assert quiet == task.mu0 and ex.classifier.mu0 == (task.mu0,) * 4
+    # A live sensor reading 0.6 N of bias no longer counts as contact after calibration.
+    biased = TaskExecutor(task)
+    biased.calibrate_noise(settle)
+    assert not any(biased.step(np.array([0.0, 0.0, -0.6])).in_contact for _ in range(200))
