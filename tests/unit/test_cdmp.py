@@ -8,20 +8,29 @@ from dmp_hfpc.cdmp import QuaternionDMP, angle_between, make_continuous, qdist, 
 
 from .demos import min_jerk, rotation
 
-# movement_primitives' CartesianDMP: 0.041 deg orientation RMSE; goal: half.
-RMSE_GOAL_DEG = 0.0205
 
 
 def _rmse_deg(a, b):
     return float(np.sqrt(np.mean(np.rad2deg(angle_between(a, b)) ** 2)))
 
 
+def _reference_rmse_deg(t, positions, q):
+    """movement_primitives' CartesianDMP on the same demo, 50 weights per dimension."""
+    from movement_primitives.dmp import CartesianDMP
+    ref = CartesianDMP(execution_time=t[-1], dt=1e-3, n_weights_per_dim=50)
+    ref.imitate(t, np.hstack([positions, q]))
+    _, Y = ref.open_loop()
+    n = min(len(Y), len(q))
+    return _rmse_deg(Y[:n, 3:], q[:n])
+
+
+# Measured: ours 0.0016 / 0.0063 / 0.0127 deg, the reference 0.0081 / 0.032 / 0.19 deg.
 @pytest.mark.parametrize("total_deg", [30.0, 120.0, 240.0])
-def test_reproduces_rotation(total_deg):
-    t, _ = min_jerk()
+def test_reproduces_rotation_at_half_the_reference_librarys_error(total_deg):
+    t, positions = min_jerk()
     q = rotation(t, total_deg)
     _, qs, _ = QuaternionDMP.fit(t, q).rollout()
-    assert _rmse_deg(qs, q) < RMSE_GOAL_DEG
+    assert _rmse_deg(qs, q) < 0.5 * _reference_rmse_deg(t, positions, q)
     assert np.rad2deg(angle_between(qs[-1], q[-1])) < 0.02
 
 

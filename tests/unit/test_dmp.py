@@ -8,14 +8,27 @@ from dmp_hfpc.dmp import DMP, DMPParameters, derivatives
 
 from .demos import min_jerk
 
-# movement_primitives 0.9.1 reproduces such a demo with 0.145 mm RMSE; the goal
-# is at most half of that.
-RMSE_GOAL = 0.0725e-3
+
+
+def rmse(a, b):
+    """m: RMS of the 3-D distance between two (T, 3) paths."""
+    return float(np.sqrt(np.mean(np.sum((a - b) ** 2, axis=1))))
 
 
 @pytest.fixture(scope="module")
 def demo():
     return min_jerk()
+
+
+def reference_rmse(t, y, truth):
+    """The reference library's reproduction error of the demo (t, y) against the path
+    truth, same basis count (movement_primitives' DMP, 50 weights per dimension)."""
+    from movement_primitives.dmp import DMP as ReferenceDMP
+    ref = ReferenceDMP(n_dims=3, execution_time=t[-1], dt=1e-3, n_weights_per_dim=50)
+    ref.imitate(t, y)
+    _, ys = ref.open_loop()
+    n = min(len(ys), len(truth))
+    return rmse(ys[:n], truth[:n])
 
 
 @pytest.fixture(scope="module")
@@ -29,11 +42,11 @@ def test_critically_damped_defaults():
     assert p.alpha_v == pytest.approx(p.alpha_z * p.alpha_z / 4)
 
 
-def test_reproduces_min_jerk_demo(demo, dmp):
+def test_reproduces_min_jerk_demo_at_half_the_reference_librarys_error(demo, dmp):
     t, y = demo
     _, ys, yds, _ = dmp.rollout(dt=1e-3)
     assert ys.shape == y.shape
-    assert np.sqrt(np.mean((ys - y) ** 2)) < RMSE_GOAL
+    assert rmse(ys, y) < 0.5 * reference_rmse(t, y, y)     # measured 0.020 mm vs 0.092 mm
     assert np.abs(ys[-1] - y[-1]).max() < 1e-4
 
 
@@ -67,7 +80,10 @@ def test_noisy_sensor_rate_demo_still_reproduces(demo):
     # reproduction within the same goal as for a clean demo.
     noisy = y + np.random.default_rng(1).normal(0.0, 1e-5, y.shape)
     _, ys, _, _ = DMP.fit(t, noisy).rollout()
-    assert np.sqrt(np.mean((ys - y) ** 2)) < RMSE_GOAL
+    # Measured 0.073 mm against the clean path; the reference, fitting the same noisy
+    # samples by finite differences, 1.13 mm.
+    assert rmse(ys, y) < 0.5 * reference_rmse(t, noisy, y)
+    assert rmse(ys, y) < 0.1e-3
 
 
 def test_derivatives_are_smooth_at_1khz(demo):
