@@ -10,7 +10,10 @@ Degenerate samples, and the rule chosen for each (it keeps C continuous):
   the nearest valid sample is held (the last one before; at the start of the
   demo, the first valid one).
 - the candidate y within `parallel_angle` of z (x = y_c x z is ill-conditioned):
-  the y axis of the last valid frame is the candidate instead.
+  the y axis of the last valid frame is the candidate instead; where that one is
+  within `parallel_angle` of z too (the force turned by ~90 degrees in a sample),
+  or there is no valid frame, the tool's x axis (it is at least 90 degrees less
+  parallel_angle from z, since the tool's y is near z).
 A demo with no valid sample at all has no force to learn from: ValueError.
 
 Frames: forces (T, 3) are the force the tool applies to the environment, in the
@@ -66,16 +69,18 @@ def frames_from_forces(forces: np.ndarray, tool_quats: np.ndarray, min_force: fl
     z = forces / np.maximum(magnitude, 1e-12)[:, None]
     tool_y = matrix_from_quat(tool_quats)[:, :, 1]
     frames, sin_angle = _frames(z, tool_y)
-    parallel = valid & (sin_angle < np.sin(parallel_angle))
+    limit = np.sin(parallel_angle)
+    parallel = valid & (sin_angle < limit)
     if np.any(parallel):
         good = valid & ~parallel
-        if not np.any(good):
-            raise ValueError("the tool's y axis is parallel to the force at every contact sample")
-        # Candidate = y of the last good frame; one pass suffices because a good
-        # frame's y is orthogonal to its own z and far from parallel to nearby z.
-        fallback_y = frames[_forward_fill(good), :, 1]
-        candidate = np.where(parallel[:, None], fallback_y, tool_y)
-        frames, _ = _frames(z, candidate)
+        tool_x = matrix_from_quat(tool_quats)[:, :, 0]
+        fallback = frames[_forward_fill(good), :, 1] if np.any(good) else tool_x
+        candidate = np.where(parallel[:, None], fallback, tool_y)
+        frames, sin_angle = _frames(z, candidate)
+        still = parallel & (sin_angle < limit)
+        if np.any(still):
+            candidate = np.where(still[:, None], tool_x, candidate)
+            frames, _ = _frames(z, candidate)
     frames = frames[_forward_fill(valid)]
     return frames, valid
 

@@ -69,3 +69,16 @@ def test_learned_frame_cdmp_tracks_a_rotating_force():
     _, qs, _ = QuaternionDMP.fit(demo.times, demo.frames).rollout(dt=1e-3)
     assert np.degrees(angle_between(qs, demo.frames)).max() < 0.2
     assert np.allclose(demo.magnitude, 3.0)
+
+
+def test_a_force_along_the_tools_y_still_gives_a_right_handed_frame():
+    """Found by the property test: the force turning 90 degrees onto the last frame's y
+    in one sample, and a press along the tool's y throughout, left x = 0."""
+    identity = np.tile([1.0, 0.0, 0.0, 0.0], (3, 1))
+    for forces in (np.array([[1.0, 0, 0], [0, 1.0, 0], [0, 1.0, 0]]), np.array([[0, 2.0, 0]] * 3)):
+        frames, valid = frames_from_forces(forces, identity)
+        assert valid.all()
+        for R, f in zip(frames, forces):
+            np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
+            np.testing.assert_allclose(R[:, 2], f / np.linalg.norm(f), atol=1e-12)
+            assert np.linalg.det(R) == pytest.approx(1.0)
