@@ -25,35 +25,15 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
-from dmp_hfpc.control import GAIN_NAMES, HybridCommandSet, HybridGains
+from dmp_hfpc.control import GAIN_NAMES, HybridGains
 from dmp_hfpc.ft_sensor import contact_wrench
 from dmp_hfpc.robot import ARM_JOINTS, BaxterArm
-from dmp_hfpc.supervisor import MODE_NAMES, ControlSupervisor
+from dmp_hfpc.supervisor import SETTABLE_MODES, ControlSupervisor
 from dmp_hfpc_msgs.msg import ControllerState, HybridCommand, JointEffortCommand
 from dmp_hfpc_msgs.srv import SetControlMode
+from dmp_hfpc_ros.conversions import command_from_msg, stamp_ns, wrench_values
 from dmp_hfpc_ros.service_guard import guarded
 from dmp_hfpc_ros.spinning import spin_events
-
-MODES = {"gravity_compensation": 0, "hold": 1, "hybrid": 2}
-
-
-def _ns(stamp) -> int:
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
-
-
-def command_from_msg(msg: HybridCommand) -> HybridCommandSet:
-    """HybridCommand (quaternions x, y, z, w) -> the control law's setpoint."""
-    p, o = msg.pose.position, msg.pose.orientation
-    c = msg.constraint_frame
-    t, a, w = msg.twist, msg.accel, msg.wrench_desired
-    return HybridCommandSet(
-        pose=pin.SE3(pin.Quaternion(o.w, o.x, o.y, o.z).normalized().toRotationMatrix(), np.array([p.x, p.y, p.z])),
-        twist=np.array([t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z]),
-        accel=np.array([a.linear.x, a.linear.y, a.linear.z, a.angular.x, a.angular.y, a.angular.z]),
-        frame=pin.Quaternion(c.w, c.x, c.y, c.z).normalized().toRotationMatrix(),
-        selection=np.clip(np.array(msg.selection, dtype=float), 0.0, 1.0),
-        wrench=np.array([w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z]),
-        ies_beta=float(msg.ies_beta))
 
 
 class HybridControllerNode(Node):
@@ -72,11 +52,11 @@ class HybridControllerNode(Node):
         self.declare_parameter("setpoint_wait", 0.01)
         gains = HybridGains.from_parameters({n: self.get_parameter(n).value for n in GAIN_NAMES})
         initial = str(self.get_parameter("initial_mode").value)
-        if initial not in MODES:
-            raise ValueError(f"initial_mode must be one of {sorted(MODES)}, got {initial!r}")
+        if initial not in SETTABLE_MODES:
+            raise ValueError(f"initial_mode must be one of {sorted(SETTABLE_MODES)}, got {initial!r}")
         self.arm = BaxterArm()
         self.supervisor = ControlSupervisor(self.arm, gains, command_timeout=float(
-            self.get_parameter("command_timeout").value), mode=MODES[initial])
+            self.get_parameter("command_timeout").value), mode=SETTABLE_MODES[initial])
         self.state_timeout = float(self.get_parameter("state_timeout").value)
         self.decimation = max(1, int(self.get_parameter("state_decimation").value))
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -105,26 +85,21 @@ class HybridControllerNode(Node):
         self.get_logger().info(f"hybrid controller up, mode {initial}, Kf {gains.kf[2]}, KI {gains.ki[2]}")
 
     def _on_wrench(self, msg: WrenchStamped) -> None:
-        f, t = msg.wrench.force, msg.wrench.torque
-        reading = np.array([f.x, f.y, f.z, t.x, t.y, t.z])
+        reading = wrench_values(msg.wrench)
         if np.all(np.isfinite(reading)):          # a NaN reading is dropped, the last good one kept
             self._reading = reading
 
     def _on_command(self, msg: HybridCommand) -> None:
         try:
             cmd = command_from_msg(msg)
-        except (ValueError, RuntimeError) as exc:
-            self.get_logger().error(f"bad HybridCommand ignored: {exc}")
+        except ValueError as exc:
+            self.get_logger().error(f"bad HybridCommand ignored: {exc}", throttle_duration_sec=1.0)
             return
-        values = np.concatenate([cmd.pose.translation, cmd.twist, cmd.accel, cmd.wrench])
-        if not np.all(np.isfinite(values)):
-            self.get_logger().error("HybridCommand with NaN or inf ignored")
-            return
-        self.supervisor.set_command(cmd, _ns(msg.header.stamp) * 1e-9)
-        self._command_stamp = _ns(msg.header.stamp)
+        self.supervisor.set_command(cmd, stamp_ns(msg.header.stamp) * 1e-9)
+        self._command_stamp = stamp_ns(msg.header.stamp)
         self._starved = False
         pending = self._pending
-        if pending is not None and _ns(pending.header.stamp) <= self._command_stamp:
+        if pending is not None and stamp_ns(pending.header.stamp) <= self._command_stamp:
             self._pending = None
             self._answer(pending)
 
@@ -154,7 +129,7 @@ class HybridControllerNode(Node):
         # once until a setpoint arrives again, so the stale-setpoint hold runs at
         # full rate instead of one tick per setpoint_wait.
         if (self.sync and not self._starved and self.supervisor.mode == ControllerState.MODE_HYBRID
-                and _ns(msg.header.stamp) > self._command_stamp):
+                and stamp_ns(msg.header.stamp) > self._command_stamp):
             if self._pending is not None:
                 self._answer(self._pending)
             self._pending, self._pending_wall = msg, time.monotonic()
@@ -172,7 +147,7 @@ class HybridControllerNode(Node):
         sensor_R = pin.updateFramePlacement(self.arm.model, self.arm.data, self.arm.sensor_frame).rotation
         wrench = contact_wrench(self._reading, sensor_R, self.arm.tool.mass_below_sensor,
                                 self.arm.tool.com_below_sensor)
-        t = _ns(msg.header.stamp) * 1e-9
+        t = stamp_ns(msg.header.stamp) * 1e-9
         result = self.supervisor.tick(t, q, dq, wrench)
         e = self._effort
         e.header.stamp = msg.header.stamp

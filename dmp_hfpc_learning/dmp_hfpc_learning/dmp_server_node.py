@@ -28,7 +28,6 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
-from dmp_hfpc.contact import IN_CONTACT, MAKING_CONTACT
 from dmp_hfpc.demonstration import load_bag
 from dmp_hfpc.dmp import DMPParameters
 from dmp_hfpc.execution import ExecutionRecorder, metrics
@@ -39,20 +38,14 @@ from dmp_hfpc.task_executor import (EXTENSION_PARAMETERS, SETTLE_TIME, Extension
                                     configured_extensions)
 from dmp_hfpc_msgs.msg import ControllerState, ExecutionMetrics, HybridCommand, PhaseInfo
 from dmp_hfpc_msgs.srv import ExecuteTask, LearnTask, ListTasks, SetControlMode
+from dmp_hfpc_ros.conversions import PHASE_TYPE_CODES, fill_command, stamp_ns, wrench_values
 from dmp_hfpc_ros.service_guard import guarded
 from dmp_hfpc_ros.spinning import spin_events
-
-PHASE_TYPES = {MAKING_CONTACT: 1, IN_CONTACT: 2, "breaking_contact": 3}
-
-
-def _ns(stamp) -> int:
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
-
 
 def phase_infos(task) -> list[PhaseInfo]:
     out = []
     for p in task.phases:
-        info = PhaseInfo(name=p.name, type=PHASE_TYPES[p.type], start_time=p.start_time, end_time=p.end_time,
+        info = PhaseInfo(name=p.name, type=PHASE_TYPE_CODES[p.type], start_time=p.start_time, end_time=p.end_time,
                          samples=p.samples)
         for key in ("position_rmse", "orientation_rmse", "frame_rmse", "force_rmse"):
             setattr(info, key, float(p.fit_rmse.get(key, 0.0)))
@@ -122,8 +115,7 @@ class DmpServer(Node):
     # -- 1 kHz path -------------------------------------------------------------------------------
 
     def _on_wrench(self, msg: WrenchStamped) -> None:
-        f, t = msg.wrench.force, msg.wrench.torque
-        self._reading = np.array([f.x, f.y, f.z, t.x, t.y, t.z])
+        self._reading = wrench_values(msg.wrench)
 
     def _on_controller(self, msg: ControllerState) -> None:
         run = self.run
@@ -141,7 +133,7 @@ class DmpServer(Node):
                 self._finish(run, "error", "joint states lack the right-arm joints")
                 return
         q = np.array(msg.position)[self._index]
-        t = _ns(msg.header.stamp) * 1e-9
+        t = stamp_ns(msg.header.stamp) * 1e-9
         run.t0 = t if run.t0 is None else run.t0
         pin.forwardKinematics(self.arm.model, self.arm.data, q)
         pin.updateFramePlacements(self.arm.model, self.arm.data)
@@ -173,26 +165,7 @@ class DmpServer(Node):
                          f"{sp.phase_name!r} (no contact reached?)")
 
     def _publish(self, stamp, sp) -> None:
-        m = self._msg
-        m.header.stamp = stamp
-        m.header.frame_id = "base"
-        p, o = m.pose.position, m.pose.orientation
-        p.x, p.y, p.z = sp.position
-        o.w, o.x, o.y, o.z = sp.orientation
-        (m.twist.linear.x, m.twist.linear.y, m.twist.linear.z) = sp.linear_velocity
-        (m.twist.angular.x, m.twist.angular.y, m.twist.angular.z) = sp.angular_velocity
-        (m.accel.linear.x, m.accel.linear.y, m.accel.linear.z) = sp.linear_acceleration
-        (m.accel.angular.x, m.accel.angular.y, m.accel.angular.z) = sp.angular_acceleration
-        c = m.constraint_frame
-        c.w, c.x, c.y, c.z = sp.frame
-        m.selection = list(sp.selection)
-        m.force_desired = float(sp.force)
-        w = m.wrench_desired
-        w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z = sp.wrench
-        m.ies_beta = float(sp.ies_beta)
-        m.phase_name = sp.phase_name
-        m.phase_type = PHASE_TYPES[sp.phase_type]
-        self.pub.publish(m)
+        self.pub.publish(fill_command(self._msg, stamp, sp))
 
     def _finish(self, run: Run, status: str, message: str) -> None:
         run.status, run.message = status, message

@@ -25,7 +25,6 @@ import time
 
 import numpy as np
 import rclpy
-from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
@@ -42,20 +41,12 @@ from dmp_hfpc.simulation import SimSession
 from dmp_hfpc.world import SceneConfig
 from dmp_hfpc_msgs.msg import JointEffortCommand
 from dmp_hfpc_msgs.srv import ResetScene, RunDemonstration
+from dmp_hfpc_ros.conversions import efforts_in_order, set_wrench, stamp_from_seconds, stamp_ns
 from dmp_hfpc_ros.service_guard import guarded
 
 MODES = ("lockstep", "realtime")
 TIMING_WINDOW = 10_000      # steps per /sim/timing report
 PUBLISH_DEPTH = 1000        # messages of history per published topic (1 s at 1 kHz)
-
-
-def _stamp(t: float) -> Time:
-    ns = int(round(t * 1e9))
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-
-
-def _ns(stamp: Time) -> int:
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
 class SimBridge(Node):
@@ -140,47 +131,36 @@ class SimBridge(Node):
         self._command_wall = time.monotonic()
 
     def _torques(self, msg: JointEffortCommand | None) -> np.ndarray | None:
-        if msg is None or len(msg.name) != len(msg.effort):
-            return None
-        tau = np.zeros(7)
-        seen = 0
-        for name, effort in zip(msg.name, msg.effort):
-            i = self._index.get(name)
-            if i is None or not np.isfinite(effort):
-                return None
-            tau[i] = effort
-            seen += 1
-        return tau if seen == 7 else None
+        return None if msg is None else efforts_in_order(msg.name, msg.effort, self._index, len(ARM_JOINTS))
 
     # -- the loop ---------------------------------------------------------------------------------
 
     def _publish(self, state) -> int:
         clock, js, w, wf, pose, c = self._msgs
-        stamp = _stamp(state.time)
+        stamp = stamp_from_seconds(state.time)
         clock.clock = stamp
         self.pub_clock.publish(clock)
         # The wrench goes out before the joint state: the state triggers the controller
         # and the DMP server, which should then hold this step's reading, not the last.
         for msg, v in ((w, state.wrench), (wf, state.wrench_filtered)):
             msg.header.stamp = stamp
-            f, t = msg.wrench.force, msg.wrench.torque
-            f.x, f.y, f.z, t.x, t.y, t.z = (float(x) for x in v)
+            set_wrench(msg.wrench, v)
             (self.pub_wrench if msg is w else self.pub_filtered).publish(msg)
         js.header.stamp = stamp
         js.position, js.velocity, js.effort = state.positions.tolist(), state.velocities.tolist(), state.efforts.tolist()
         self.pub_joints.publish(js)
         self._steps += 1
         if self._steps % self.truth_decimation:
-            return _ns(stamp)
+            return stamp_ns(stamp)
         pose.header.stamp = stamp
         pp, po = pose.pose.position, pose.pose.orientation
         pp.x, pp.y, pp.z = (float(x) for x in state.tool_position)
         po.w, po.x, po.y, po.z = (float(x) for x in state.tool_orientation)
         self.pub_pose.publish(pose)
         c.header.stamp = stamp
-        c.wrench.force.x, c.wrench.force.y, c.wrench.force.z = (float(x) for x in state.contact_force)
+        set_wrench(c.wrench, state.contact_force)
         self.pub_contact.publish(c)
-        return _ns(stamp)
+        return stamp_ns(stamp)
 
     def run(self, executor) -> None:
         """The simulation loop, on the calling thread; callbacks (commands, services)
@@ -201,17 +181,17 @@ class SimBridge(Node):
                         "a publisher: stepping in lockstep with it" if controlled else
                         "no publisher: holding the arm at real time"))
             state = self.session.state()
-            stamp_ns = self._publish(state)
+            step_ns = self._publish(state)
             epoch = self._epoch
             tau = None
             if self.mode == "lockstep" and controlled:
                 deadline = time.monotonic() + self.lockstep_timeout
-                while not self._answers(stamp_ns):
+                while not self._answers(step_ns):
                     left = deadline - time.monotonic()
                     if left <= 0:
                         break
                     executor.spin_once(timeout_sec=left)
-                tau = self._torques(self._command) if self._answers(stamp_ns) else None
+                tau = self._torques(self._command) if self._answers(step_ns) else None
                 if tau is None and time.monotonic() - warned > 5.0:
                     warned = time.monotonic()
                     self.get_logger().warn("no valid command answered the last state in "
@@ -256,8 +236,8 @@ class SimBridge(Node):
             self.get_logger().info(f"step period p50 {stats[0] * 1e6:.0f} us, p99 {stats[1] * 1e6:.0f} us, "
                                    f"max {stats[2] * 1e6:.0f} us, {missed:.0f} missed per 10k steps")
 
-    def _answers(self, stamp_ns: int) -> bool:
-        return self._command is not None and _ns(self._command.state_stamp) == stamp_ns
+    def _answers(self, step_ns: int) -> bool:
+        return self._command is not None and stamp_ns(self._command.state_stamp) == step_ns
 
     # -- services ---------------------------------------------------------------------------------
 
@@ -290,7 +270,7 @@ class SimBridge(Node):
         try:
             response.duration = float(self.session.start_demonstration(request.task, float(request.duration)))
             self._replaced()
-            response.start = _stamp(self.session.world.time)
+            response.start = stamp_from_seconds(self.session.world.time)
         except ValueError as exc:
             response.success, response.message = False, f"run_demonstration refused: {exc}"
             return response

@@ -20,7 +20,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import pinocchio as pin
 
 from .control import ControlOutput, HybridCommandSet, HybridController, HybridGains
 from .robot import BaxterArm
@@ -28,6 +27,8 @@ from .robot import BaxterArm
 GRAVITY_COMPENSATION, HOLD, HYBRID, SAFETY_STOP = 0, 1, 2, 3
 MODE_NAMES = {GRAVITY_COMPENSATION: "gravity_compensation", HOLD: "hold", HYBRID: "hybrid",
               SAFETY_STOP: "safety_stop"}
+# What set_mode takes, by name (SAFETY_STOP is entered, never set).
+SETTABLE_MODES = {MODE_NAMES[m]: m for m in (GRAVITY_COMPENSATION, HOLD, HYBRID)}
 COMMAND_TIMEOUT = 0.05       # s
 JOINT_JUMP = 0.05            # rad between two states (50 rad/s at 1 kHz): a teleport, not motion
 
@@ -59,7 +60,7 @@ class ControlSupervisor:
 
     def set_mode(self, mode: int) -> str:
         """Switch mode; HOLD latches the current pose.  Returns a description."""
-        if mode not in (GRAVITY_COMPENSATION, HOLD, HYBRID):
+        if mode not in SETTABLE_MODES.values():
             raise ValueError(f"mode must be 0 (gravity compensation), 1 (hold) or 2 (hybrid), got {mode}")
         if mode == HOLD:
             if self._q is None:

@@ -70,14 +70,18 @@ def _sim_time(node, seconds_of_sim, wall_limit=120.0):
     sub = node.create_subscription(Clock, "/clock", lambda m: now.__setitem__("t", m.clock.sec + m.clock.nanosec * 1e-9), 10)
     end = time.monotonic() + wall_limit
     start = None
-    while time.monotonic() < end:
-        rclpy.spin_once(node, timeout_sec=0.05)
-        if "t" in now:
-            start = now["t"] if start is None else start
-            if now["t"] - start >= seconds_of_sim:
-                break
-    node.destroy_subscription(sub)
-    assert start is not None, "no /clock"
+    try:
+        while time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.05)
+            if "t" in now:
+                start = now["t"] if start is None else start
+                if now["t"] - start >= seconds_of_sim:
+                    return
+    finally:
+        node.destroy_subscription(sub)
+    assert start is not None, f"no /clock in {wall_limit} s of wall time"
+    pytest.fail(f"the simulator advanced {now['t'] - start:.3f} s of the {seconds_of_sim} s of sim time "
+                f"asked for in {wall_limit} s of wall time")
 
 
 def _record(graph, node, bag, demo_task="slide", seconds=None, topics=()):

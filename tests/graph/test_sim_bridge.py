@@ -41,6 +41,16 @@ def _spin(node, seconds):
         rclpy.spin_once(node, timeout_sec=0.01)
 
 
+def _spin_until(node, done, what: str, wall_limit: float = 120.0):
+    """Spin until done() holds; fail, saying what never happened, after wall_limit s."""
+    import rclpy
+    end = time.monotonic() + wall_limit
+    while not done():
+        if time.monotonic() > end:
+            pytest.fail(f"{what} did not happen within {wall_limit} s of wall time")
+        rclpy.spin_once(node, timeout_sec=0.01)
+
+
 def _ns(stamp):
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
@@ -65,11 +75,12 @@ def test_publishes_every_topic_at_1khz_sim_time(start_node, rclpy_node):
     w = Collector(rclpy_node, WrenchStamped, "/ft_sensor/wrench")
     wf = Collector(rclpy_node, WrenchStamped, "/ft_sensor/wrench_filtered")
     clock = Collector(rclpy_node, Clock, "/clock")
-    _spin(rclpy_node, 3.0)
+    # 2 s of sim time on every topic, however slowly this machine runs it.
+    _spin_until(rclpy_node, lambda: min(len(c.items) for c in (js, w, wf, clock)) >= 2000,
+                "2000 messages on each topic")
     for c in (js, w, wf, clock):
         rclpy_node.destroy_subscription(c.sub)
     stamps = np.array([_ns(m.header.stamp) for _, m in js.items])
-    assert len(stamps) > 500
     steps = np.diff(stamps)
     assert np.all(steps == 1_000_000), f"sim-time steps other than 1 ms: {set(steps.tolist())}"
     # The other topics carry the same 1 ms grid (a few messages may straddle the window's edges).
@@ -93,11 +104,13 @@ def _trajectory(start_node, rclpy_node):
     demo = call(rclpy_node, RunDemonstration, "/sim/run_demonstration", RunDemonstration.Request(task="slide"))
     assert demo.success, demo.message
     js = Collector(rclpy_node, JointState, "/joint_states")
-    _spin(rclpy_node, 3.0)
+    t0 = _ns(demo.start)
+    # 0.9 s of the demonstration, counted in sim time.
+    _spin_until(rclpy_node, lambda: bool(js.items) and _ns(js.items[-1][1].header.stamp) - t0 >= 900_000_000,
+                "0.9 s of sim time after the demonstration's start")
     rclpy_node.destroy_subscription(js.sub)
     sim.stop()
     ctl.stop()
-    t0 = _ns(demo.start)
     return {_ns(m.header.stamp) - t0: np.array(m.position) for _, m in js.items if _ns(m.header.stamp) >= t0}
 
 
@@ -105,7 +118,8 @@ def test_lockstep_is_deterministic(start_node, rclpy_node):
     a = _trajectory(start_node, rclpy_node)
     b = _trajectory(start_node, rclpy_node)
     common = sorted(set(a) & set(b))
-    assert len(common) > 300, "the two runs share too few sim-time stamps to compare"
+    # Both runs hold every 1 ms stamp of the first 0.9 s (the subscription may join late).
+    assert len(common) >= 800, "the two runs share too few sim-time stamps to compare"
     moved = max(np.abs(a[t] - a[common[0]]).max() for t in common)
     assert moved > 1e-3, "the demonstrator did not move the arm"
     # Identical up to rounding: across processes, Eigen inside Pinocchio may take
@@ -116,17 +130,21 @@ def test_lockstep_is_deterministic(start_node, rclpy_node):
     assert worst < 1e-12
 
 
-def test_realtime_mode_keeps_1khz_of_wall_time(start_node, rclpy_node):
+def test_realtime_mode_never_runs_ahead_of_wall_time(start_node, rclpy_node):
+    """Realtime mode is paced by the wall clock: sim time never gets ahead of it (how
+    far a loaded machine falls behind is a benchmark's figure, benchmarks/bench_sim.py),
+    and the stamps stay on the 1 ms grid, late steps included."""
     from sensor_msgs.msg import JointState
     sim = _sim(start_node, "mode:=realtime")
-    _spin(rclpy_node, 3.0)
     js = Collector(rclpy_node, JointState, "/joint_states")
-    _spin(rclpy_node, 4.0)
+    _spin_until(rclpy_node, lambda: len(js.items) >= 2000, "2000 joint states")
     rclpy_node.destroy_subscription(js.sub)
-    wall = js.items[-1][0] - js.items[0][0]
-    sim_span = (_ns(js.items[-1][1].header.stamp) - _ns(js.items[0][1].header.stamp)) * 1e-9
-    # Sim time follows wall time; the reported jitter figures are in benchmarks/bench_sim.py.
-    assert sim_span / wall == pytest.approx(1.0, abs=0.1)
+    (wall0, first), (wall1, last) = js.items[0], js.items[-1]
+    sim_span = (_ns(last.header.stamp) - _ns(first.header.stamp)) * 1e-9
+    # Slack for the delivery latency of the first message (received late, it shortens
+    # the wall span).
+    assert sim_span <= (wall1 - wall0) + 0.05
+    assert np.all(np.diff([_ns(m.header.stamp) for _, m in js.items]) % 1_000_000 == 0)
     assert sim.alive()
 
 
@@ -163,6 +181,7 @@ def test_tare_removes_the_bias(start_node, rclpy_node):
         _spin(rclpy_node, 0.1)
     rclpy_node.destroy_subscription(before.sub)
     assert len(before.items) >= 500, "the simulator published no wrench:\n" + sim.output()
+    biased = np.array([[m.wrench.force.x, m.wrench.force.y, m.wrench.force.z] for _, m in before.items[-200:]])
     tared = call(rclpy_node, Trigger, "/ft_sensor/tare", Trigger.Request())
     assert tared.success, tared.message
     w = Collector(rclpy_node, WrenchStamped, "/ft_sensor/wrench")
@@ -171,6 +190,9 @@ def test_tare_removes_the_bias(start_node, rclpy_node):
         _spin(rclpy_node, 0.1)
     rclpy_node.destroy_subscription(w.sub)
     f = np.array([[m.wrench.force.x, m.wrench.force.y, m.wrench.force.z] for _, m in w.items[-200:]])
-    # Tared: the free tool reads its own weight only (x, y ~ 0 with the tool pointing down).
+    # Tared: the free tool reads its own weight only (x, y ~ 0 with the tool pointing
+    # down), and exactly the configured bias is gone on every axis, z's 1.0 N included.
+    # Tolerance: 4 sigma of a 200-sample mean of 0.02 N noise is 0.006 N.
     np.testing.assert_allclose(f.mean(axis=0)[:2], 0.0, atol=0.02)
+    np.testing.assert_allclose(biased.mean(axis=0) - f.mean(axis=0), [0.5, -0.5, 1.0], atol=0.01)
     assert sim.alive()

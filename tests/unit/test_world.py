@@ -154,8 +154,10 @@ def test_bad_initial_configuration(world):
 
 def test_renders_a_png_of_each_scene(arm, tmp_path):
     import os
-    if os.environ.get("DMP_HFPC_NO_APT") == "1":
-        pytest.skip("setup ran without apt (DMP_HFPC_NO_APT=1): no EGL for offscreen rendering")
+    # setup.sh writes DMP_HFPC_RENDERING=0 into env.sh when it could not install EGL
+    # (DMP_HFPC_NO_APT=1, not root, or apt failing), and says so in its log.
+    if os.environ.get("DMP_HFPC_RENDERING") != "1":
+        pytest.skip("setup found no EGL for offscreen rendering (DMP_HFPC_RENDERING is not 1)")
     import matplotlib.image
     from dmp_hfpc.render import render_png
     for scene in ("table", "bowl"):

@@ -9,6 +9,7 @@ import time
 
 import rclpy
 from geometry_msgs.msg import WrenchStamped
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -25,9 +26,8 @@ def main() -> None:
     deadline = time.monotonic() + 30
     while any(p.get_subscription_count() == 0 for p in pubs.values()):
         if time.monotonic() > deadline:
-            sys.exit("no subscriber appeared")
+            sys.exit("no subscriber appeared in 30 s")
         time.sleep(0.01)
-    time.sleep(0.2)
     js, w = JointState(), WrenchStamped()
     js.name = [f"right_{j}" for j in ("s0", "s1", "e0", "e1", "w0", "w1", "w2")]
     t0, k = time.monotonic(), 0
@@ -42,8 +42,11 @@ def main() -> None:
         delay = t0 + k / rate - time.monotonic()
         if delay > 0:
             time.sleep(delay)
+    # Reliable delivery: the writers stay until every subscriber acknowledged everything.
+    for topic, pub in pubs.items():
+        if not pub.wait_for_all_acked(Duration(seconds=30)):
+            sys.exit(f"{topic}: not every message was acknowledged within 30 s")
     print(f"sent {k} {k}", flush=True)
-    time.sleep(1.0)   # let reliable delivery finish before the writers go away
     node.destroy_node()
     rclpy.shutdown()
 

@@ -1,0 +1,112 @@
+"""Messages <-> the core's arrays, one function each way, shared by the nodes.
+
+Quaternions are (x, y, z, w) in messages and (w, x, y, z) in the core.  Wrenches
+are (6,) arrays (force N, torque N m); stamps are integer nanoseconds of the
+state's clock (sim time in simulation).  The functions fill preallocated
+messages in place, because the nodes publish them at 1 kHz.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+from builtin_interfaces.msg import Time
+
+from dmp_hfpc.contact import BREAKING_CONTACT, IN_CONTACT, MAKING_CONTACT
+from dmp_hfpc.control import HybridCommandSet
+from dmp_hfpc.task_executor import Setpoint
+from dmp_hfpc_msgs.msg import HybridCommand
+
+# The core's phase types as HybridCommand.phase_type (PhaseInfo.type uses the same numbers).
+PHASE_TYPE_CODES = {MAKING_CONTACT: HybridCommand.PHASE_MAKING_CONTACT, IN_CONTACT: HybridCommand.PHASE_IN_CONTACT,
+                    BREAKING_CONTACT: HybridCommand.PHASE_BREAKING_CONTACT}
+
+
+def stamp_ns(stamp: Time) -> int:
+    """A builtin_interfaces/Time as integer nanoseconds."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def stamp_from_seconds(t: float) -> Time:
+    ns = int(round(t * 1e9))
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def wrench_values(wrench) -> np.ndarray:
+    """(6,) from a geometry_msgs/Wrench."""
+    f, t = wrench.force, wrench.torque
+    return np.array([f.x, f.y, f.z, t.x, t.y, t.z])
+
+
+def set_wrench(wrench, values) -> None:
+    """Write (6,) (or (3,): force only) values into a geometry_msgs/Wrench."""
+    f, t = wrench.force, wrench.torque
+    f.x, f.y, f.z = float(values[0]), float(values[1]), float(values[2])
+    if len(values) == 6:
+        t.x, t.y, t.z = float(values[3]), float(values[4]), float(values[5])
+
+
+def _rotation(q) -> np.ndarray:
+    """(3, 3) from a geometry_msgs/Quaternion; a zero or non-finite one is a ValueError."""
+    values = np.array([q.w, q.x, q.y, q.z])
+    norm = float(np.linalg.norm(values))
+    if not np.isfinite(norm) or norm < 1e-6:
+        raise ValueError(f"quaternion (x, y, z, w) = ({q.x}, {q.y}, {q.z}, {q.w}) is not a rotation")
+    return pin.Quaternion(*(values / norm)).toRotationMatrix()
+
+
+def command_from_msg(msg: HybridCommand) -> HybridCommandSet:
+    """The control law's setpoint from a HybridCommand (base frame); ValueError for
+    NaN or inf anywhere, a quaternion that is not a rotation, or a selection that is
+    not six values."""
+    p, t, a = msg.pose.position, msg.twist, msg.accel
+    selection = np.array(msg.selection, dtype=float)
+    if selection.shape != (6,):
+        raise ValueError(f"selection needs 6 values, got {len(msg.selection)}")
+    cmd = HybridCommandSet(
+        pose=pin.SE3(_rotation(msg.pose.orientation), np.array([p.x, p.y, p.z])),
+        twist=np.array([t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z]),
+        accel=np.array([a.linear.x, a.linear.y, a.linear.z, a.angular.x, a.angular.y, a.angular.z]),
+        frame=_rotation(msg.constraint_frame),
+        selection=np.clip(selection, 0.0, 1.0),
+        wrench=wrench_values(msg.wrench_desired),
+        ies_beta=float(msg.ies_beta))
+    values = np.concatenate([cmd.pose.translation, cmd.twist, cmd.accel, cmd.wrench, selection, [cmd.ies_beta]])
+    if not np.all(np.isfinite(values)):
+        raise ValueError("NaN or inf in the command")
+    return cmd
+
+
+def fill_command(msg: HybridCommand, stamp: Time, sp: Setpoint) -> HybridCommand:
+    """Write an executor setpoint into msg (in place), stamped with the state it answers."""
+    msg.header.stamp = stamp
+    msg.header.frame_id = "base"
+    p, o = msg.pose.position, msg.pose.orientation
+    p.x, p.y, p.z = sp.position
+    o.w, o.x, o.y, o.z = sp.orientation
+    (msg.twist.linear.x, msg.twist.linear.y, msg.twist.linear.z) = sp.linear_velocity
+    (msg.twist.angular.x, msg.twist.angular.y, msg.twist.angular.z) = sp.angular_velocity
+    (msg.accel.linear.x, msg.accel.linear.y, msg.accel.linear.z) = sp.linear_acceleration
+    (msg.accel.angular.x, msg.accel.angular.y, msg.accel.angular.z) = sp.angular_acceleration
+    c = msg.constraint_frame
+    c.w, c.x, c.y, c.z = sp.frame
+    msg.selection = list(sp.selection)
+    msg.force_desired = float(sp.force)
+    set_wrench(msg.wrench_desired, sp.wrench)
+    msg.ies_beta = float(sp.ies_beta)
+    msg.phase_name = sp.phase_name
+    msg.phase_type = PHASE_TYPE_CODES[sp.phase_type]
+    return msg
+
+
+def efforts_in_order(names, efforts, index: dict[str, int], n: int) -> np.ndarray | None:
+    """(n,) torques ordered by index (joint name -> position) from a command's names and
+    efforts; None unless every one of the n joints is named once with a finite effort."""
+    if len(names) != len(efforts) or len(names) != n:
+        return None
+    tau = np.full(n, np.nan)
+    for name, effort in zip(names, efforts):
+        i = index.get(name)
+        if i is None or not np.isnan(tau[i]) or not np.isfinite(effort):
+            return None
+        tau[i] = effort
+    return tau if np.all(np.isfinite(tau)) else None

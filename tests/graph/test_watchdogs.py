@@ -1,0 +1,276 @@
+"""Faults at the controller and the DMP server, as real nodes fed by the test: a NaN
+wrench or a bad command is dropped and the last good one kept, a silent simulator
+trips the state watchdog, and a run aborts on a NaN F/T reading or at its timeout.
+
+The test plays the simulator: it publishes joint states (stamped 1 ms apart, so the
+nodes' sim time is the test's count, not the wall clock) and F/T readings, and
+waits for conditions it can observe on the nodes' outputs, each with a wall limit."""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from dmp_hfpc.ft_sensor import contact_wrench
+from dmp_hfpc.robot import ARM_JOINTS, BaxterArm
+from dmp_hfpc.task import learn_task, save_task
+
+from ..unit.demos import contact_demo
+from .conftest import call
+
+pytestmark = pytest.mark.graph
+
+Q = np.array([0.5, -0.2, 0.0, 1.9, 0.0, 0.9, 0.0])    # gravity torques inside the effort limits
+READING = np.array([1.0, 2.0, -3.0, 0.1, 0.0, -0.05])  # a sensor reading, sensor frame
+WALL_LIMIT = 60.0
+
+
+def _controller(start_node, *params):
+    args = ["ros2", "run", "dmp_hfpc_control", "hybrid_controller", "--ros-args", "-p", "state_decimation:=1"]
+    for p in params:
+        args += ["-p", p]
+    return start_node(args, "controller")
+
+
+class FakeSim:
+    """The test's node as the simulator: states and readings out, efforts and controller states in."""
+
+    def __init__(self, node):
+        from dmp_hfpc_msgs.msg import ControllerState, JointEffortCommand
+        from geometry_msgs.msg import WrenchStamped
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from sensor_msgs.msg import JointState
+        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        self.node = node
+        self.pub_state = node.create_publisher(JointState, "/joint_states", qos)
+        self.pub_wrench = node.create_publisher(WrenchStamped, "/ft_sensor/wrench", qos)
+        self.efforts: dict[int, np.ndarray] = {}
+        self.effort_log: list[tuple[int, np.ndarray]] = []
+        self.states: dict[int, object] = {}
+        self.subs = [
+            node.create_subscription(JointEffortCommand, "/hybrid_controller/effort_command", self._on_effort, qos),
+            node.create_subscription(ControllerState, "/hybrid_controller/state",
+                                     lambda m: self.states.__setitem__(_ns(m.state_stamp), m), qos)]
+        self.js, self.wrench = JointState(), WrenchStamped()
+        self.js.name = list(ARM_JOINTS)
+        self.k = 0
+
+    def _on_effort(self, msg) -> None:
+        effort = np.array(msg.effort)
+        self.efforts[_ns(msg.state_stamp)] = effort
+        self.effort_log.append((_ns(msg.state_stamp), effort))
+
+    def close(self) -> None:
+        for sub in self.subs:
+            self.node.destroy_subscription(sub)
+        self.node.destroy_publisher(self.pub_state)
+        self.node.destroy_publisher(self.pub_wrench)
+
+    def publish(self, reading=None, q=Q) -> int:
+        """One step: the reading (if any), then the state stamped k ms; returns its stamp (ns)."""
+        stamp_ns = self.k * 1_000_000
+        sec, nanosec = divmod(stamp_ns, 1_000_000_000)
+        if reading is not None:
+            self.wrench.header.stamp.sec, self.wrench.header.stamp.nanosec = sec, nanosec
+            f, t = self.wrench.wrench.force, self.wrench.wrench.torque
+            f.x, f.y, f.z, t.x, t.y, t.z = (float(v) for v in reading)
+            self.pub_wrench.publish(self.wrench)
+        self.js.header.stamp.sec, self.js.header.stamp.nanosec = sec, nanosec
+        self.js.position, self.js.velocity = [float(v) for v in q], [0.0] * 7
+        self.pub_state.publish(self.js)
+        self.k += 1
+        return stamp_ns
+
+    def spin_until(self, done, what: str, limit: float = WALL_LIMIT):
+        import rclpy
+        end = time.monotonic() + limit
+        while not done():
+            if time.monotonic() > end:
+                pytest.fail(f"{what} did not happen within {limit} s of wall time")
+            rclpy.spin_once(self.node, timeout_sec=0.01)
+
+    def step(self, reading=None, q=Q) -> int:
+        """Publish one state and wait for the controller's answer to it (and its state)."""
+        stamp = self.publish(reading, q)
+        self.spin_until(lambda: stamp in self.efforts and stamp in self.states, f"the answer to state {self.k - 1}")
+        return stamp
+
+
+def _ns(stamp) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+@pytest.fixture
+def sim(rclpy_node):
+    s = FakeSim(rclpy_node)
+    yield s
+    s.close()
+
+
+def _base_wrench(reading):
+    """The contact wrench (base) the controller should compute for a reading at Q."""
+    import pinocchio as pin
+    arm = BaxterArm()
+    pin.forwardKinematics(arm.model, arm.data, Q)
+    sensor_R = pin.updateFramePlacement(arm.model, arm.data, arm.sensor_frame).rotation
+    return contact_wrench(reading, sensor_R, arm.tool.mass_below_sensor, arm.tool.com_below_sensor)
+
+
+def _wrench_base(state_msg) -> np.ndarray:
+    f, t = state_msg.wrench_base.force, state_msg.wrench_base.torque
+    return np.array([f.x, f.y, f.z, t.x, t.y, t.z])
+
+
+def _wait_for_controller(sim, reading=None):
+    """Publish states until the controller answers them (it may still be starting)."""
+    end = time.monotonic() + WALL_LIMIT
+    while True:
+        stamp = sim.publish(reading)
+        try:
+            sim.spin_until(lambda: stamp in sim.efforts, "an answer", limit=0.5)
+            return stamp
+        except pytest.fail.Exception:
+            if time.monotonic() > end:
+                raise
+
+
+def test_a_nan_wrench_is_dropped_and_the_last_good_reading_kept(start_node, sim):
+    ctl = _controller(start_node, "initial_mode:=hold")
+    _wait_for_controller(sim, READING)
+    good = _base_wrench(READING)
+    # The reading reaches the controller on its own topic: wait until it is the one used.
+    sim.spin_until(lambda: np.allclose(_wrench_base(sim.states[sim.step(READING)]), good, atol=1e-9),
+                   "the controller using the published reading")
+    before = sim.efforts[sim.step()]
+    nan = READING.copy()
+    nan[2] = np.nan
+    after = [sim.step(nan)] + [sim.step() for _ in range(30)]
+    for stamp in after:
+        np.testing.assert_allclose(_wrench_base(sim.states[stamp]), good, atol=1e-9)
+        # Holding the same pose with the same reading: the very same torques.
+        np.testing.assert_array_equal(sim.efforts[stamp], before)
+    assert ctl.alive()
+
+
+def _command(stamp_ns: int, position, quaternion=(0.0, 0.0, 0.0, 1.0), selection=(1.0,) * 6):
+    from dmp_hfpc_msgs.msg import HybridCommand
+    m = HybridCommand()
+    m.header.stamp.sec, m.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+    m.pose.position.x, m.pose.position.y, m.pose.position.z = (float(v) for v in position)
+    o = m.pose.orientation
+    o.x, o.y, o.z, o.w = quaternion
+    m.constraint_frame.w = 1.0
+    m.selection = [float(v) for v in selection]
+    m.ies_beta = 1.0
+    return m
+
+
+def test_bad_commands_are_dropped_with_a_log_line_and_the_last_good_one_kept(start_node, sim, rclpy_node):
+    import pinocchio as pin
+    from dmp_hfpc_msgs.msg import ControllerState, HybridCommand
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    ctl = _controller(start_node, "initial_mode:=hybrid", "sync_setpoints:=false", "command_timeout:=100.0")
+    _wait_for_controller(sim)
+    arm = BaxterArm()
+    arm.update(Q, np.zeros(7))
+    here = arm.tool_pose()
+    q_tool = pin.Quaternion(here.rotation)
+    tool_xyzw = (q_tool.x, q_tool.y, q_tool.z, q_tool.w)
+    target = here.translation + np.array([0.0, 0.0, 0.01])
+    pub = rclpy_node.create_publisher(HybridCommand, "/hybrid_controller/command",
+                                      QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+    try:
+        pub.publish(_command(sim.k * 1_000_000, target, tool_xyzw))
+
+        def error_of(stamp):
+            e = sim.states[stamp].position_error
+            return np.array([e.x, e.y, e.z])
+        sim.spin_until(lambda: np.allclose(error_of(sim.step()), [0.0, 0.0, 0.01], atol=1e-9),
+                       "the controller following the good command")
+        for bad in (_command(sim.k * 1_000_000, target + 0.3, (0.0, 0.0, 0.0, 0.0)),
+                    _command(sim.k * 1_000_000, target + 0.3, tool_xyzw, (1, 1, float("nan"), 1, 1, 1)),
+                    _command(sim.k * 1_000_000, target + [0, 0, float("nan")], tool_xyzw)):
+            pub.publish(bad)
+        sim.spin_until(lambda: ctl.output().count("bad HybridCommand ignored") >= 1, "a log line for the bad commands")
+        for _ in range(30):
+            stamp = sim.step()
+            np.testing.assert_allclose(error_of(stamp), [0.0, 0.0, 0.01], atol=1e-9)
+            assert sim.states[stamp].mode == ControllerState.MODE_HYBRID and not sim.states[stamp].command_stale
+            assert np.all(np.isfinite(sim.efforts[stamp]))
+        assert "not a rotation" in ctl.output()
+    finally:
+        rclpy_node.destroy_publisher(pub)
+    assert ctl.alive()
+
+
+def test_a_silent_simulator_trips_the_state_watchdog(start_node, sim):
+    ctl = _controller(start_node, "initial_mode:=hold", "state_timeout:=0.3")
+    _wait_for_controller(sim)
+    last = sim.step()
+    answered = len(sim.effort_log)
+    # No more states: the watchdog sends one gravity-only command for the last state.
+    sim.spin_until(lambda: len(sim.effort_log) > answered, "the watchdog's command", limit=10.0)
+    stamp, effort = sim.effort_log[answered]
+    arm = BaxterArm()
+    arm.update(Q, np.zeros(7))
+    np.testing.assert_allclose(effort, arm.holding_torque(Q), atol=1e-12)
+    assert "no joint state for" in ctl.output()
+    assert stamp == last            # it answers the last state it saw, nothing newer
+    assert ctl.alive()
+
+
+@pytest.fixture
+def task_dir(tmp_path):
+    d = tmp_path / "tasks"
+    save_task(learn_task("slide", contact_demo(), evaluate=False), d / "slide.json")
+    return d
+
+
+def _execute(start_node, sim, rclpy_node, task_dir, reading_at, *server_params):
+    """Start controller and server, execute 'slide' while publishing states with
+    reading_at(k) as the F/T reading; returns the ExecuteTask response."""
+    from dmp_hfpc_msgs.srv import ExecuteTask
+    _controller(start_node)
+    args = ["ros2", "run", "dmp_hfpc_learning", "dmp_server", "--ros-args", "-p", f"task_dir:={task_dir}",
+            "-p", f"log_dir:={task_dir.parent / 'logs'}"]
+    for p in server_params:
+        args += ["-p", p]
+    server = start_node(args, "server")
+    _wait_for_controller(sim, np.zeros(6))
+    client = rclpy_node.create_client(ExecuteTask, "/dmp_server/execute")
+    try:
+        assert client.wait_for_service(timeout_sec=WALL_LIMIT), "the DMP server's execute did not appear"
+        future = client.call_async(ExecuteTask.Request(task_name="slide", force_mode="ours"))
+        end = time.monotonic() + 3 * WALL_LIMIT
+        import rclpy
+        while not future.done():
+            assert time.monotonic() < end, "execute did not answer:\n" + server.output()
+            sim.publish(reading_at(sim.k))
+            rclpy.spin_once(rclpy_node, timeout_sec=0.0005)
+        assert server.alive()
+        return future.result(), server
+    finally:
+        rclpy_node.destroy_client(client)
+
+
+def test_a_run_aborts_on_a_nan_reading(start_node, sim, rclpy_node, task_dir):
+    start = None
+
+    def reading(k):
+        nonlocal start
+        start = k if start is None else start
+        return np.full(6, np.nan) if k - start > 800 else np.zeros(6)      # NaN after the 0.3 s settle
+    response, server = _execute(start_node, sim, rclpy_node, task_dir, reading)
+    assert not response.success
+    assert "NaN or inf" in response.message and "aborted" in response.message, response.message
+
+
+def test_a_run_that_never_reaches_contact_times_out_in_sim_time(start_node, sim, rclpy_node, task_dir):
+    # timeout_factor 0.05 of the 6.5 s task, plus 1 s: the run stops 1.33 s of sim
+    # time after the settle, in the approach (a free tool never makes contact).
+    response, server = _execute(start_node, sim, rclpy_node, task_dir, lambda k: np.zeros(6),
+                                "timeout_factor:=0.05")
+    assert not response.success
+    assert "stopped after 1.3 s of sim time in phase 'making_contact'" in response.message, response.message
+    assert response.metrics.duration == pytest.approx(1.33, abs=0.01)
