@@ -9,8 +9,6 @@ from __future__ import annotations
 import time
 from collections import defaultdict
 
-import numpy as np
-
 from dmp_hfpc.cdmp import matrix_from_quat
 from dmp_hfpc.control import HybridController
 from dmp_hfpc.execution import ExecutionRecorder, command_from_setpoint

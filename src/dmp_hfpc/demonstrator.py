@@ -117,7 +117,6 @@ class Demonstrator:
         sc = self.script
         contact = np.array([sc.contact_point[0], sc.contact_point[1], self.surface_z + self.radius])
         up = np.array([0.0, 0.0, 1.0])
-        down = -up
         F = sc.push_force
         if sc.task == "bowl":
             if self.bowl is None:

@@ -48,7 +48,7 @@ from .demonstration import Demonstration
 from .constraint_frame import MIN_FORCE, frame_quaternions, frames_from_forces
 from .contact import IN_CONTACT, MAKING_CONTACT, PHASE_TYPES, WINDOW, segment
 from .ft_sensor import LOWPASS_CUTOFF, LowPass
-from .dmp import DMP, DMPParameters, MIN_SAMPLES, check_demo, derivatives, fit_weights
+from .dmp import DMP, DMPParameters, MIN_SAMPLES, derivatives, fit_weights
 
 FORMAT = "dmp_hfpc.task"
 VERSION = 1

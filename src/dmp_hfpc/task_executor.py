@@ -44,7 +44,7 @@ benchmarks/bench_core.py for the per-step time).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 

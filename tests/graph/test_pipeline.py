@@ -289,7 +289,6 @@ def test_second_execute_is_refused_while_one_runs(learned, node):
 
 @pytest.mark.timeout(ONE_RUN)
 def test_controller_holds_when_the_server_dies_mid_run(graph, learned, node):
-    import rclpy
     from dmp_hfpc_msgs.msg import ControllerState
     from dmp_hfpc_msgs.srv import ExecuteTask
     from geometry_msgs.msg import WrenchStamped

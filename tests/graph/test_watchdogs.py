@@ -17,7 +17,6 @@ from dmp_hfpc.robot import ARM_JOINTS, BaxterArm
 from dmp_hfpc.task import learn_task, save_task
 
 from ..unit.demos import contact_demo
-from .conftest import call
 
 pytestmark = pytest.mark.graph
 

@@ -8,7 +8,7 @@ import pinocchio as pin
 import pytest
 from scipy.spatial.transform import Rotation
 
-from dmp_hfpc.control import HybridCommandSet, HybridController, HybridGains, omega, pose_error
+from dmp_hfpc.control import HybridCommandSet, HybridController, HybridGains, omega
 from dmp_hfpc.robot import BaxterArm
 
 # A posture whose gravity torques stay inside the URDF effort limits (|g_s1| = 35 of 50 N m).

@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import mujoco
 import numpy as np
-import pinocchio as pin
 import pytest
 
 from dmp_hfpc.cdmp import matrix_from_quat
 from dmp_hfpc.contact import segment
-from dmp_hfpc.demonstrator import SCRIPTS, TOOL_DOWN, DemoScript
+from dmp_hfpc.demonstrator import SCRIPTS, DemoScript
 from dmp_hfpc.ft_sensor import NOISE_FORCE, SensorNoise, contact_wrench, weight_reading
 from dmp_hfpc.robot import BaxterArm
 from dmp_hfpc.simulation import record_demonstration, start_configuration
