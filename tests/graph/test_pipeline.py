@@ -85,6 +85,7 @@ def _sim_time(node, seconds_of_sim, wall_limit=120.0):
 
 
 def _record(graph, node, bag, demo_task="slide", seconds=None, topics=()):
+    """Record a demonstration (or `seconds` of sim time); returns (stop response, demo response or None)."""
     from std_srvs.srv import Trigger
     from dmp_hfpc_msgs.srv import ResetScene, RunDemonstration, SetControlMode, StartRecording, StopRecording
     assert call(node, ResetScene, "/sim/reset_scene", ResetScene.Request(start_pose="slide"), wait=60).success
@@ -95,6 +96,7 @@ def _record(graph, node, bag, demo_task="slide", seconds=None, topics=()):
     started = call(node, StartRecording, "/recorder/start", StartRecording.Request(bag_path=str(bag), topics=list(topics)),
                    wait=60)
     assert started.success, started.message
+    demo = None
     if demo_task:
         demo = call(node, RunDemonstration, "/sim/run_demonstration", RunDemonstration.Request(task=demo_task))
         assert demo.success, demo.message
@@ -102,19 +104,18 @@ def _record(graph, node, bag, demo_task="slide", seconds=None, topics=()):
     _sim_time(node, seconds)
     stopped = call(node, StopRecording, "/recorder/stop", StopRecording.Request())
     assert stopped.success, stopped.message
-    return stopped
+    return stopped, demo
 
 
 @pytest.fixture(scope="module")
 def demo_bag(graph, node):
     bag = graph.work / "bags" / "slide"
-    stopped = _record(graph, node, bag)
-    return bag, dict(zip(stopped.topics, stopped.message_counts))
+    stopped, demo = _record(graph, node, bag)
+    return bag, dict(zip(stopped.topics, stopped.message_counts)), demo
 
 
 def test_bag_opens_with_rosbags_and_counts_match(demo_bag):
-    bag, counts = demo_bag
-    assert counts["/joint_states"] > 8000
+    bag, counts, demo = demo_bag
     seen, stamps = {}, []
     with AnyReader([bag]) as reader:
         for connection, _, raw in reader.messages():
@@ -127,12 +128,16 @@ def test_bag_opens_with_rosbags_and_counts_match(demo_bag):
     # one 2 ms step is the demonstrator's reset, which moves the clock on by a step.
     steps = np.diff(stamps)
     assert np.all((steps == 1_000_000) | (steps == 2_000_000)) and np.sum(steps == 2_000_000) <= 1
+    # The whole demonstration is in the bag, from before its start to its end plus 0.3 s.
+    start = demo.start.sec * 10 ** 9 + demo.start.nanosec
+    assert stamps[0] < start and stamps[-1] >= start + round((demo.duration + 0.3) * 1e9) - 1_000_000
+    assert counts["/joint_states"] == len(stamps) > (demo.duration + 0.3) * 1000
 
 
 def test_segment_writes_the_boundaries_next_to_the_bag(demo_bag, node):
     import yaml
     from dmp_hfpc_msgs.srv import SegmentDemonstration
-    bag, _ = demo_bag
+    bag = demo_bag[0]
     r = call(node, SegmentDemonstration, "/recorder/segment", SegmentDemonstration.Request(bag_path=str(bag)))
     assert r.success, r.message
     assert [p.type for p in r.phases] == [1, 2, 3]
@@ -143,7 +148,7 @@ def test_segment_writes_the_boundaries_next_to_the_bag(demo_bag, node):
 @pytest.fixture(scope="module")
 def learned(demo_bag, node):
     from dmp_hfpc_msgs.srv import LearnTask
-    bag, _ = demo_bag
+    bag = demo_bag[0]
     r = call(node, LearnTask, "/dmp_server/learn", LearnTask.Request(bag_path=str(bag), task_name=TASK), timeout=120)
     assert r.success, r.message
     return r
@@ -219,7 +224,7 @@ def test_the_in_process_runner_follows_the_graphs_trajectory(graph, learned, run
 
 def test_bad_bags_are_refused_and_the_server_keeps_running(graph, node, demo_bag, tmp_path):
     from dmp_hfpc_msgs.srv import LearnTask
-    bag, _ = demo_bag
+    bag = demo_bag[0]
     truncated = tmp_path / "truncated"
     shutil.copytree(bag, truncated)
     mcap = next(truncated.glob("*.mcap"))
