@@ -4,8 +4,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dmp_hfpc.contact import (BREAKING_CONTACT, IN_CONTACT, MAKING_CONTACT, ContactClassifier,
-                              classify, estimate_mu0, segment)
+from dmp_hfpc.contact import (BREAKING_CONTACT, IN_CONTACT, MAKING_CONTACT, ContactClassifier, Segment,
+                              classify, estimate_mu0, remove_short_runs, segment)
 
 NOISE = 0.15   # N per axis, of the order of a wrist F/T sensor's noise
 
@@ -70,3 +70,99 @@ def test_online_classifier_matches_offline():
 def test_classifier_rejects_nan():
     with pytest.raises(ValueError, match="not finite"):
         ContactClassifier(0.5).update(np.nan)
+
+
+def test_online_classifier_is_eq_12_with_a_window_that_fills_up():
+    """sigma = 1 iff the mean |f| over the last min(k, W) samples exceeds mu_0 (strictly),
+    exactly 1.0 or 0.0, per channel."""
+    clf = ContactClassifier(mu0=(1.0, 2.0), window=4, channels=2)
+    assert clf.update((1.5, 2.0)) == (1.0, 0.0)           # mean of one sample; 2.0 is not above 2.0
+    assert clf.update((0.4, -2.2)) == (0.0, 1.0)          # means 0.95 and 2.1 (|f|)
+    assert clf.update((1.0, 2.0)) == (0.0, 1.0)           # 2.9 / 3 < 1; 6.2 / 3 > 2
+    assert clf.update((1.1, 1.8)) == (0.0, 0.0)           # 4.0 / 4 is not above 1; 8.0 / 4 is not above 2
+    assert clf.update((3.0, 0.0)) == (1.0, 0.0)           # window full: the 1.5 and 2.0 drop out: 5.5 / 4
+    clf.reset()
+    assert clf.update((1.01, 0.0)) == (1.0, 0.0)
+    single = ContactClassifier(mu0=0.5, window=1)
+    assert [single.update([v]) for v in (0.6, 0.4, 0.6)] == [(1.0,), (0.0,), (1.0,)]
+
+
+def test_online_and_offline_classifiers_agree_sample_by_sample():
+    rng = np.random.default_rng(5)
+    mag = np.abs(rng.normal(0.8, 0.5, 3000))
+    clf = ContactClassifier(mu0=1.0, window=20)
+    online = np.array([clf.update([m])[0] for m in mag]) > 0.5
+    np.testing.assert_array_equal(online, classify(mag, 1.0, 20))
+    assert 0.05 < online.mean() < 0.95
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(mu0=1.0, window=0), "window must be at least 1"),
+    (dict(mu0=-0.1), "finite and non-negative"),
+    (dict(mu0=float("nan")), "finite and non-negative"),
+    (dict(mu0=(1.0, -1.0), channels=2), "finite and non-negative"),
+])
+def test_bad_classifier_parameters_raise(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        ContactClassifier(**kwargs)
+
+
+def test_classifier_refuses_a_wrong_count_or_nan():
+    clf = ContactClassifier(mu0=1.0, channels=3)
+    with pytest.raises(ValueError, match="expected 3 sensed value"):
+        clf.update(np.zeros(4))
+    with pytest.raises(ValueError, match="not finite"):
+        clf.update(np.array([0.0, np.inf, 0.0]))
+    assert clf.update(np.array([0.0, 2.0, 0.0])) == (0.0, 1.0, 0.0)
+
+
+def test_mu0_from_forces_or_magnitudes_needs_two_finite_samples():
+    forces = np.array([[3.0, 4.0, 0.0], [0.0, 0.0, -7.0]])           # |f| 5 and 7
+    assert estimate_mu0(forces) == pytest.approx(6.0 + 4.0 * 1.0)
+    assert estimate_mu0(np.array([-5.0, 7.0]), noise_sigmas=2.0) == pytest.approx(6.0 + 2.0)
+    for bad in (np.array([1.0]), np.array([1.0, np.nan])):
+        with pytest.raises(ValueError, match="at least two finite"):
+            estimate_mu0(bad)
+
+
+def test_short_runs_merge_into_the_run_before_and_the_first_into_the_next():
+    s = np.array([0, 0, 0, 1, 1, 0, 0, 0, 0, 1, 1, 1, 1, 0], bool)
+    np.testing.assert_array_equal(remove_short_runs(s, 3),
+                                  [0, 0, 0, 0, 0, 0, 0, 0, 0, 1, 1, 1, 1, 1])
+    # A run of exactly min_samples stays; the short first run takes the next run's value.
+    np.testing.assert_array_equal(remove_short_runs(np.array([1, 0, 0, 0, 1, 1, 1], bool), 3),
+                                  [0, 0, 0, 0, 1, 1, 1])
+    for whole in (np.ones(5, bool), np.zeros(5, bool)):
+        np.testing.assert_array_equal(remove_short_runs(whole, 3), whole)
+    np.testing.assert_array_equal(remove_short_runs(np.array([0, 1, 0], bool), 1), [0, 1, 0])
+    assert remove_short_runs(np.array([], bool), 3).shape == (0,)
+
+
+def test_a_demo_in_contact_from_its_first_to_its_last_sample_is_one_phase():
+    t = np.arange(0.0, 1.0, 1e-3)
+    f = np.tile([0.0, 0.0, -3.0], (len(t), 1))
+    segments, mu0, sigma = segment(t, f, mu0=1.0)
+    assert segments == [Segment(IN_CONTACT, IN_CONTACT, 0, len(t))] and sigma.all()
+    shortest = segment(t[:40], f[:40], mu0=1.0)[0]          # two windows: just long enough
+    assert shortest == [Segment(IN_CONTACT, IN_CONTACT, 0, 40)]
+
+
+def test_mu0_is_estimated_from_the_free_space_start_only():
+    t, f, on, off = _demo(on=1.5)
+    _, mu0, _ = segment(t, f, free_space_time=1.0)
+    mag = np.linalg.norm(f, axis=1)
+    free = mag[t - t[0] <= 1.0]
+    assert mu0 == pytest.approx(free.mean() + 4.0 * free.std(), rel=1e-12)
+    _, mu0_2s, _ = segment(t, f, free_space_time=1.0, noise_sigmas=2.0)
+    assert mu0_2s == pytest.approx(free.mean() + 2.0 * free.std(), rel=1e-12)
+
+
+@pytest.mark.parametrize("times, forces, match", [
+    (np.arange(100) * 1e-3, np.zeros((100, 2)), r"\(T, 3\)"),
+    (np.arange(100) * 1e-3, np.zeros((99, 3)), "mismatched lengths"),
+    (np.arange(100) * 1e-3, np.full((100, 3), np.nan), "NaN or inf"),
+    (np.arange(39) * 1e-3, np.zeros((39, 3)), "too short"),
+])
+def test_bad_demos_are_refused(times, forces, match):
+    with pytest.raises(ValueError, match=match):
+        segment(times, forces)
