@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dmp_hfpc.dmp import DMP, DMPParameters, derivatives
+from dmp_hfpc.dmp import ALPHA_S, DMP, Basis, DMPParameters, derivatives, ridge_fit
 
 from .demos import min_jerk
 
@@ -111,3 +111,88 @@ def test_constant_demo_stays_put():
     y = np.tile([0.1, 0.2, 0.3], (1000, 1))
     _, ys, _, _ = DMP.fit(t, y).rollout()
     assert np.abs(ys - y[0]).max() < 1e-9
+
+
+def test_the_fit_does_not_depend_on_when_the_demo_started(demo, dmp):
+    """Demos cut from a recording start at any time: the fit sees only t - t[0]."""
+    t, y = demo
+    later = DMP.fit(t + 123.4, y)
+    assert later.tau == pytest.approx(dmp.tau, rel=1e-12)
+    np.testing.assert_allclose(later.weights, dmp.weights, rtol=1e-6, atol=1e-9)
+    np.testing.assert_array_equal(later.y0, dmp.y0)
+
+
+def test_start_and_goal_are_the_demos_ends_even_when_it_moves_there():
+    """A ramp y = 0.1 t (moving at both ends): Savitzky-Golay smoothing is exact on it."""
+    t = np.arange(0.0, 1.0, 1e-3)
+    y = np.stack([0.1 * t, -0.2 * t, 0.05 + 0 * t], 1)
+    dmp = DMP.fit(t, y)
+    np.testing.assert_allclose(dmp.y0, y[0], atol=1e-12)
+    np.testing.assert_allclose(dmp.goal, y[-1], atol=1e-12)
+    assert dmp.tau == pytest.approx(t[-1])
+
+
+def test_the_basis_spans_the_phase_evenly_in_time():
+    """Eq. 9: centres at s = exp(-alpha_s k / (n - 1)), widths 1 / spacing^2 (the last
+    one's spacing repeated); features are s psi / sum psi."""
+    b = Basis(5, ALPHA_S)
+    np.testing.assert_allclose(b.centers, np.exp(-ALPHA_S * np.array([0, 0.25, 0.5, 0.75, 1.0])), rtol=1e-15)
+    spacing = -np.diff(b.centers)
+    np.testing.assert_allclose(b.widths, 1.0 / np.append(spacing, spacing[-1]) ** 2, rtol=1e-15)
+    s = np.array([1.0, 0.3, 0.01])
+    psi = np.exp(-b.widths * (s[:, None] - b.centers) ** 2)
+    np.testing.assert_allclose(b.features(s), s[:, None] * psi / psi.sum(axis=1, keepdims=True), rtol=1e-13)
+    w = np.random.default_rng(0).normal(size=(5, 2))
+    for si in s:
+        np.testing.assert_allclose(b.forcing_at(si, w), b.features(si) @ w, rtol=1e-13)
+    # Far from every centre (s = 2, beyond the phase's start) the normalisation still holds.
+    assert np.isfinite(b.forcing_at(2.0, w)).all()
+    with pytest.raises(ValueError, match="n_basis must be at least 2"):
+        Basis(1)
+    assert Basis(2).centers.tolist() == [1.0, pytest.approx(0.01)]
+
+
+def test_rollout_velocity_and_acceleration_are_the_paths_derivatives(dmp):
+    times, ys, yds, ydds = dmp.rollout(dt=1e-3)
+    assert yds[0].tolist() == [0.0, 0.0, 0.0]
+    # Semi-implicit Euler: y_k - y_{k-1} = yd_k dt exactly; yd_k - yd_{k-1} = ydd_k dt.
+    np.testing.assert_allclose(np.diff(ys, axis=0), yds[1:] * 1e-3, atol=1e-15)
+    np.testing.assert_allclose(np.diff(yds, axis=0), ydds[1:] * 1e-3, atol=1e-12)
+    state = dmp.start()
+    np.testing.assert_allclose(ydds[0], dmp.acceleration(state, 1.0, dmp.forcing(1.0), dmp.tau, dmp.y0) / dmp.tau)
+
+
+def test_halting_divides_velocity_and_acceleration(dmp):
+    a, b = dmp.start(), dmp.start()
+    for _ in range(300):
+        dmp.step(a, 0.7, 1e-3)
+        dmp.step(b, 0.7, 1e-3, halt=np.array([1.0, 4.0, 1.0]))
+    c = dmp.start()
+    c.v = np.array([0.01, -0.02, 0.03])
+    vd = dmp.acceleration(c, 0.7, dmp.forcing(0.7), dmp.tau, dmp.y0)
+    dmp.step(c, 0.7, 1e-3, halt=4.0)
+    np.testing.assert_allclose(c.yd * 4.0 * dmp.tau, c.v, rtol=1e-12)
+    np.testing.assert_allclose(c.ydd * 4.0 * dmp.tau, vd, rtol=1e-12)
+    assert b.y[0] == a.y[0] and abs(b.y[1] - dmp.y0[1]) < abs(a.y[1] - dmp.y0[1])
+
+
+def test_a_rollout_from_another_start_and_the_check_of_weights(dmp):
+    start = dmp.y0 + np.array([0.02, 0.0, -0.01])
+    _, ys, _, _ = dmp.rollout(y0=start, duration=2 * dmp.tau)
+    np.testing.assert_allclose(ys[0], start)
+    assert np.abs(ys[-1] - dmp.goal).max() < 1e-4
+    with pytest.raises(ValueError, match=r"weights must be \(50, 3\)"):
+        DMP(np.zeros((50, 2)), dmp.y0, dmp.goal, dmp.tau)
+
+
+def test_ridge_regularises_towards_zero_weights():
+    rng = np.random.default_rng(1)
+    features, targets = rng.normal(size=(200, 5)), rng.normal(size=(200, 2))
+    exact = np.linalg.lstsq(features, targets, rcond=None)[0]
+    np.testing.assert_allclose(ridge_fit(features, targets, 0.0), exact, rtol=1e-10)
+    strong = ridge_fit(features, targets, 1e3)
+    assert np.abs(strong).max() < 0.01 * np.abs(exact).max()
+    gram = features.T @ features
+    lam = 0.5 * np.trace(gram) / 5
+    np.testing.assert_allclose(ridge_fit(features, targets, 0.5),
+                               np.linalg.solve(gram + lam * np.eye(5), features.T @ targets), rtol=1e-10)
