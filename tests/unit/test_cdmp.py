@@ -80,3 +80,70 @@ def test_non_unit_quaternions_raise():
     t = np.arange(100) * 1e-3
     with pytest.raises(ValueError, match="unit length"):
         QuaternionDMP.fit(t, np.tile([2.0, 0, 0, 0], (100, 1)))
+
+
+def test_the_fit_does_not_depend_on_when_the_demo_started():
+    t, _ = min_jerk(2.0)
+    q = rotation(t, 120.0)
+    a, b = QuaternionDMP.fit(t, q), QuaternionDMP.fit(t + 50.0, q)
+    assert b.tau == pytest.approx(a.tau, rel=1e-12)
+    np.testing.assert_allclose(b.weights, a.weights, rtol=1e-6, atol=1e-9)
+    np.testing.assert_array_equal(b.q0, a.q0)
+
+
+def test_start_and_goal_are_the_demos_ends_even_when_it_turns_there():
+    """A constant-rate turn, 1 rad/s about z from t = 0: q0 and the goal are its ends."""
+    t = np.arange(0.0, 1.0, 1e-3)
+    q = qexp(0.5 * t[:, None] * np.array([0.0, 0.0, 1.0]))
+    dmp = QuaternionDMP.fit(t, q)
+    assert np.rad2deg(angle_between(dmp.q0, q[0])) < 1e-6
+    assert np.rad2deg(angle_between(dmp.goal, q[-1])) < 1e-6
+    _, omega, _ = QuaternionDMP.kinematics(t, q)
+    np.testing.assert_allclose(omega, np.tile([0.0, 0.0, 1.0], (len(t), 1)), atol=1e-9)
+    # A demo sampled slightly off unit length (sensor round-off) is normalised.
+    smooth, _, _ = QuaternionDMP.kinematics(t, q * 1.0005)
+    np.testing.assert_allclose(np.linalg.norm(smooth, axis=1), 1.0, atol=1e-12)
+    with pytest.raises(ValueError, match=r"\(T, 4\)"):
+        QuaternionDMP.kinematics(t, q[:, :3])
+
+
+def test_one_step_is_eq_10_and_11_with_its_defaults():
+    t, _ = min_jerk(2.0)
+    dmp = QuaternionDMP.fit(t, rotation(t, 120.0))
+    eta = np.array([0.1, -0.2, 0.05])
+    s, dt = 0.6, 1e-3
+    q1, eta1, omega1, omega_dot1 = dmp.step(dmp.q0, eta, dmp.goal, s, dt)
+    explicit = dmp.step(dmp.q0, eta, dmp.goal, s, dt, dmp.tau, dmp.q0, dmp.forcing(s))
+    for a, b in zip((q1, eta1, omega1, omega_dot1), explicit):
+        np.testing.assert_array_equal(a, b)
+    p = dmp.params
+    d, d0 = qdist(dmp.q0, dmp.goal), qdist(dmp.q0, dmp.goal)
+    eta_dot = (p.alpha_v * (d - d0 * s + dmp.forcing(s)) - p.beta_v * eta) / dmp.tau
+    np.testing.assert_allclose(eta1, eta + eta_dot * dt, rtol=1e-12)
+    np.testing.assert_allclose(omega1, eta1 / dmp.tau, rtol=1e-12)
+    np.testing.assert_allclose(omega_dot1, eta_dot / dmp.tau, rtol=1e-12)
+    np.testing.assert_allclose(qdist(dmp.q0, q1), omega1 * dt, atol=1e-12)
+    # Another tau and start: the same equations with those.
+    q2, eta2, _, _ = dmp.step(dmp.q0, eta, dmp.goal, s, dt, tau=2 * dmp.tau, q0=dmp.goal)
+    eta_dot2 = (p.alpha_v * (d - 0.0 * s + dmp.forcing(s)) - p.beta_v * eta) / (2 * dmp.tau)
+    np.testing.assert_allclose(eta2, eta + eta_dot2 * dt, rtol=1e-12)
+
+
+def test_a_rollout_from_another_start_reaches_the_goal():
+    t, _ = min_jerk(2.0)
+    dmp = QuaternionDMP.fit(t, rotation(t, 120.0))
+    start = qmul(qexp(np.array([0.1, 0.0, -0.05])), dmp.q0)
+    times, qs, ws = dmp.rollout(q0=start, duration=3 * dmp.tau)
+    np.testing.assert_allclose(qs[0], start)
+    assert np.rad2deg(angle_between(qs[-1], dmp.goal)) < 1e-3
+    assert len(times) == round(3 * dmp.tau / 1e-3) + 1 and ws[0].tolist() == [0.0, 0.0, 0.0]
+    np.testing.assert_allclose(qdist(qs[:-1], qs[1:]), ws[1:] * 1e-3, atol=1e-12)
+
+
+def test_angle_between_is_per_row_and_zero_for_a_quaternion_with_itself():
+    q = rotation(np.linspace(0, 1, 5), 90.0)
+    np.testing.assert_allclose(angle_between(q, q[::-1]),
+                               [np.pi / 2, angle_between(q[1], q[3]), 0.0, angle_between(q[1], q[3]), np.pi / 2],
+                               atol=1e-9)
+    slightly_long = q[2] * (1 + 1e-15)          # |q1 . q2| rounds above 1
+    assert angle_between(slightly_long, slightly_long) == 0.0
