@@ -144,6 +144,6 @@ def test_angle_between_is_per_row_and_zero_for_a_quaternion_with_itself():
     q = rotation(np.linspace(0, 1, 5), 90.0)
     np.testing.assert_allclose(angle_between(q, q[::-1]),
                                [np.pi / 2, angle_between(q[1], q[3]), 0.0, angle_between(q[1], q[3]), np.pi / 2],
-                               atol=1e-9)
+                               atol=1e-7)            # arccos near 1: sqrt of the round-off
     slightly_long = q[2] * (1 + 1e-15)          # |q1 . q2| rounds above 1
     assert angle_between(slightly_long, slightly_long) == 0.0
