@@ -27,7 +27,8 @@ def _pose(arm, q):
 def test_gravity_compensation_sends_the_holding_torque(sup):
     r = sup.tick(0.0, Q, ZERO, np.zeros(6))
     np.testing.assert_allclose(r.tau, sup.arm.holding_torque(Q))
-    assert r.output is None and r.mode == GRAVITY_COMPENSATION
+    assert r.output is None and r.command is None and r.mode == GRAVITY_COMPENSATION
+    assert r.command_stale is False and r.safety_reason == ""
 
 
 def test_hold_latches_the_next_state_and_refuses_before_any(sup):
@@ -62,7 +63,7 @@ def test_stale_setpoint_holds_and_a_fresh_one_resumes(sup):
     target.translation += np.array([0.0, 0.0, 0.01])
     sup.set_command(HybridCommandSet(pose=target), 0.0)
     r = sup.tick(0.01, Q, ZERO, np.zeros(6))
-    assert not r.command_stale
+    assert r.command_stale is False and r.safety_reason == ""
     np.testing.assert_allclose(r.output.error[:3], [0.0, 0.0, 0.01], atol=1e-12)
     r = sup.tick(0.01 + 2 * sup.command_timeout, Q, ZERO, np.zeros(6))
     assert r.command_stale and np.abs(r.output.error).max() < 1e-9
@@ -95,7 +96,8 @@ def test_force_limit_stops_and_holds_the_pose_of_the_stop(sup):
     modes = [r.mode for r in results]
     # 60 N averaged over a 10 ms window passes the 40 N limit on the 7th tick (7 x 60 / 10 = 42).
     assert modes.index(SAFETY_STOP) + 1 == int(np.ceil(40.0 / 60.0 * window))
-    assert "above the limit 40.0 N" in results[-1].safety_reason and "42.0 N" in results[modes.index(SAFETY_STOP)].safety_reason
+    assert results[modes.index(SAFETY_STOP)].safety_reason == \
+        "contact force 42.0 N (mean over 10 ms) above the limit 40.0 N"
     stopped = results[-1]
     # The hold is the pose at the stop, position-controlled on all six axes: no error,
     # no force command, and the torque that only holds the arm up.
