@@ -4,8 +4,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dmp_hfpc.cdmp import QuaternionDMP, angle_between, matrix_from_quat
-from dmp_hfpc.constraint_frame import force_demo, frames_from_forces
+from dmp_hfpc.cdmp import QuaternionDMP, angle_between, matrix_from_quat, quat_from_matrix
+from dmp_hfpc.constraint_frame import force_along_z, force_demo, frame_quaternions, frames_from_forces
 
 DOWN_TOOL = np.array([0.0, 1.0, 0.0, 0.0])   # tool z pointing down (180 deg about x)
 
@@ -82,3 +82,32 @@ def test_a_force_along_the_tools_y_still_gives_a_right_handed_frame():
             np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
             np.testing.assert_allclose(R[:, 2], f / np.linalg.norm(f), atol=1e-12)
             assert np.linalg.det(R) == pytest.approx(1.0)
+
+
+def test_a_weak_valid_force_still_gives_a_unit_z_and_the_force_along_it():
+    forces = np.array([[0.0, 0.3, -0.6], [0.0, 0.0, -0.2], [3.0, 0.0, -4.0]])   # 0.67 N, noise, 5 N
+    tool = np.tile(quat_from_matrix(np.diag([1.0, -1.0, -1.0])), (3, 1))
+    frames, valid = frames_from_forces(forces, tool)
+    np.testing.assert_array_equal(valid, [True, False, True])
+    np.testing.assert_allclose(frames[0][:, 2], forces[0] / np.linalg.norm(forces[0]), atol=1e-12)
+    np.testing.assert_array_equal(frames[1], frames[0])                  # the last valid one held
+    q = frame_quaternions(frames)
+    assert force_along_z(q[2], forces[2]) == pytest.approx(5.0)
+    assert force_along_z(q[2], np.array([4.0, 0.0, 3.0])) == pytest.approx(0.0, abs=1e-12)
+    t = np.arange(12) * 1e-3
+    fd = force_demo(t, np.repeat(forces, 4, axis=0), np.repeat(tool, 4, axis=0), min_force=0.1)
+    assert fd.valid.all() and fd.magnitude[4] == pytest.approx(0.2)
+    np.testing.assert_array_equal(force_demo(t, np.repeat(forces, 4, axis=0), np.repeat(tool, 4, axis=0)).valid,
+                                  np.repeat([True, False, True], 4))
+
+
+@pytest.mark.parametrize("forces, tools, match", [
+    (np.zeros((4, 2)), np.tile([1.0, 0, 0, 0], (4, 1)), r"\(T, 3\)"),
+    (np.zeros((4, 3)), np.tile([1.0, 0, 0, 0], (3, 1)), r"\(4, 4\)"),
+    (np.full((4, 3), np.nan), np.tile([1.0, 0, 0, 0], (4, 1)), "NaN or inf"),
+    (np.ones((4, 3)), np.full((4, 4), np.nan), "NaN or inf"),
+    (np.zeros((4, 3)), np.tile([1.0, 0, 0, 0], (4, 1)), "no contact"),
+])
+def test_bad_force_demos_raise(forces, tools, match):
+    with pytest.raises(ValueError, match=match):
+        frames_from_forces(forces, tools)
