@@ -2,16 +2,19 @@
 methods and baselines, against an idealised plant (perfect tracking, a spring surface)."""
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
-from dmp_hfpc.cdmp import QuaternionDMP, angle_between, matrix_from_quat
+from dmp_hfpc.cdmp import QuaternionDMP, angle_between, matrix_from_quat, qexp, qmul
 from dmp_hfpc.contact_dmp import EPSILON
 from dmp_hfpc.dmp import DMPParameters, DMPState
 from dmp_hfpc.task import learn_task
-from dmp_hfpc.task_executor import FORCE_MODES, Extensions, TaskExecutor, force_mode
+from dmp_hfpc.task_executor import (FORCE_MODES, Extensions, TaskExecutor, _z_axis, configured_extensions,
+                                    force_mode)
 
-from .demos import TABLE_Z, contact_demo
+from .demos import TABLE_Z, contact_demo, rotation
 
 DT = 1e-3
 STIFFNESS = 2000.0     # N/m, a stiff-ish table under a plastic sphere
@@ -277,3 +280,98 @@ def test_calibrate_noise_sets_mu0_from_the_settled_half_and_never_below_the_demo
     biased = TaskExecutor(task)
     biased.calibrate_noise(settle)
     assert not any(biased.step(np.array([0.0, 0.0, -0.6])).in_contact for _ in range(200))
+
+
+def test_configured_extensions_take_the_papers_parameters_by_name():
+    params = {"alpha_f": 3.0, "alpha_c": 4.0, "alpha_nc": 6.0, "epsilon": 0.001, "pi_ies_beta": 0.01,
+              "halting_dimensions": ["x", "z"]}
+    ours = configured_extensions("", params)
+    assert (ours.alpha_f, ours.alpha_c, ours.alpha_nc, ours.epsilon) == (3.0, 4.0, 6.0, 0.001)
+    assert ours.halting_dims == (True, False, True) and ours.ies_beta == 1.0 and ours.halting == "dims"
+    assert configured_extensions("ours", params, ["y"]).halting_dims == (False, True, False)
+    pi_ies = configured_extensions("pi_ies", params)
+    assert pi_ies.ies_beta == 0.01 and pi_ies.selection == "switch" and not pi_ies.dynamic_goal
+    assert configured_extensions("pi", params).ies_beta == 1.0
+    assert configured_extensions("phase_halting", params).halting == "phase"
+    with pytest.raises(ValueError, match="unknown force mode"):
+        configured_extensions("magic", params)
+    with pytest.raises(ValueError, match="ies_beta"):
+        Extensions(ies_beta=1.5)
+    with pytest.raises(ValueError, match="selection must be"):
+        Extensions(selection="sometimes")
+    with pytest.raises(ValueError, match="3 flags"):
+        Extensions(halting_dims=(True, False))
+
+
+def test_z_axis_is_the_third_column_of_the_rotation():
+    for q in rotation(np.linspace(0, 1, 7), 200.0):
+        np.testing.assert_allclose(_z_axis(tuple(q)), matrix_from_quat(q)[:, 2], atol=1e-12)
+
+
+def test_an_executor_starts_where_it_is_told_and_validates_its_arguments(task):
+    start = task.phases[0].position.y0 + np.array([0.03, -0.02, 0.01])
+    turned = tuple(qmul(qexp(np.array([0.0, 0.0, 0.2])), task.phases[0].orientation.q0))
+    ex = TaskExecutor(task, FORCE_MODES["open_loop"], start_position=start, start_orientation=np.array(turned),
+                      mu0=5.0)
+    first = ex.current_setpoint()
+    assert first.position == tuple(start) and first.orientation == turned and not first.in_contact
+    assert first.phase_index == 0 and not first.done and ex.current_setpoint() == first     # no advance
+    assert ex.classifier.mu0 == (5.0,) * 4 and ex.classifier.window == task.window
+    while not ex.step(np.zeros(3)).done:
+        pass
+    np.testing.assert_allclose(ex.y, task.phases[-1].position.goal, atol=1e-3)
+    for bad in (dict(dt=0.0), dict(dt=float("nan")), dict(tau_scale=float("inf"))):
+        with pytest.raises(ValueError, match="finite and positive"):
+            TaskExecutor(task, **bad)
+
+
+def _to_contact(task, mode, surface, goal_offset=None):
+    """Step on the idealised plant until contact is classified; returns the executor and the last force."""
+    ex = TaskExecutor(task, mode, goal_offset=goal_offset)
+    force = np.zeros(3)
+    for _ in range(20000):
+        sp = ex.step(force)
+        if ex.contact_seen:
+            return ex, force
+        force = np.array([0.0, 0.0, -STIFFNESS * max(0.0, surface - sp.position[2])])
+    pytest.fail("no contact")
+
+
+def test_halting_through_the_phase_slows_s_by_eq_11s_divisor(task):
+    ext = replace(FORCE_MODES["phase_halting"], alpha_f=4.0)
+    ex, force = _to_contact(task, ext, TABLE_Z + 0.03)
+    for _ in range(30):
+        s, tau = ex.s, ex.tau
+        ex.step(force)
+        divisor = 1.0 + 4.0 * abs(force[2])          # sigma_z = 1 in contact
+        assert ex.s == pytest.approx(s - task.params.alpha_s * s / (tau * divisor) * DT, rel=1e-12)
+
+
+def test_halting_per_dimension_divides_the_halted_velocity_only(task):
+    ext = replace(FORCE_MODES["ours"], alpha_f=4.0)
+    ex, force = _to_contact(task, ext, TABLE_Z + 0.03)
+    for _ in range(30):
+        sp = ex.step(force)
+        assert sp.linear_velocity[2] * ex.tau * (1.0 + 4.0 * abs(force[2])) == pytest.approx(ex.v[2], rel=1e-12)
+        assert sp.linear_velocity[0] * ex.tau == pytest.approx(ex.v[0], rel=1e-12)
+
+
+@pytest.mark.parametrize("mode, follows", [("phase_halting", True), ("ours", False)])
+def test_the_dynamic_goal_follows_contact_in_every_dimension_only_when_halting_the_phase(task, mode, follows):
+    """With a goal 2 cm off in x, eq. 13 pulls g_x to the state once contact is classified
+    when the phase is halted (one contact event for the whole system), and leaves it
+    at g0_x when only z sees contact (sigma_x = 0)."""
+    ext = replace(force_mode(mode), alpha_c=5.0, alpha_nc=7.0)
+    offset = np.array([0.02, 0.0, 0.0])
+    ex, force = _to_contact(task, ext, TABLE_Z + 0.03, goal_offset=offset)
+    g0x = ex.g0[0]
+    for _ in range(200):
+        g = list(ex.g)
+        ex.step(force)
+        if ex.index != 0:
+            break                               # the making-contact phase is over
+        if follows:                             # towards the state of this tick
+            assert ex.g[0] == pytest.approx(g[0] + 5.0 * (ex.y[0] - g[0]) * DT, rel=1e-12)
+        else:
+            assert ex.g[0] == pytest.approx(g[0] + 7.0 * (g0x - g[0]) * DT, rel=1e-12)
+    assert (abs(ex.g[0] - g0x) > 1e-3) == follows
