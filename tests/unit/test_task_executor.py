@@ -2,12 +2,13 @@
 methods and baselines, against an idealised plant (perfect tracking, a spring surface)."""
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import numpy as np
 import pytest
 
-from dmp_hfpc.cdmp import QuaternionDMP, angle_between, matrix_from_quat, qexp, qmul
+from dmp_hfpc.cdmp import QuaternionDMP, angle_between, matrix_from_quat, qdist, qexp, qmul
 from dmp_hfpc.contact_dmp import EPSILON
 from dmp_hfpc.dmp import DMPParameters, DMPState
 from dmp_hfpc.task import learn_task
@@ -273,7 +274,7 @@ def test_calibrate_noise_sets_mu0_from_the_settled_half_and_never_below_the_demo
     settle = np.concatenate([np.full(100, 5.0), np.abs(rng.normal(0.6, 0.05, 100))])   # first half: settling
     mu0 = ex.calibrate_noise(settle)
     assert mu0 == pytest.approx(np.mean(settle[100:]) + 4.0 * np.std(settle[100:]), rel=1e-12)
-    assert ex.classifier.mu0 == (mu0,) * 4
+    assert ex.classifier.mu0 == (mu0,) * 4 and ex.classifier.window == task.window and ex.classifier.channels == 4
     quiet = ex.calibrate_noise(np.full(200, 1e-3))
     assert quiet == task.mu0 and ex.classifier.mu0 == (task.mu0,) * 4
     # A live sensor reading 0.6 N of bias no longer counts as contact after calibration.
@@ -375,3 +376,76 @@ def test_the_dynamic_goal_follows_contact_in_every_dimension_only_when_halting_t
         else:
             assert ex.g[0] == pytest.approx(g[0] + 7.0 * (g0x - g[0]) * DT, rel=1e-12)
     assert (abs(ex.g[0] - g0x) > 1e-3) == follows
+
+
+def test_every_setpoint_field_is_the_primitives_state(turning_task):
+    """Velocities and accelerations are the exact increments of the semi-implicit step;
+    S is 1 but on C's z; the phase fields name the phase being stepped."""
+    ex = TaskExecutor(turning_task, FORCE_MODES["ours"])
+    first = ex.current_setpoint()
+    assert first.linear_velocity == first.angular_velocity == (0.0, 0.0, 0.0)
+    assert first.linear_acceleration == first.angular_acceleration == (0.0, 0.0, 0.0)
+    assert first.frame == ex.cf.q and first.selection == (1.0,) * 6
+    log, prev = [], first
+    rng = np.random.default_rng(2)
+    for k in range(6800):
+        pressing = 2050 <= k < 5000
+        sp = ex.step(np.array([0.6, 0.0, -2.0]) * pressing + rng.normal(0, 0.02, 3))
+        if sp.done:
+            break
+        if sp.phase_index == prev.phase_index and k % 97 == 0:
+            np.testing.assert_allclose(np.subtract(sp.position, prev.position), np.multiply(sp.linear_velocity, DT),
+                                       atol=1e-15)
+            np.testing.assert_allclose(qdist(np.array(prev.orientation), np.array(sp.orientation)),
+                                       np.multiply(sp.angular_velocity, DT), atol=1e-12)
+            np.testing.assert_allclose(np.subtract(sp.angular_velocity, prev.angular_velocity),
+                                       np.multiply(sp.angular_acceleration, DT), atol=1e-12)
+        phase = turning_task.phases[sp.phase_index]
+        assert (sp.phase_name, sp.phase_type) == (phase.name, phase.type) and sp.frame == ex.cf.q
+        s_z = {"making_contact": ex.selection_z, "in_contact": 0.0, "breaking_contact": 1.0}[sp.phase_type]
+        assert sp.selection == (1.0, 1.0, s_z, 1.0, 1.0, 1.0)
+        log.append(sp)
+        prev = sp
+    assert {sp.phase_type for sp in log} == {p.type for p in turning_task.phases}
+
+
+def test_without_eq_14_the_approach_ends_when_the_dynamic_goal_meets_the_state(task):
+    ext = Extensions(selection="switch")               # halting + dynamic goal + push, S switched
+    ex, force = _to_contact(task, ext, TABLE_Z + 0.03)
+    steps = 0
+    while ex.index == 0:
+        before = list(ex.y), list(ex.g)
+        ex.step(force)
+        steps += 1
+        assert steps < 5000
+    # It ended on the tick where |y - g| fell to GOAL_REACHED (0.1 mm).
+    assert math.dist(*before) > 1e-4 and steps > 1
+
+
+def test_a_force_on_any_axis_counts_as_contact_and_nan_on_any_axis_is_refused(task):
+    for axis in range(3):
+        ex = TaskExecutor(task)
+        push = np.zeros(3)
+        push[axis] = 5.0
+        assert any(ex.step(push).in_contact for _ in range(task.window + 1))
+        bad = np.zeros(3)
+        bad[axis] = np.nan
+        with pytest.raises(ValueError, match="not finite"):
+            ex.step(bad)
+
+
+def test_the_free_gap_is_the_distance_across_the_contact_direction(task):
+    ex = TaskExecutor(task)
+    n = ex.phase.contact_direction
+    across = np.cross(n, [0.0, 1.0, 0.0])
+    across /= np.linalg.norm(across)
+    ex.y = list(np.array(ex.g) + 0.05 * n + 0.002 * across)
+    assert ex._free_gap() == pytest.approx(0.002, rel=1e-9)
+
+
+def test_the_sliding_phase_follows_a_lower_surface(task):
+    """After contact 3 cm below the demonstration, the in-contact phase's position goal
+    is 3 cm lower too (along the contact direction, ~z)."""
+    ex, log = run(task, "ours", surface=TABLE_Z - 0.03, max_time=60.0)
+    sliding = [sp for sp in log if sp.phase_type == "in_contact"]
+    assert sliding[-1].position[2] == pytest.approx(task.phases[1].position.goal[2] - 0.03, abs=2e-3)
