@@ -252,3 +252,37 @@ def test_no_integral_winds_up_while_an_axis_is_position_controlled(arm):
     # One tick's own sample (5 N x 1 ms) is the whole integral.
     expected = arm.jacobian().T @ (Om_f @ (gains.kf * desired + gains.ki * desired * 1e-3)) + arm.holding_torque(Q)
     np.testing.assert_allclose(out.tau, expected, atol=1e-9)
+
+
+def test_gains_from_parameters_broadcast_and_validate():
+    g = HybridGains.from_parameters({"kp": [1, 2, 3, 4, 5, 6], "kd": 7, "integral_window": 0.5, "ies_beta": 1.0,
+                                     "force_limit": 30})
+    assert g.kp.tolist() == [1, 2, 3, 4, 5, 6] and g.kd.tolist() == [7.0] * 6
+    assert g.integral_window == 0.5 and g.ies_beta == 1.0 and g.force_limit == 30.0
+    assert HybridGains.from_parameters({"kf": [[0.1] * 6]}).kf.tolist() == [0.1] * 6      # nested, flattened
+    assert HybridGains.from_parameters({"null_kp": 0.0}).null_kp == 0.0                   # zero is allowed
+    for params, match in (({"kd": -1.0}, "non-negative"), ({"force_limit": -1.0}, "non-negative"),
+                          ({"integral_window": 0.0}, "integral_window must be positive"),
+                          ({"kf": [1.0] * 3}, "kf needs 1 or 6 values, got 3")):
+        with pytest.raises(ValueError, match=match):
+            HybridGains.from_parameters(params)
+
+
+def test_windows_are_counted_in_ticks(arm):
+    ctl = HybridController(arm, HybridGains(integral_window=0.0004, force_limit_window=0.02), dt=1e-3)
+    assert ctl._window == 1 and ctl._force_history.maxlen == 20      # at least one tick
+    assert list(ctl._force_history) == [0.0] * 20                   # a fresh controller has seen no force
+    ctl.reset_force_limit()
+    assert list(ctl._force_history) == [0.0] * 20 and ctl.mean_contact_force == 0.0
+
+
+def test_the_commands_beta_overrides_the_gains_and_torque_never_trips_the_force_limit(arm):
+    ctl = HybridController(arm, HybridGains(ies_beta=1.0), posture=Q)
+    arm.update(Q, np.zeros(7))
+    S = np.array([1, 1, 0, 1, 1, 1.0])
+    cmd = HybridCommandSet(pose=arm.tool_pose().copy(), selection=S, wrench=np.array([0, 0, 2.0, 0, 0, 0]),
+                           ies_beta=0.001)
+    ctl.compute(Q, np.zeros(7), cmd, np.array([0, 0, 5.0, 0, 0, 0]))        # pushing 3 N too hard
+    assert ctl._integral[2] == pytest.approx(-3.0 * 0.001 * 1e-3)
+    twisting = np.array([0.0, 0.0, 0.0, 100.0, 0.0, 0.0])
+    assert not any(ctl.compute(Q, np.zeros(7), cmd, twisting).safety_stop for _ in range(20))
