@@ -166,3 +166,8 @@ def test_mu0_is_estimated_from_the_free_space_start_only():
 def test_bad_demos_are_refused(times, forces, match):
     with pytest.raises(ValueError, match=match):
         segment(times, forces)
+
+
+def test_zero_mu0_is_allowed_and_the_offline_threshold_is_strict_too():
+    assert ContactClassifier(mu0=0.0).update([0.001]) == (1.0,)
+    np.testing.assert_array_equal(classify(np.array([1.0, 1.0, 3.0]), 1.0, window=1), [False, False, True])

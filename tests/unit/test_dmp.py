@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dmp_hfpc.dmp import ALPHA_S, DMP, Basis, DMPParameters, derivatives, ridge_fit
+from dmp_hfpc.dmp import ALPHA_S, DMP, MIN_SAMPLES, Basis, DMPParameters, derivatives, ridge_fit
 
 from .demos import min_jerk
 
@@ -196,3 +196,11 @@ def test_ridge_regularises_towards_zero_weights():
     lam = 0.5 * np.trace(gram) / 5
     np.testing.assert_allclose(ridge_fit(features, targets, 0.5),
                                np.linalg.solve(gram + lam * np.eye(5), features.T @ targets), rtol=1e-10)
+
+
+def test_the_shortest_demo_that_fits_has_min_samples():
+    t = np.arange(MIN_SAMPLES) * 1e-3
+    y = np.stack([t, -t, 2 * t], 1)
+    assert DMP.fit(t, y).tau == pytest.approx(t[-1])
+    with pytest.raises(ValueError, match="too short"):
+        DMP.fit(t[:-1], y[:-1])
