@@ -43,6 +43,8 @@ def main(argv: list[str]) -> int:
         name, sep, state = line.strip().rpartition(": ")
         if sep and name.startswith("dmp_hfpc."):
             status[name] = state
+    if modules:
+        status = {n: s for n, s in status.items() if n.split(".")[1] in modules}
     per_module: dict[str, list[tuple[str, str]]] = defaultdict(list)
     for name, state in status.items():
         per_module[name.split(".")[1]].append((name, state))
