@@ -7,6 +7,8 @@ messages in place, because the nodes publish them at 1 kHz.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pinocchio as pin
 from builtin_interfaces.msg import Time
@@ -101,12 +103,12 @@ def fill_command(msg: HybridCommand, stamp: Time, sp: Setpoint) -> HybridCommand
 def efforts_in_order(names, efforts, index: dict[str, int], n: int) -> np.ndarray | None:
     """(n,) torques ordered by index (joint name -> position) from a command's names and
     efforts; None unless every one of the n joints is named once with a finite effort."""
-    if len(names) != len(efforts) or len(names) != n:
+    if len(names) != len(efforts) or len(names) != n or len(set(names)) != n:
         return None
-    tau = np.full(n, np.nan)
+    tau = np.empty(n)
     for name, effort in zip(names, efforts):
         i = index.get(name)
-        if i is None or not np.isnan(tau[i]) or not np.isfinite(effort):
+        if i is None or not math.isfinite(effort):
             return None
         tau[i] = effort
-    return tau if np.all(np.isfinite(tau)) else None
+    return tau
