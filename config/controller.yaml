@@ -28,6 +28,9 @@ hybrid_controller:
     force_limit_window: 0.01
     # Setpoint watchdog: in hybrid mode a command older than this (s of sim time) -> hold the pose.
     command_timeout: 0.05
+    # How a setpoint is evaluated at the states between setpoints: "extrapolate"
+    # (along its twist and acceleration) or "hold" (as it is).
+    setpoint_evaluation: extrapolate
     # No joint state for this long (s of wall time) -> log and send gravity compensation only.
     state_timeout: 0.5
     # /hybrid_controller/state every this many ticks (every tick costs the 1 kHz loop ~60 us).
@@ -37,10 +40,10 @@ hybrid_controller:
     wrench_topic: /ft_sensor/wrench
     # Mode at start: gravity_compensation, hold or hybrid.
     initial_mode: gravity_compensation
-    # In hybrid mode answer each state with the setpoint computed for it (stamped
-    # with it) rather than the previous one; wait at most setpoint_wait s (wall) for it.
-    # The DMP server misses about one state in ten on the EventsExecutor (measured: 9431
-    # setpoints for 10634 states); a missed state's setpoint never comes, so each wait
-    # costs its full length: at 0.4 s a 10 s task took 380 s of wall.  After a wait runs
-    # out the controller answers at once (the previous setpoint) until setpoints resume.
-    setpoint_wait: 0.01
+    # Lockstep (true): answer each state once the F/T reading of the same step and, on
+    # a setpoint tick, the setpoint stamped with it have arrived, so that nothing the
+    # loop computes depends on the CPU's load.  Realtime (false): answer at once.
+    sync_setpoints: true
+    # A state that waited this long (s, wall) for its reading or setpoint is a
+    # watchdog fault: logged, and the arm held.
+    sync_timeout: 2.0

@@ -21,3 +21,6 @@ dmp_server:
     pi_ies_beta: 0.001
     # A run stops after this many times the task's duration (s of sim time).
     timeout_factor: 3.0
+    # Setpoints per second of sim time (the 1 kHz controller evaluates the latest
+    # one at each state; see README, "The schedule").  The authors' server ran at 100 Hz.
+    setpoint_rate: 1000.0

@@ -21,8 +21,10 @@ sim_bridge:
     filter_cutoff: 1.5
     # realtime: a command older than this (s, wall) trips the watchdog into the safe hold.
     command_timeout: 0.02
-    # lockstep: how long (s, wall) to wait for the answering command before holding.
-    lockstep_timeout: 0.5
+    # lockstep: a command that has not answered the state after this long (s, wall) is
+    # a watchdog fault: logged, and the step taken with the safe hold.  Longer than the
+    # controller's sync_timeout, so that a late setpoint is the controller's fault to report.
+    lockstep_timeout: 5.0
     # Safe hold: gravity (less the shoulder spring) plus this joint damping (N m s/rad).
     safe_hold_damping: 2.0
     # Ground truth (/sim/tool_pose, /sim/contact_wrench) every this many steps.

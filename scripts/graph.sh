@@ -26,8 +26,11 @@ stop() {
     echo "[graph] stopped"
 }
 trap stop INT TERM EXIT
+# In realtime the simulator does not wait for anyone, so neither does the controller.
+controller_args=()
+case " $* " in *" mode:=realtime "*) controller_args=(-p sync_setpoints:=false) ;; esac
 "$ROOT/scripts/sim.sh" "$@" >"$LOGS/sim.log" 2>&1 & pids+=($!)
-"$ROOT/scripts/controller.sh" >"$LOGS/controller.log" 2>&1 & pids+=($!)
+"$ROOT/scripts/controller.sh" "${controller_args[@]}" >"$LOGS/controller.log" 2>&1 & pids+=($!)
 "$ROOT/scripts/dmp_server.sh" >"$LOGS/dmp_server.log" 2>&1 & pids+=($!)
 "$ROOT/scripts/recorder.sh" >"$LOGS/recorder.log" 2>&1 & pids+=($!)
 echo "[graph] up: sim ${pids[0]}, controller ${pids[1]}, dmp_server ${pids[2]}, recorder ${pids[3]}; logs in $LOGS"

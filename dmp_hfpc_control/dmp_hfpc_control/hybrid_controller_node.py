@@ -6,12 +6,15 @@ Subscribes /joint_states, the F/T wrench (parameter `wrench_topic`) and
 state answered) and /hybrid_controller/state (ControllerState, every
 `state_decimation` ticks).  Service /hybrid_controller/set_mode (SetControlMode).
 
-The law, the modes and the setpoint watchdog are dmp_hfpc.supervisor's; this
-node converts messages and times things.  A wall-clock timer logs, and sends a
-gravity-only command for the last state, when no joint state arrived for
-`state_timeout` s.  With `sync_setpoints`, a state in hybrid mode is answered
-when the setpoint stamped with it arrives (at most `setpoint_wait` s later; after
-a wait runs out, at once until setpoints come again).
+The law, the modes, the setpoint's evaluation between setpoints and the setpoint
+watchdog are dmp_hfpc.supervisor's; this node converts messages and times things.
+With `sync_setpoints` (lockstep), a state is answered once the F/T reading of the
+same step and, on a setpoint tick (the last setpoint's next_stamp), the setpoint
+stamped with it have arrived; if one of them is `sync_timeout` s (wall) late that
+is a watchdog fault: it is logged and the arm is held.  Without it (realtime)
+each state is answered at once with what has arrived.  A wall-clock timer logs,
+and sends a gravity-only command for the last state, when no joint state
+arrived for `state_timeout` s.
 """
 from __future__ import annotations
 
@@ -25,13 +28,13 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
-from dmp_hfpc.control import GAIN_NAMES, HybridGains
-from dmp_hfpc.ft_sensor import contact_wrench
+from dmp_hfpc.control import GAIN_NAMES, SETPOINT_EVALUATIONS, HybridGains
 from dmp_hfpc.robot import ARM_JOINTS, BaxterArm
-from dmp_hfpc.supervisor import SETTABLE_MODES, ControlSupervisor
+from dmp_hfpc.supervisor import HOLD, HYBRID, SETTABLE_MODES, ControlSupervisor
 from dmp_hfpc_msgs.msg import ControllerState, HybridCommand, JointEffortCommand
 from dmp_hfpc_msgs.srv import SetControlMode
 from dmp_hfpc_ros.conversions import command_from_msg, stamp_ns, wrench_values
+from dmp_hfpc_ros.pairing import StatePairing
 from dmp_hfpc_ros.service_guard import guarded
 from dmp_hfpc_ros.spinning import spin_events
 
@@ -49,17 +52,21 @@ class HybridControllerNode(Node):
         self.declare_parameter("wrench_topic", "/ft_sensor/wrench")
         self.declare_parameter("initial_mode", "gravity_compensation")
         self.declare_parameter("sync_setpoints", True)
-        self.declare_parameter("setpoint_wait", 0.01)
+        self.declare_parameter("sync_timeout", 2.0)
+        self.declare_parameter("setpoint_evaluation", "extrapolate")
         gains = HybridGains.from_parameters({n: self.get_parameter(n).value for n in GAIN_NAMES})
         initial = str(self.get_parameter("initial_mode").value)
         if initial not in SETTABLE_MODES:
             raise ValueError(f"initial_mode must be one of {sorted(SETTABLE_MODES)}, got {initial!r}")
+        evaluation = str(self.get_parameter("setpoint_evaluation").value)
+        if evaluation not in SETPOINT_EVALUATIONS:
+            raise ValueError(f"setpoint_evaluation must be one of {SETPOINT_EVALUATIONS}, got {evaluation!r}")
         self.arm = BaxterArm()
         self.supervisor = ControlSupervisor(self.arm, gains, command_timeout=float(
-            self.get_parameter("command_timeout").value), mode=SETTABLE_MODES[initial])
+            self.get_parameter("command_timeout").value), mode=SETTABLE_MODES[initial], evaluation=evaluation)
         self.state_timeout = float(self.get_parameter("state_timeout").value)
         self.decimation = max(1, int(self.get_parameter("state_decimation").value))
-        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         self.pub_effort = self.create_publisher(JointEffortCommand, "/hybrid_controller/effort_command", qos)
         self.pub_state = self.create_publisher(ControllerState, "/hybrid_controller/state", qos)
         self.create_subscription(JointState, "/joint_states", self._on_state, qos)
@@ -67,7 +74,7 @@ class HybridControllerNode(Node):
         self.create_subscription(HybridCommand, "/hybrid_controller/command", self._on_command, qos)
         self.create_service(SetControlMode, "/hybrid_controller/set_mode", guarded(self, self._on_set_mode))
         self.create_timer(0.1, self._check_state_age)
-        self._reading = np.zeros(6)
+        self._reading = np.zeros(6)               # the last finite reading
         self._effort = JointEffortCommand()
         self._effort.name = list(ARM_JOINTS)
         self._index = None
@@ -77,17 +84,22 @@ class HybridControllerNode(Node):
         self._ticks = 0
         self.compute_times: list[float] = []
         self.sync = bool(self.get_parameter("sync_setpoints").value)
-        self.setpoint_wait = float(self.get_parameter("setpoint_wait").value)
-        self._pending: JointState | None = None
-        self._pending_wall = 0.0
-        self._command_stamp = -1
-        self._starved = False
-        self.get_logger().info(f"hybrid controller up, mode {initial}, Kf {gains.kf[2]}, KI {gains.ki[2]}")
+        self.sync_timeout = float(self.get_parameter("sync_timeout").value)
+        self.faults = 0
+        self._pairing = StatePairing()
+        self._waiting_since = None              # wall time the first waiting state came in
+        self.get_logger().info(f"hybrid controller up, mode {initial}, Kf {gains.kf[2]}, KI {gains.ki[2]}, "
+                               f"setpoints {evaluation}, " + ("in sync with the simulator's steps" if self.sync
+                                                              else "answering at once"))
 
     def _on_wrench(self, msg: WrenchStamped) -> None:
         reading = wrench_values(msg.wrench)
         if np.all(np.isfinite(reading)):          # a NaN reading is dropped, the last good one kept
             self._reading = reading
+        else:
+            self.get_logger().error("non-finite F/T reading ignored", throttle_duration_sec=1.0)
+        self._pairing.add_reading(stamp_ns(msg.header.stamp), self._reading)
+        self._answer_ready()
 
     def _on_command(self, msg: HybridCommand) -> None:
         try:
@@ -95,21 +107,45 @@ class HybridControllerNode(Node):
         except ValueError as exc:
             self.get_logger().error(f"bad HybridCommand ignored: {exc}", throttle_duration_sec=1.0)
             return
-        self.supervisor.set_command(cmd, stamp_ns(msg.header.stamp) * 1e-9)
-        self._command_stamp = stamp_ns(msg.header.stamp)
-        self._starved = False
-        pending = self._pending
-        if pending is not None and stamp_ns(pending.header.stamp) <= self._command_stamp:
-            self._pending = None
-            self._answer(pending)
+        next_ns = stamp_ns(msg.next_stamp)
+        self.supervisor.set_command(cmd, stamp_ns(msg.header.stamp) * 1e-9, next_ns * 1e-9 if next_ns else None)
+        self._answer_ready()
+
+    def _on_state(self, msg: JointState) -> None:
+        if not self.sync:
+            self._answer(msg, self._reading)
+            return
+        if self._pairing.waiting == 0:
+            self._waiting_since = time.monotonic()
+        self._pairing.add_state(stamp_ns(msg.header.stamp), msg)
+        self._answer_ready()
+
+    def _answer_ready(self) -> None:
+        """Answer, in order, each waiting state whose reading and (if due) setpoint are in."""
+        while (first := self._pairing.first_ready()) is not None:
+            stamp, msg, reading = first
+            if self.supervisor.setpoint_due(stamp * 1e-9):
+                return
+            self._pairing.pop_first()
+            self._answer(msg, self._reading if reading is None else reading)
+            self._waiting_since = time.monotonic() if self._pairing.waiting else None
 
     def flush(self) -> None:
-        """Answer a state held for its setpoint once `setpoint_wait` s of wall time passed."""
-        pending = self._pending
-        if pending is not None and time.monotonic() - self._pending_wall > self.setpoint_wait:
-            self._pending = None
-            self._starved = True
-            self._answer(pending)
+        """The sync watchdog: a state waiting sync_timeout s (wall) for its reading or
+        setpoint is a fault: logged, the arm held, and the state answered."""
+        if self._waiting_since is None or time.monotonic() - self._waiting_since <= self.sync_timeout:
+            return
+        stamp, msg, reading = self._pairing.take_oldest(self._reading)
+        self.faults += 1
+        missing = ("its setpoint (is the DMP server running?)" if self.supervisor.setpoint_due(stamp * 1e-9)
+                   else "its F/T reading")
+        self.get_logger().error(f"watchdog fault: the state at t = {stamp * 1e-9:.3f} s waited "
+                                f"{self.sync_timeout:.1f} s for {missing}: holding the arm")
+        if self.supervisor.mode == HYBRID or self.supervisor.setpoint_due(stamp * 1e-9):
+            self.supervisor.set_mode(HOLD)
+        self._answer(msg, reading)
+        self._waiting_since = time.monotonic() if self._pairing.waiting else None
+        self._answer_ready()
 
     def _joint_arrays(self, msg: JointState):
         if self._index is None or len(self._index) != len(msg.name):
@@ -121,32 +157,15 @@ class HybridControllerNode(Node):
         dq = np.array(msg.velocity)[self._index] if len(msg.velocity) == len(msg.name) else np.zeros(7)
         return q, dq
 
-    def _on_state(self, msg: JointState) -> None:
-        # In hybrid mode the setpoint for this very state is on its way from the DMP
-        # server (stamped with the state): waiting for it keeps the loop free of an
-        # extra tick of latency and, in lockstep, deterministic.
-        # After one wait ran out (the server stalled or died) states are answered at
-        # once until a setpoint arrives again, so the stale-setpoint hold runs at
-        # full rate instead of one tick per setpoint_wait.
-        if (self.sync and not self._starved and self.supervisor.mode == ControllerState.MODE_HYBRID
-                and stamp_ns(msg.header.stamp) > self._command_stamp):
-            if self._pending is not None:
-                self._answer(self._pending)
-            self._pending, self._pending_wall = msg, time.monotonic()
-            return
-        self._answer(msg)
-
-    def _answer(self, msg: JointState) -> None:
+    def _answer(self, msg: JointState, reading: np.ndarray) -> None:
         start = time.perf_counter()
         arrays = self._joint_arrays(msg)
         if arrays is None:
             return
         q, dq = arrays
         self._last_state_wall, self._last_q, self._stale_logged = time.monotonic(), q, False
-        pin.forwardKinematics(self.arm.model, self.arm.data, q)
-        sensor_R = pin.updateFramePlacement(self.arm.model, self.arm.data, self.arm.sensor_frame).rotation
-        wrench = contact_wrench(self._reading, sensor_R, self.arm.tool.mass_below_sensor,
-                                self.arm.tool.com_below_sensor)
+        self.arm.place(q)
+        wrench = self.arm.contact_wrench(reading)
         t = stamp_ns(msg.header.stamp) * 1e-9
         result = self.supervisor.tick(t, q, dq, wrench)
         e = self._effort
@@ -211,12 +230,14 @@ class HybridControllerNode(Node):
 
     def _on_set_mode(self, request: SetControlMode.Request, response: SetControlMode.Response):
         try:
-            name = self.supervisor.set_mode(int(request.mode))
+            at = float(request.start_time)
+            name = self.supervisor.set_mode(int(request.mode), at if at > 0 else None)
         except ValueError as exc:
             response.success, response.message = False, f"set_mode refused: {exc}"
             return response
         response.success, response.message = True, f"mode {name}"
         self.get_logger().info(response.message)
+        self._answer_ready()             # a state waiting for a setpoint may not need one now
         return response
 
 

@@ -1,10 +1,13 @@
 """DMP trajectory / constraint-frame server: learns tasks from bags and executes them.
 
 Services (/dmp_server/...): learn (LearnTask), execute (ExecuteTask), list_tasks (ListTasks).
-While executing it publishes /hybrid_controller/command (HybridCommand) once per
-/joint_states message (1 kHz of sim time), stepping dmp_hfpc.task_executor with the
-contact wrench from /ft_sensor/wrench, and switches the controller to hybrid
-mode for the run and to hold afterwards.
+While executing it hosts a dmp_hfpc.task_run.TaskRun: each /joint_states message,
+paired with the F/T reading of the same step (`wrench_topic`), is one tick of the
+run, and on the run's setpoint ticks (`setpoint_rate` Hz of sim time) it publishes
+/hybrid_controller/command (HybridCommand, stamped with the state, announcing the
+next).  It switches the controller to hybrid mode for the run (at the request's
+start_time, if given) and to hold afterwards; the controller's safety stop, or
+the controller leaving hybrid mode, ends the run.
 
 Threads: the 1 kHz path (subscriptions, publisher, the controller client) is one
 node on an EventsExecutor in the main thread; the services are a second node on
@@ -19,28 +22,29 @@ from datetime import datetime
 from pathlib import Path
 
 import numpy as np
-import pinocchio as pin
 import rclpy
 from geometry_msgs.msg import WrenchStamped
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from dmp_hfpc.demonstration import load_bag
 from dmp_hfpc.dmp import DMPParameters
-from dmp_hfpc.execution import ExecutionRecorder, metrics
-from dmp_hfpc.ft_sensor import contact_wrench
+from dmp_hfpc.execution import metrics
 from dmp_hfpc.robot import ARM_JOINTS, BaxterArm
 from dmp_hfpc.task import TaskFormatError, learn_task, load_task, save_task
-from dmp_hfpc.task_executor import (EXTENSION_PARAMETERS, SETTLE_TIME, Extensions, TaskExecutor,
-                                    configured_extensions)
+from dmp_hfpc.task_executor import EXTENSION_PARAMETERS, Extensions, configured_extensions
+from dmp_hfpc.task_run import SETPOINT_RATE, TIMEOUT_FACTOR, TaskRun
 from dmp_hfpc_msgs.msg import ControllerState, ExecutionMetrics, HybridCommand, PhaseInfo
 from dmp_hfpc_msgs.srv import ExecuteTask, LearnTask, ListTasks, SetControlMode
-from dmp_hfpc_ros.conversions import PHASE_TYPE_CODES, fill_command, stamp_ns, wrench_values
+from dmp_hfpc_ros.conversions import PHASE_TYPE_CODES, fill_command, stamp_from_seconds, stamp_ns, wrench_values
+from dmp_hfpc_ros.pairing import StatePairing
 from dmp_hfpc_ros.service_guard import guarded
 from dmp_hfpc_ros.spinning import spin_events
+
 
 def phase_infos(task) -> list[PhaseInfo]:
     out = []
@@ -55,34 +59,32 @@ def phase_infos(task) -> list[PhaseInfo]:
 
 @dataclass
 class Run:
-    make_executor: object              # (start position (3,), orientation (4,) w,x,y,z) -> TaskExecutor
-    recorder: ExecutionRecorder
+    """A TaskRun hosted here: it starts at the first state at or after start (s, sim)."""
+
+    task_run: TaskRun
     done: threading.Event
-    limit: float                       # s of sim time
-    t0: float | None = None
-    executor: TaskExecutor | None = None
-    settle: list | None = None         # |F| (N) while holding the start pose before the run
-    status: str = "running"
-    message: str = ""
+    start: float = 0.0
+    hybrid_seen: bool = False
 
 
 class DmpServer(Node):
-    """The 1 kHz half: streams setpoints while a run is active."""
+    """The 1 kHz half: ticks the active run and publishes its setpoints."""
 
     def __init__(self) -> None:
         super().__init__("dmp_server")
         self.declare_parameter("task_dir", "tasks")
         self.declare_parameter("log_dir", "logs")
         self.declare_parameter("wrench_topic", "/ft_sensor/wrench")
-        self.declare_parameter("timeout_factor", 3.0)
+        self.declare_parameter("timeout_factor", TIMEOUT_FACTOR)
+        self.declare_parameter("setpoint_rate", SETPOINT_RATE)
         for name, value in (("alpha_f", 10.0), ("alpha_c", 5.0), ("alpha_nc", 5.0), ("epsilon", 0.0005),
                             ("pi_ies_beta", 0.001), ("n_basis", 50), ("alpha_z", 25.0)):
             self.declare_parameter(name, value)
         self.declare_parameter("halting_dimensions", ["z"])
         self.task_dir = Path(str(self.get_parameter("task_dir").value))
         self.log_dir = Path(str(self.get_parameter("log_dir").value))
-        self.arm = BaxterArm()
-        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        self.arm = BaxterArm()                    # for learning: the bag's joint states -> tool poses
+        qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         self.pub = self.create_publisher(HybridCommand, "/hybrid_controller/command", qos)
         self.create_subscription(JointState, "/joint_states", self._on_state, qos)
         self.create_subscription(WrenchStamped, str(self.get_parameter("wrench_topic").value), self._on_wrench, qos)
@@ -90,7 +92,8 @@ class DmpServer(Node):
         self.mode_client = self.create_client(SetControlMode, "/hybrid_controller/set_mode")
         self.lock = threading.Lock()
         self.run: Run | None = None
-        self._reading = np.zeros(6)
+        self.latest_time = 0.0                    # s, the newest state's stamp
+        self._pairing = StatePairing()
         self._index = None
         self._msg = HybridCommand()
 
@@ -100,12 +103,13 @@ class DmpServer(Node):
     def extensions(self, mode: str, halting: list[str]) -> Extensions:
         return configured_extensions(mode, {n: self.param(n) for n in EXTENSION_PARAMETERS}, halting)
 
-    def set_mode(self, mode: int, wait: float = 5.0) -> tuple[bool, str]:
-        """Ask the controller for a mode; safe to call from the services thread."""
+    def set_mode(self, mode: int, start_time: float = 0.0, wait: float = 5.0) -> tuple[bool, str]:
+        """Ask the controller for a mode (from start_time, s of sim time); safe to call
+        from the services thread."""
         if not self.mode_client.wait_for_service(timeout_sec=wait):
             return False, "the hybrid controller's set_mode service is not available"
         done = threading.Event()
-        future = self.mode_client.call_async(SetControlMode.Request(mode=mode))
+        future = self.mode_client.call_async(SetControlMode.Request(mode=mode, start_time=start_time))
         future.add_done_callback(lambda _: done.set())
         if not done.wait(wait):
             return False, "the hybrid controller did not answer set_mode"
@@ -115,60 +119,52 @@ class DmpServer(Node):
     # -- 1 kHz path -------------------------------------------------------------------------------
 
     def _on_wrench(self, msg: WrenchStamped) -> None:
-        self._reading = wrench_values(msg.wrench)
+        self._pairing.add_reading(stamp_ns(msg.header.stamp), wrench_values(msg.wrench))
+        self._tick_ready()
 
     def _on_controller(self, msg: ControllerState) -> None:
         run = self.run
-        if run is not None and msg.mode == ControllerState.MODE_SAFETY_STOP and run.status == "running":
+        if run is None or run.task_run.finished:
+            return
+        if msg.mode == ControllerState.MODE_SAFETY_STOP:
             self._finish(run, "safety_stop", f"controller safety stop: {msg.safety_reason}")
+        elif msg.mode == ControllerState.MODE_HYBRID:
+            run.hybrid_seen = True
+        elif run.hybrid_seen:
+            self._finish(run, "error", "the controller left hybrid mode during the run (set_mode?): run aborted")
 
     def _on_state(self, msg: JointState) -> None:
-        run = self.run
-        if run is None or run.status != "running":
-            return
-        if self._index is None:
+        self._pairing.add_state(stamp_ns(msg.header.stamp), msg)
+        self._tick_ready()
+
+    def _tick_ready(self) -> None:
+        while (first := self._pairing.first_ready()) is not None:
+            self._pairing.pop_first()
+            stamp, msg, reading = first
+            self.latest_time = stamp * 1e-9
+            run = self.run
+            if reading is not None and run is not None and not run.task_run.finished and self.latest_time >= run.start:
+                self._tick(run, msg, reading)
+
+    def _tick(self, run: Run, msg: JointState, reading: np.ndarray) -> None:
+        if self._index is None or len(self._index) != len(msg.name):
             try:
                 self._index = [list(msg.name).index(n) for n in ARM_JOINTS]
             except ValueError:
                 self._finish(run, "error", "joint states lack the right-arm joints")
                 return
-        q = np.array(msg.position)[self._index]
-        t = stamp_ns(msg.header.stamp) * 1e-9
-        run.t0 = t if run.t0 is None else run.t0
-        pin.forwardKinematics(self.arm.model, self.arm.data, q)
-        pin.updateFramePlacements(self.arm.model, self.arm.data)
-        sensor_R = self.arm.data.oMf[self.arm.sensor_frame].rotation
-        if not np.all(np.isfinite(self._reading)):
-            self._finish(run, "error", "the F/T sensor sent NaN or inf: run aborted, controller set to hold")
-            return
-        wrench = contact_wrench(self._reading, sensor_R, self.arm.tool.mass_below_sensor,
-                                self.arm.tool.com_below_sensor)
-        tool = self.arm.data.oMf[self.arm.tool_frame]
-        if run.executor is None:
-            # The task starts from where the arm is: a DMP generalises its start.
-            quat = pin.Quaternion(tool.rotation)
-            run.executor = run.make_executor(tool.translation.copy(), np.array([quat.w, quat.x, quat.y, quat.z]))
-        if run.settle is not None:
-            run.settle.append(float(np.linalg.norm(wrench[:3])))
-            self._publish(msg.header.stamp, run.executor.current_setpoint())
-            if t - run.t0 >= SETTLE_TIME:
-                run.executor.calibrate_noise(run.settle)
-                run.settle, run.t0 = None, t
-            return
-        sp = run.executor.step(wrench[:3])
-        run.recorder.add(t - run.t0, tool.translation, tool.rotation, wrench, sp)
-        self._publish(msg.header.stamp, sp)
-        if sp.done:
-            self._finish(run, "done", f"finished {len(run.executor.task.phases)} phase(s) in {t - run.t0:.2f} s")
-        elif t - run.t0 > run.limit:
-            self._finish(run, "timeout", f"stopped after {run.limit:.1f} s of sim time in phase "
-                         f"{sp.phase_name!r} (no contact reached?)")
-
-    def _publish(self, stamp, sp) -> None:
-        self.pub.publish(fill_command(self._msg, stamp, sp))
+        task_run = run.task_run
+        sp = task_run.tick(self.latest_time, np.array(msg.position)[self._index], reading)
+        if sp is not None:
+            nxt = task_run.next_time
+            fill_command(self._msg, msg.header.stamp, sp)
+            self._msg.next_stamp = stamp_from_seconds(nxt) if nxt is not None else stamp_from_seconds(0.0)
+            self.pub.publish(self._msg)
+        if task_run.finished:
+            run.done.set()
 
     def _finish(self, run: Run, status: str, message: str) -> None:
-        run.status, run.message = status, message
+        run.task_run.stop(status, message)
         run.done.set()
 
 
@@ -176,7 +172,10 @@ class DmpServices(Node):
     """The services half (own thread): learn, execute, list_tasks."""
 
     def __init__(self, server: DmpServer) -> None:
-        super().__init__("dmp_server_services")
+        # Not on sim time: with use_sim_time the node would take every /clock message
+        # (1 kHz) on this thread's executor, which kept it at 100 % CPU and starved the
+        # 1 kHz path of the GIL.  Nothing here reads the node's clock.
+        super().__init__("dmp_server_services", parameter_overrides=[Parameter("use_sim_time", value=False)])
         self.server = server
         # Reentrant, on a multi-threaded executor: while one execute waits for its run,
         # a second execute (refused) or a list_tasks is still answered.
@@ -240,21 +239,20 @@ class DmpServices(Node):
                     tau_scale = request.tau / task.phases[0].tau
                 offset = np.array([request.goal_offset.x, request.goal_offset.y, request.goal_offset.z])
                 ext = s.extensions(request.force_mode, list(request.halting_dimensions))
-                frame_mode = request.frame_mode or "learned"
-                TaskExecutor(task, ext, frame_mode, 1e-3, tau_scale, goal_offset=offset)   # validates now
-
-                def make_executor(position, orientation, task=task, ext=ext, frame_mode=frame_mode,
-                                  tau_scale=tau_scale, offset=offset):
-                    return TaskExecutor(task, ext, frame_mode, 1e-3, tau_scale, start_position=position,
-                                        start_orientation=orientation, goal_offset=offset)
+                task_run = TaskRun(task, ext, request.frame_mode or "learned", tau_scale, offset,
+                                   float(s.param("setpoint_rate")), float(s.param("timeout_factor")))
+                start = float(request.start_time)
+                if start > 0 and start <= s.latest_time:
+                    raise ValueError(f"start_time {start:.3f} s has passed (the simulator is at "
+                                     f"{s.latest_time:.3f} s)")
             except ValueError as exc:
                 response.success, response.message = False, f"execute refused: {exc}"
                 return response
-            limit = float(s.param("timeout_factor")) * tau_scale * sum(p.tau for p in task.phases) + 1.0
-            run = Run(make_executor, ExecutionRecorder(), threading.Event(), limit, settle=[])
+            run = Run(task_run, threading.Event(), max(start, 0.0))
             s.run = run
+        limit = task_run.limit
         try:
-            ok, message = s.set_mode(ControllerState.MODE_HYBRID)
+            ok, message = s.set_mode(ControllerState.MODE_HYBRID, run.start)
             if not ok:
                 response.success, response.message = False, f"execute refused: {message}"
                 return response
@@ -262,18 +260,18 @@ class DmpServices(Node):
             if not run.done.wait(timeout=max(60.0, 20.0 * limit)):
                 s._finish(run, "timeout", "no joint states arrived: is the simulator running?")
             s.set_mode(ControllerState.MODE_HOLD)
-            response.success = run.status == "done"
-            response.message = run.message
-            if len(run.recorder.times) >= 2:
-                response.metrics = self._metrics(run)
-                response.log_path = str(self._save_log(request.task_name, run))
-            s.get_logger().info(f"execute {request.task_name!r}: {run.status}: {run.message}")
+            response.success = task_run.status == "done"
+            response.message = task_run.message
+            if len(task_run.recorder.times) >= 2:
+                response.metrics = self._metrics(task_run)
+                response.log_path = str(self._save_log(request.task_name, task_run))
+            s.get_logger().info(f"execute {request.task_name!r}: {task_run.status}: {task_run.message}")
             return response
         finally:
             with s.lock:
                 s.run = None
 
-    def _metrics(self, run: Run) -> ExecutionMetrics:
+    def _metrics(self, run: TaskRun) -> ExecutionMetrics:
         m = metrics(run.recorder)
         out = ExecutionMetrics(
             position_error_rms=m["pose_error_rms"], position_error_max=m["pose_error_max"],
@@ -284,7 +282,7 @@ class DmpServices(Node):
             contact_losses=m["contact_losses"], safety_stop=run.status == "safety_stop", duration=m["duration"])
         return out
 
-    def _save_log(self, name: str, run: Run) -> Path:
+    def _save_log(self, name: str, run: TaskRun) -> Path:
         d = self.server.log_dir
         d.mkdir(parents=True, exist_ok=True)
         path = d / f"{name}_{datetime.now().strftime('%Y%m%d_%H%M%S_%f')}.npz"

@@ -1,6 +1,7 @@
 # One setpoint of the hybrid force/position controller (paper eq. 1-4).
 # Everything is in the robot base frame unless a field says otherwise.
-# Published by the DMP server at 1 kHz on sim time.
+# Published by the DMP server at its setpoint_rate of sim time, stamped with the
+# joint state it was computed from; the controller evaluates it at each later state.
 
 uint8 PHASE_NONE=0
 uint8 PHASE_MAKING_CONTACT=1
@@ -8,6 +9,9 @@ uint8 PHASE_IN_CONTACT=2
 uint8 PHASE_BREAKING_CONTACT=3
 
 std_msgs/Header header
+
+# When the next setpoint is due (sim time); zero: none is scheduled (the run is over).
+builtin_interfaces/Time next_stamp
 
 # Desired tool pose x_d (m, unit quaternion x,y,z,w), twist xdot_d (m/s, rad/s)
 # and acceleration xddot_d (m/s^2, rad/s^2), all of the tool frame in the base frame.

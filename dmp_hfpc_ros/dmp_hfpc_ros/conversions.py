@@ -10,11 +10,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pinocchio as pin
 from builtin_interfaces.msg import Time
 
 from dmp_hfpc.contact import BREAKING_CONTACT, IN_CONTACT, MAKING_CONTACT
 from dmp_hfpc.control import HybridCommandSet
+from dmp_hfpc.execution import command_from_values
 from dmp_hfpc.task_executor import Setpoint
 from dmp_hfpc_msgs.msg import HybridCommand
 
@@ -47,35 +47,33 @@ def set_wrench(wrench, values) -> None:
         t.x, t.y, t.z = float(values[3]), float(values[4]), float(values[5])
 
 
-def _rotation(q) -> np.ndarray:
-    """(3, 3) from a geometry_msgs/Quaternion; a zero or non-finite one is a ValueError."""
-    values = np.array([q.w, q.x, q.y, q.z])
-    norm = float(np.linalg.norm(values))
-    if not np.isfinite(norm) or norm < 1e-6:
+def _quaternion(q) -> tuple[float, float, float, float]:
+    """(w, x, y, z) of a geometry_msgs/Quaternion; a zero or non-finite one is a ValueError."""
+    values = (q.w, q.x, q.y, q.z)
+    norm = math.sqrt(sum(v * v for v in values))
+    if not math.isfinite(norm) or norm < 1e-6:
         raise ValueError(f"quaternion (x, y, z, w) = ({q.x}, {q.y}, {q.z}, {q.w}) is not a rotation")
-    return pin.Quaternion(*(values / norm)).toRotationMatrix()
+    return values
 
 
 def command_from_msg(msg: HybridCommand) -> HybridCommandSet:
-    """The control law's setpoint from a HybridCommand (base frame); ValueError for
-    NaN or inf anywhere, a quaternion that is not a rotation, or a selection that is
-    not six values."""
+    """The control law's setpoint from a HybridCommand (base frame), through the core's
+    conversion (execution.command_from_values); ValueError for NaN or inf anywhere, a
+    quaternion that is not a rotation, or a selection that is not six values."""
     p, t, a = msg.pose.position, msg.twist, msg.accel
     selection = np.array(msg.selection, dtype=float)
     if selection.shape != (6,):
         raise ValueError(f"selection needs 6 values, got {len(msg.selection)}")
-    cmd = HybridCommandSet(
-        pose=pin.SE3(_rotation(msg.pose.orientation), np.array([p.x, p.y, p.z])),
-        twist=np.array([t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z]),
-        accel=np.array([a.linear.x, a.linear.y, a.linear.z, a.angular.x, a.angular.y, a.angular.z]),
-        frame=_rotation(msg.constraint_frame),
-        selection=np.clip(selection, 0.0, 1.0),
-        wrench=wrench_values(msg.wrench_desired),
-        ies_beta=float(msg.ies_beta))
-    values = np.concatenate([cmd.pose.translation, cmd.twist, cmd.accel, cmd.wrench, selection, [cmd.ies_beta]])
+    position = (p.x, p.y, p.z)
+    twist = (t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z)
+    accel = (a.linear.x, a.linear.y, a.linear.z, a.angular.x, a.angular.y, a.angular.z)
+    wrench = wrench_values(msg.wrench_desired)
+    values = np.concatenate([position, twist, accel, wrench, selection, [msg.ies_beta]])
     if not np.all(np.isfinite(values)):
         raise ValueError("NaN or inf in the command")
-    return cmd
+    return command_from_values(position, _quaternion(msg.pose.orientation), twist, accel,
+                               _quaternion(msg.constraint_frame), np.clip(selection, 0.0, 1.0), wrench,
+                               float(msg.ies_beta))
 
 
 def fill_command(msg: HybridCommand, stamp: Time, sp: Setpoint) -> HybridCommand:

@@ -15,7 +15,10 @@ Services: /sim/reset_scene (ResetScene), /sim/run_demonstration (RunDemonstratio
 Modes (parameter `mode`):
 - lockstep: after publishing the state stamped t, wait for the command whose
   state_stamp is t, then step.  Deterministic, as fast as the loop allows.
-  While no node publishes commands the arm is held (gravity + damping).
+  While no node publishes commands, or none has arrived yet, the arm is held
+  (gravity + damping) at real time.  A
+  command that has not come after `lockstep_timeout` s (wall) is a watchdog
+  fault: logged, and the step taken with the safe hold.
 - realtime: step at `rate` Hz of wall time with the latest command; a command
   older than `command_timeout` s trips the watchdog into the safe hold.
 """
@@ -65,7 +68,7 @@ class SimBridge(Node):
         p("seed", 0)
         p("filter_cutoff", 1.5)
         p("command_timeout", 0.02)
-        p("lockstep_timeout", 0.5)
+        p("lockstep_timeout", 5.0)
         p("safe_hold_damping", 2.0)
         p("truth_decimation", 10)
         self.mode = self._param("mode")
@@ -176,6 +179,8 @@ class SimBridge(Node):
             if now - graph_checked > 0.2:               # a graph query is too slow for every step
                 was, controlled = controlled, self.count_publishers(self.command_topic) > 0
                 graph_checked = now
+                if not controlled:
+                    self._command = None            # a controller that comes (back) is awaited afresh
                 if controlled != was:
                     self.get_logger().info(f"{self.command_topic} has " + (
                         "a publisher: stepping in lockstep with it" if controlled else
@@ -184,7 +189,9 @@ class SimBridge(Node):
             step_ns = self._publish(state)
             epoch = self._epoch
             tau = None
-            if self.mode == "lockstep" and controlled:
+            # Lockstep waits once the controller has answered a state: until then its
+            # subscription may not have matched, and the state would never reach it.
+            if self.mode == "lockstep" and controlled and self._command is not None:
                 deadline = time.monotonic() + self.lockstep_timeout
                 while not self._answers(step_ns):
                     left = deadline - time.monotonic()
@@ -192,10 +199,14 @@ class SimBridge(Node):
                         break
                     executor.spin_once(timeout_sec=left)
                 tau = self._torques(self._command) if self._answers(step_ns) else None
-                if tau is None and time.monotonic() - warned > 5.0:
-                    warned = time.monotonic()
-                    self.get_logger().warn("no valid command answered the last state in "
-                                           f"{self.lockstep_timeout} s: holding the arm")
+                if tau is None:
+                    self.watchdog_trips += 1
+                    if time.monotonic() - warned > 1.0:
+                        warned = time.monotonic()
+                        self.get_logger().error(
+                            f"watchdog fault: no valid command answered the state at t = {step_ns * 1e-9:.3f} s "
+                            f"within {self.lockstep_timeout} s (is the controller running?): safe hold "
+                            f"({self.watchdog_trips} faults so far)")
             else:
                 # realtime, or lockstep with nobody controlling: 1 kHz of wall time.
                 next_tick += self.dt
@@ -260,6 +271,7 @@ class SimBridge(Node):
             response.success, response.message = False, f"reset_scene refused: {exc}"
             return response
         c = self.session.cfg
+        response.stamp = stamp_from_seconds(self.session.world.time)
         response.success = True
         response.message = (f"scene {c.scene}, surface {c.surface}, table {c.table_height} m, "
                             + (f"joints {list(np.round(joints, 3))}" if joints is not None else f"start pose {pose}"))

@@ -52,7 +52,7 @@ def qlog(q: np.ndarray) -> np.ndarray:
     rotation vectors 2 a u of angles a and 2 pi - a: the long way round stays
     representable.
     """
-    w = np.clip(q[..., 0], -1.0, 1.0)
+    w = q[..., 0]
     v = q[..., 1:]
     n = np.linalg.norm(v, axis=-1)
     angle = np.arctan2(n, w)
@@ -115,7 +115,7 @@ def make_continuous(quats: np.ndarray) -> np.ndarray:
 def angle_between(q1: np.ndarray, q2: np.ndarray) -> np.ndarray:
     """Rotation angle (rad, in [0, pi]) between orientations, sign-agnostic."""
     d = np.abs(np.sum(q1 * q2, axis=-1))
-    return 2.0 * np.arccos(np.clip(d, -1.0, 1.0))
+    return 2.0 * np.arccos(np.minimum(d, 1.0))
 
 
 def quat_from_matrix(R: np.ndarray) -> np.ndarray:

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 WINDOW = 20                 # samples, 20 ms at 1 kHz
+SAMPLE_TIME = 1e-3          # s between the samples WINDOW counts (the sensor's 1 kHz)
 NOISE_SIGMAS = 4.0
 MIN_DURATION = 0.05         # s
 FREE_SPACE_TIME = 0.2       # s at the start of a demo assumed free of contact
@@ -90,25 +91,18 @@ def classify(magnitude: np.ndarray, mu0: float, window: int = WINDOW) -> np.ndar
 
 
 def remove_short_runs(sigma: np.ndarray, min_samples: int) -> np.ndarray:
-    """Merge runs shorter than min_samples into the preceding run (the first into the next)."""
+    """Merge runs shorter than min_samples into their neighbours, the shortest (then the
+    earliest) first.  sigma (T,) bool; returns a new array."""
     sigma = np.asarray(sigma, dtype=bool).copy()
-    if min_samples <= 1 or len(sigma) == 0:
-        return sigma
-    changed = True
-    while changed:
-        changed = False
-        edges = np.flatnonzero(np.diff(sigma.astype(int))) + 1
+    while True:
+        edges = np.flatnonzero(sigma[1:] != sigma[:-1]) + 1
         starts = np.concatenate([[0], edges])
-        ends = np.concatenate([edges, [len(sigma)]])
-        lengths = ends - starts
-        if len(lengths) <= 1:
-            break
+        lengths = np.diff(np.concatenate([starts, [len(sigma)]]))
         k = int(np.argmin(lengths))
-        if lengths[k] < min_samples:
-            fill = sigma[starts[k] - 1] if k > 0 else sigma[ends[k]]
-            sigma[starts[k]:ends[k]] = fill
-            changed = True
-    return sigma
+        if len(lengths) <= 1 or lengths[k] >= min_samples:
+            return sigma
+        # Runs alternate, so merging a run into either neighbour flips it.
+        sigma[starts[k]:starts[k] + lengths[k]] = not sigma[starts[k]]
 
 
 @dataclass(frozen=True)

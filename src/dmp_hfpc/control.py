@@ -123,6 +123,23 @@ class HybridCommandSet:
     ies_beta: float | None = None                                    # None = gains' value
 
 
+SETPOINT_EVALUATIONS = ("hold", "extrapolate")
+
+
+def command_at(cmd: HybridCommandSet, dt: float, evaluation: str = "extrapolate") -> HybridCommandSet:
+    """The setpoint cmd (stamped t) evaluated at t + dt (s) for a controller running
+    faster than its setpoints.  "hold": cmd as it is; "extrapolate": the pose moved on
+    by the commanded twist and acceleration (constant acceleration, base frame):
+      p(t + dt) = p + v dt + a dt^2 / 2,   R(t + dt) = exp(w dt + alpha dt^2 / 2) R,
+    and the twist v + a dt.  Frame, selection and wrench are held either way."""
+    if evaluation == "hold" or dt == 0.0:
+        return cmd
+    twist = cmd.twist + cmd.accel * dt
+    step = cmd.twist * dt + cmd.accel * (0.5 * dt * dt)
+    pose = pin.SE3(pin.exp3(step[3:]) @ cmd.pose.rotation, cmd.pose.translation + step[:3])
+    return HybridCommandSet(pose, twist, cmd.accel, cmd.frame, cmd.selection, cmd.wrench, cmd.ies_beta)
+
+
 @dataclass
 class ControlOutput:
     tau: np.ndarray

@@ -124,11 +124,6 @@ def smooth_derivative(times: np.ndarray, values: np.ndarray, deriv: int, window:
     (nearly) uniform sampling; the mean step is used.
     """
     dt, length = _savgol_length(times, window, order)
-    if length <= order:
-        out = values
-        for _ in range(deriv):
-            out = np.gradient(out, dt, axis=0)
-        return out
     return savgol_filter(values, length, order, deriv=deriv, delta=dt, axis=0, mode="interp")
 
 

@@ -28,17 +28,22 @@ def _matrix(q: tuple) -> np.ndarray:
     return pin.Quaternion(w, x, y, z).normalized().toRotationMatrix()
 
 
+def command_from_values(position, orientation, twist, accel, frame, selection, wrench,
+                        ies_beta: float) -> HybridCommandSet:
+    """The control law's setpoint from plain values, base frame: position (3,) m,
+    orientation and frame (4,) (w, x, y, z), twist and accel (6,), selection (6,) in C,
+    wrench (6,).  The one conversion both hosts use, so that they compute alike."""
+    return HybridCommandSet(
+        pose=pin.SE3(_matrix(orientation), np.array(position, dtype=float)),
+        twist=np.array(twist, dtype=float), accel=np.array(accel, dtype=float), frame=_matrix(frame),
+        selection=np.array(selection, dtype=float), wrench=np.array(wrench, dtype=float), ies_beta=ies_beta)
+
+
 def command_from_setpoint(sp: Setpoint) -> HybridCommandSet:
     """The control law's setpoint (base frame) from the executor's."""
-    rotation = _matrix(sp.orientation)
-    return HybridCommandSet(
-        pose=pin.SE3(rotation, np.array(sp.position)),
-        twist=np.array(sp.linear_velocity + sp.angular_velocity),
-        accel=np.array(sp.linear_acceleration + sp.angular_acceleration),
-        frame=_matrix(sp.frame),
-        selection=np.array(sp.selection),
-        wrench=np.array(sp.wrench),
-        ies_beta=sp.ies_beta)
+    return command_from_values(sp.position, sp.orientation, sp.linear_velocity + sp.angular_velocity,
+                               sp.linear_acceleration + sp.angular_acceleration, sp.frame, sp.selection,
+                               sp.wrench, sp.ies_beta)
 
 
 @dataclass
@@ -60,11 +65,18 @@ class ExecutionRecorder:
     phase: list = field(default_factory=list)
     phase_type: list = field(default_factory=list)
 
-    def add(self, t: float, position: np.ndarray, rotation: np.ndarray, force: np.ndarray, sp: Setpoint) -> None:
+    def add(self, t: float, position: np.ndarray, rotation: np.ndarray, force: np.ndarray, sp: Setpoint,
+            desired: pin.SE3 | None = None) -> None:
+        """One tick; desired: the pose the controller was given at this tick (the
+        setpoint evaluated at t), when it is not sp's own."""
         self.times.append(t)
         self.position.append(np.asarray(position, float).copy())
-        self.desired_position.append(np.array(sp.position))
-        R_d = _matrix(sp.orientation)
+        if desired is None:
+            self.desired_position.append(np.array(sp.position))
+            R_d = _matrix(sp.orientation)
+        else:
+            self.desired_position.append(desired.translation.copy())
+            R_d = desired.rotation
         self.rotation.append(np.array(rotation, float))
         self.rotation_error.append(float(np.linalg.norm(pin.log3(R_d @ rotation.T))))
         self.force.append(np.asarray(force, float)[:3].copy())

@@ -23,6 +23,8 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from .ft_sensor import contact_wrench
+
 ARM_JOINTS = ("right_s0", "right_s1", "right_e0", "right_e1", "right_w0", "right_w1", "right_w2")
 HAND_FRAME = "right_hand_link"
 STEEL_DENSITY = 7850.0     # kg/m^3
@@ -167,9 +169,20 @@ class BaxterArm:
         pin.updateFramePlacements(m, d)
         pin.computeGeneralizedGravity(m, d, q)
 
+    def place(self, q: np.ndarray) -> None:
+        """Frame placements only, for q (7,) rad: what tool_pose and contact_wrench need."""
+        pin.forwardKinematics(self.model, self.data, q)
+        pin.updateFramePlacements(self.model, self.data)
+
     def tool_pose(self) -> pin.SE3:
-        """base_T_tool after update()."""
+        """base_T_tool after update() or place()."""
         return self.data.oMf[self.tool_frame]
+
+    def contact_wrench(self, reading: np.ndarray) -> np.ndarray:
+        """(6,) tool-on-environment wrench, base axes, from a tared F/T reading (6,) in
+        sensor axes, after update() or place(): the tool's weight below the sensor removed."""
+        return contact_wrench(reading, self.data.oMf[self.sensor_frame].rotation,
+                              self.tool.mass_below_sensor, self.tool.com_below_sensor)
 
     def jacobian(self) -> np.ndarray:
         """(6, 7) tool Jacobian, LOCAL_WORLD_ALIGNED, after update()."""

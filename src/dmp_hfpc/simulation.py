@@ -12,17 +12,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-import pinocchio as pin
-
 from .cdmp import matrix_from_quat
-from .control import HybridCommandSet, HybridController, HybridGains
+from .control import HybridGains
 from .demonstration import Demonstration, from_robot_samples
 from .demonstrator import TOOL_DOWN, DemoScript, Demonstrator
 from .execution import ExecutionRecorder, command_from_setpoint
-from .ft_sensor import LOWPASS_CUTOFF, LowPass, SensorNoise, contact_wrench
+from .ft_sensor import LOWPASS_CUTOFF, LowPass, SensorNoise
 from .robot import BaxterArm
 from .task import Task
-from .task_executor import FORCE_MODES, SETTLE_TIME, Extensions, TaskExecutor
+from .supervisor import COMMAND_TIMEOUT, HOLD, HYBRID, SAFETY_STOP, ControlSupervisor
+from .task_executor import FORCE_MODES, Extensions
+from .task_run import SETPOINT_RATE, TIMEOUT_FACTOR, TaskRun, to_ns
 from .world import SceneConfig, World
 
 # Seed posture for inverse kinematics over the table: elbow up, wrist bent down.
@@ -232,85 +232,72 @@ class SimSession:
                         self.lowpass(reading), p, quat, w.contact_force())
 
 
-TIMEOUT_FACTOR = 3.0       # a run is stopped after this many times the task's duration
-
-
 @dataclass
 class RunOutcome:
     recorder: ExecutionRecorder
-    status: str              # "done" | "timeout" | "safety_stop"
+    status: str              # "done" | "timeout" | "safety_stop" | "error"
     message: str
-
-
-def contact_wrench_from_state(arm: BaxterArm, state: "SimState", filtered: bool = True) -> np.ndarray:
-    """(6,) tool-on-environment wrench, base axes, from a state's F/T reading (arm updated at it)."""
-    sensor_R = arm.data.oMf[arm.sensor_frame].rotation
-    reading = state.wrench_filtered if filtered else state.wrench
-    return contact_wrench(reading, sensor_R, arm.tool.mass_below_sensor, arm.tool.com_below_sensor)
 
 
 def execute_task(session: SimSession, task: Task, extensions: Extensions | None = None,
                  frame_mode: str = "learned", tau_scale: float = 1.0, gains: HybridGains | None = None,
                  goal_offset: np.ndarray | None = None, timeout_factor: float = TIMEOUT_FACTOR,
                  filtered: bool = False, start_offset: np.ndarray | None = None,
-                 start_joints: np.ndarray | None = None) -> RunOutcome:
-    """Run a task on the simulator in process: start at the demonstrated start pose
-    (plus goal_offset and start_offset (3,) m, base) or at start_joints (7,) rad,
-    settle, then step executor -> control law -> physics at 1 kHz until done.
-    goal_offset also moves every goal.
+                 start_joints: np.ndarray | None = None, setpoint_rate: float = SETPOINT_RATE,
+                 evaluation: str = "extrapolate", command_timeout: float = COMMAND_TIMEOUT,
+                 hold_time: float = 0.0, tare: bool = False) -> RunOutcome:
+    """Run a task on the simulator in process, as the ROS graph runs it: reset to the
+    demonstrated start pose (plus goal_offset and start_offset (3,) m, base) or to
+    start_joints (7,) rad, hold it for hold_time s (the controller in hold; with
+    tare, first 0.25 s more and a tare of the sensor), then one tick per physics step:
+    the run (task_run.TaskRun, as the DMP server hosts it) and the controller's
+    supervisor (supervisor.ControlSupervisor, as the controller node hosts it), each
+    with its own arm model.  goal_offset also moves every goal.
 
-    The executor and the control law see the raw (unfiltered) contact wrench: with
-    the paper's KI = 70 the 1.5 Hz low-pass's ~0.1 s lag inside the force loop
-    makes it oscillate into the force limit within a second of contact (measured
-    here); filtered=True reproduces that."""
+    The run and the control law see the raw (unfiltered) contact wrench: with the
+    paper's KI = 70 the 1.5 Hz low-pass's ~0.1 s lag inside the force loop makes it
+    oscillate into the force limit within a second of contact (measured here);
+    filtered=True reproduces that."""
     extensions = extensions or FORCE_MODES["ours"]
+    run = TaskRun(task, extensions, frame_mode, tau_scale, goal_offset, setpoint_rate, timeout_factor,
+                  evaluation=evaluation)
     arm = session.arm
-    first = task.phases[0]
-    start_R = matrix_from_quat(first.orientation.q0)
-    start = first.position.y0 + (0 if goal_offset is None else goal_offset) + (0 if start_offset is None
-                                                                              else start_offset)
     if start_joints is None:
-        q0 = start_configuration(arm, start, start_R)
-        hold = HybridCommandSet(pose=pin.SE3(start_R, start.copy()))
+        first = task.phases[0]
+        start = first.position.y0 + (0 if goal_offset is None else goal_offset) + (
+            0 if start_offset is None else start_offset)
+        q0 = start_configuration(arm, start, matrix_from_quat(first.orientation.q0))
     else:
         q0 = np.asarray(start_joints, dtype=float)
-        arm.update(q0, np.zeros(arm.nq))
-        hold = HybridCommandSet(pose=arm.tool_pose().copy())
     session.reset(joint_positions=q0)
-    ctl = HybridController(arm, gains or HybridGains(), posture=q0)
-    free_space = []
-    for _ in range(int(round(SETTLE_TIME / DT))):
+    supervisor = ControlSupervisor(arm, gains or HybridGains(), DT, command_timeout, mode=HOLD,
+                                   evaluation=evaluation)
+
+    def tick(on_state=None) -> None:
         st = session.state()
-        arm.update(st.positions, st.velocities)
-        wrench = contact_wrench_from_state(arm, st, filtered)
-        free_space.append(float(np.linalg.norm(wrench[:3])))
-        session.step(ctl.compute(st.positions, st.velocities, hold, wrench, update=False).tau)
-    ctl.reset_integral()
-    # As the DMP server does: the task starts from where the arm is, with mu_0 measured here.
-    st = session.state()
-    arm.update(st.positions, st.velocities)
-    tool = arm.tool_pose()
-    quat = pin.Quaternion(tool.rotation)
-    executor = TaskExecutor(task, extensions, frame_mode, DT, tau_scale, start_position=tool.translation.copy(),
-                            start_orientation=np.array([quat.w, quat.x, quat.y, quat.z]), goal_offset=goal_offset)
-    executor.calibrate_noise(free_space)
-    rec = ExecutionRecorder()
-    limit = timeout_factor * tau_scale * sum(p.tau for p in task.phases) + 1.0
-    t0 = session.world.time
-    while True:
-        st = session.state()
-        arm.update(st.positions, st.velocities)
-        wrench = contact_wrench_from_state(arm, st, filtered)
-        sp = executor.step(wrench[:3])
-        out = ctl.compute(st.positions, st.velocities, command_from_setpoint(sp), wrench, update=False)
-        tool = arm.tool_pose()
-        rec.add(st.time - t0, tool.translation, tool.rotation, wrench, sp)
-        if out.safety_stop:
-            return RunOutcome(rec, "safety_stop", f"force limit {ctl.gains.force_limit} N exceeded "
-                              f"({np.linalg.norm(wrench[:3]):.1f} N) at t = {st.time - t0:.2f} s")
-        if sp.done:
-            return RunOutcome(rec, "done", f"finished {len(task.phases)} phase(s) in {st.time - t0:.2f} s")
-        if st.time - t0 > limit:
-            return RunOutcome(rec, "timeout", f"stopped after {limit:.1f} s in phase {sp.phase_name!r} "
-                              "(no contact reached?)")
-        session.step(out.tau)
+        t = to_ns(st.time) * 1e-9
+        reading = st.wrench_filtered if filtered else st.wrench
+        if on_state is not None:
+            on_state(t, st, reading)
+        arm.place(st.positions)
+        result = supervisor.tick(t, st.positions, st.velocities, arm.contact_wrench(reading))
+        if result.mode == SAFETY_STOP:
+            run.stop("safety_stop", f"controller safety stop: {result.safety_reason}")
+        session.step(result.tau)
+
+    if tare:
+        for _ in range(TARE_SAMPLES + 50):
+            tick()
+        session.tare()
+    switch = to_ns(session.world.time + hold_time) * 1e-9
+    supervisor.set_mode(HYBRID, at=switch)
+
+    def step_run(t: float, st: SimState, reading: np.ndarray) -> None:
+        if t >= switch:
+            sp = run.tick(t, st.positions, reading)
+            if sp is not None:
+                supervisor.set_command(command_from_setpoint(sp), t, run.next_time)
+
+    while not run.finished:
+        tick(step_run)
+    return RunOutcome(run.recorder, run.status, run.message)

@@ -8,9 +8,16 @@ Modes (the ControllerState constants):
 - SAFETY_STOP: entered from HYBRID when the contact force exceeds the gains'
   force_limit; holds the pose at that moment until a mode is set again.
 
+Setpoints come at their own rate (the DMP server's setpoint_rate); each tick
+evaluates the latest one at the tick's time (control.command_at: "extrapolate"
+along its twist and acceleration, or "hold").  A setpoint says when the next one
+is due (`setpoint_due` tells a host when to wait for it).  A mode can be set to
+take effect at a given time of the state's clock, so that a host switches at the
+same tick however late its request arrives.
+
 Watchdog: in HYBRID a setpoint older than `command_timeout` (s of the state's
 clock) switches to holding the current pose (reported as command_stale) until
-a fresh setpoint arrives.  A joint jump of more than JOINT_JUMP between two
+a fresh setpoint arrives.  The held pose also becomes the null-space posture.  A joint jump of more than JOINT_JUMP between two
 states (a simulator reset) re-latches the holds at the new pose.  The
 stale-*state* watchdog is the node's: without
 states there is nothing to compute from.
@@ -21,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .control import ControlOutput, HybridCommandSet, HybridController, HybridGains
+from .control import SETPOINT_EVALUATIONS, ControlOutput, HybridCommandSet, HybridController, HybridGains, command_at
 from .robot import BaxterArm
 
 GRAVITY_COMPENSATION, HOLD, HYBRID, SAFETY_STOP = 0, 1, 2, 3
@@ -46,25 +53,41 @@ class TickResult:
 class ControlSupervisor:
     def __init__(self, arm: BaxterArm, gains: HybridGains = HybridGains(), dt: float = 1e-3,
                  command_timeout: float = COMMAND_TIMEOUT, posture: np.ndarray | None = None,
-                 mode: int = GRAVITY_COMPENSATION):
+                 mode: int = GRAVITY_COMPENSATION, evaluation: str = "extrapolate"):
+        if evaluation not in SETPOINT_EVALUATIONS:
+            raise ValueError(f"setpoint evaluation must be one of {SETPOINT_EVALUATIONS}, got {evaluation!r}")
         self.arm = arm
+        self.evaluation = evaluation
         self.controller = HybridController(arm, gains, dt, posture)
         self.command_timeout = command_timeout
         self.mode = mode
         self._hold: HybridCommandSet | None = None
         self._command: HybridCommandSet | None = None
         self._command_time = -np.inf
+        self._next_setpoint: float | None = None    # s; None: no setpoint since the mode was set
+        self._pending_mode: tuple[int, float] | None = None
         self._stale_hold: HybridCommandSet | None = None
         self.safety_reason = ""
         self._q: np.ndarray | None = None
+        self._t = -np.inf                           # s, the last tick's time
 
-    def set_mode(self, mode: int) -> str:
-        """Switch mode; HOLD latches the current pose.  Returns a description."""
+    def set_mode(self, mode: int, at: float | None = None) -> str:
+        """Switch mode now, or at the first tick at or after time `at` (s, the states'
+        clock); HOLD latches the pose of that tick.  Returns a description."""
         if mode not in SETTABLE_MODES.values():
             raise ValueError(f"mode must be 0 (gravity compensation), 1 (hold) or 2 (hybrid), got {mode}")
+        if mode == HOLD and self._q is None:
+            raise ValueError("no joint state received yet: cannot latch a pose to hold")
+        if at is not None:
+            if not np.isfinite(at):
+                raise ValueError(f"the switch time must be finite, got {at}")
+            self._pending_mode = (mode, float(at))
+            return f"{MODE_NAMES[mode]} from t = {at:.3f} s"
+        self._pending_mode = None
+        return self._switch(mode, self._t)
+
+    def _switch(self, mode: int, t: float) -> str:
         if mode == HOLD:
-            if self._q is None:
-                raise ValueError("no joint state received yet: cannot latch a pose to hold")
             # Latched at the next state, not the last one seen: after a simulator reset
             # the last one may be a pose the arm has just left.
             self._hold = None
@@ -73,13 +96,28 @@ class ControlSupervisor:
         self.controller.reset_integral()
         self.controller.reset_force_limit()
         self._stale_hold = None
+        if self._command_time < t:        # a setpoint stamped for the switching tick counts
+            self._next_setpoint = None
         return MODE_NAMES[mode]
 
-    def set_command(self, command: HybridCommandSet, t: float) -> None:
+    def set_command(self, command: HybridCommandSet, t: float, next_time: float | None = None) -> None:
+        """The setpoint stamped t (s); next_time: when the next one is due (None: none is)."""
         self._command, self._command_time = command, t
+        self._next_setpoint = np.inf if next_time is None else next_time
+
+    def setpoint_due(self, t: float) -> bool:
+        """Whether the tick at t (s) needs a setpoint not yet received: in HYBRID, the
+        first tick after the mode was set, then each tick at or after the announced time."""
+        if self._pending_mode is not None and t >= self._pending_mode[1]:
+            if self._pending_mode[0] != HYBRID:
+                return False
+            return self._command_time < t or t >= self._next_setpoint
+        return self.mode == HYBRID and (self._next_setpoint is None or t >= self._next_setpoint)
 
     def _pose_here(self) -> HybridCommandSet:
+        """Hold the current pose, with the current joints as the null-space posture."""
         self.arm.update(self._q, np.zeros(self.arm.nq))
+        self.controller.posture = self._q.copy()
         return HybridCommandSet(pose=self.arm.tool_pose().copy())
 
     def tick(self, t: float, q: np.ndarray, dq: np.ndarray, wrench: np.ndarray) -> TickResult:
@@ -90,7 +128,10 @@ class ControlSupervisor:
             self._hold = None
             self._stale_hold = None
             self.controller.reset_integral()
-        self._q = q
+        self._q, self._t = q, t
+        if self._pending_mode is not None and t >= self._pending_mode[1]:
+            mode, self._pending_mode = self._pending_mode[0], None
+            self._switch(mode, t)
         stale = False
         if self.mode == GRAVITY_COMPENSATION:
             self.arm.update(q, dq)
@@ -104,7 +145,7 @@ class ControlSupervisor:
                 cmd = self._stale_hold
             else:
                 self._stale_hold = None
-                cmd = self._command
+                cmd = command_at(self._command, t - self._command_time, self.evaluation)
         else:
             if self._hold is None:
                 self._hold = self._pose_here()

@@ -49,7 +49,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .cdmp import qdist1, qintegrate1
-from .contact import IN_CONTACT, MAKING_CONTACT, ContactClassifier, estimate_mu0
+from .contact import IN_CONTACT, MAKING_CONTACT, SAMPLE_TIME, ContactClassifier, estimate_mu0
 from .contact_dmp import (ALPHA_C, ALPHA_F, ALPHA_NC, EPSILON, DynamicGoal, EpsilonPush, Halting,
                           IncrementalSelection, PhaseHalting)
 from .task import Task
@@ -202,7 +202,9 @@ class TaskExecutor:
         self._basis = task.phases[0].position.basis
         self._weights = [np.hstack([ph.position.weights, ph.orientation.weights, ph.frame.weights, ph.force.weights])
                          for ph in task.phases]
-        self.classifier = ContactClassifier(task.mu0 if mu0 is None else mu0, task.window, channels=4)
+        # The window is learned in sensor samples; the executor sees one sample per step.
+        self._window = max(1, round(task.window * SAMPLE_TIME / dt))
+        self.classifier = ContactClassifier(task.mu0 if mu0 is None else mu0, self._window, channels=4)
         dims = extensions.halting_dims
         self._halting = Halting(dims, extensions.alpha_f)
         self._phase_halting = PhaseHalting(dims, extensions.alpha_f)
@@ -220,7 +222,7 @@ class TaskExecutor:
 
     def set_noise_level(self, mu0: float) -> None:
         """Replace the contact classifier's mu_0 (N), e.g. with one measured just before the run."""
-        self.classifier = ContactClassifier(mu0, self.task.window, channels=4)
+        self.classifier = ContactClassifier(mu0, self._window, channels=4)
 
     def calibrate_noise(self, free_space: "list[float] | np.ndarray") -> float:
         """Set mu_0 (N) from |f| (T,) sensed while holding still in free space before

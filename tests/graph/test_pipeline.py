@@ -1,6 +1,7 @@
 """End to end through the four real nodes in separate processes: record a slide
 on sandpaper, learn it, execute it with the learned and the world frame; bad
-input on every service; the setpoint watchdog when the server dies mid-run."""
+input on every service; the setpoint watchdog when the server dies mid-run.
+(That the graph computes what the in-process loop computes: test_lockstep.py.)"""
 from __future__ import annotations
 
 import shutil
@@ -203,36 +204,6 @@ def test_learned_frame_beats_the_world_frame_on_sandpaper(learned, runs):
     assert runs["learned"].log_path.endswith(".npz")
 
 
-def test_the_in_process_runner_follows_the_graphs_trajectory(graph, learned, runs):
-    """The experiments' in-process loop and the four nodes in lockstep run the same
-    core code; on the same learned task they must trace the same path."""
-    from dmp_hfpc.experiments.runner import Condition, Runner
-    from dmp_hfpc.report import load_log
-    from dmp_hfpc.simulation import SimSession, execute_task
-    from dmp_hfpc.task import load_task
-    from dmp_hfpc.world import SceneConfig
-    task = load_task(graph.work / learned.task_path)
-    runner = Runner()
-    session = SimSession(SceneConfig(surface="sandpaper"))
-    outcome = execute_task(session, task, Condition("ours").extensions(runner.params), "learned",
-                           gains=runner.gains, start_joints=session.start_configuration("slide"))
-    assert outcome.status == "done", outcome.message
-    here, there = outcome.recorder.arrays(), load_log(graph.work / runs["learned"].log_path)
-    # The executor steps once per state it sees, so the phases after contact, which run on
-    # its own clock, take the same number of steps in both (measured: equal).  Making
-    # contact does not: the touch-down happens in sim time, and the graph's server misses
-    # some states on the way down (the controller bridges them), so it has stepped less.
-    for phase in ("in_contact", "breaking_contact"):
-        n_here, n_there = np.sum(here["phase_type"] == phase), np.sum(there["phase_type"] == phase)
-        assert abs(n_here - n_there) <= 0.01 * n_there + 5, (phase, n_here, n_there)
-    # The same path: each sample of one within 2 mm RMS of the other's (measured 0.4-0.6 mm;
-    # sensor noise and the tared bias residual shift the touch-down and the sliding force).
-    from scipy.spatial import cKDTree
-    for a, b in ((here, there), (there, here)):
-        gap, _ = cKDTree(a["position"]).query(b["position"])
-        assert np.sqrt(np.mean(gap ** 2)) < 0.002, f"path RMS {np.sqrt(np.mean(gap ** 2)) * 1e3:.2f} mm"
-
-
 def test_bad_bags_are_refused_and_the_server_keeps_running(graph, node, demo_bag, tmp_path):
     from dmp_hfpc_msgs.srv import LearnTask
     bag = demo_bag[0]
@@ -320,16 +291,21 @@ def test_controller_holds_when_the_server_dies_mid_run(graph, learned, node):
     s2 = node.create_subscription(WrenchStamped, "/sim/contact_wrench",
                                   lambda m: forces.append(np.linalg.norm([m.wrench.force.x, m.wrench.force.y,
                                                                           m.wrench.force.z])), 1000)
-    # 100 held states (0.5 s of sim time at the state decimation of 5), however long the
-    # subscriptions take to match on a loaded machine.
+    # The next setpoint never comes: the controller's watchdog (sync_timeout) holds the
+    # arm.  100 held states (0.5 s of sim time at the state decimation of 5), however long
+    # the subscriptions take to match on a loaded machine.
+    def holding(s):
+        return s.mode == ControllerState.MODE_HOLD or s.command_stale
     end = time.monotonic() + 120.0
-    while sum(s.command_stale for s in states) <= 100:
-        assert time.monotonic() < end, f"only {sum(s.command_stale for s in states)} stale setpoints in 120 s"
+    while sum(map(holding, states)) <= 100:
+        assert time.monotonic() < end, f"only {sum(map(holding, states))} held states in 120 s"
         rclpy.spin_once(node, timeout_sec=0.05)
     node.destroy_subscription(s1)
     node.destroy_subscription(s2)
     node.destroy_client(client)
-    held = [s for s in states if s.command_stale]
+    assert "watchdog fault" in graph.nodes["controller"].output() and "for its setpoint" in graph.nodes[
+        "controller"].output()
+    held = [s for s in states if holding(s)]
     p = np.array([[s.tool_pose.position.x, s.tool_pose.position.y, s.tool_pose.position.z] for s in held])
     assert np.linalg.norm(p - p[0], axis=1).max() < 0.005
     assert max(forces) < 40.0

@@ -53,6 +53,7 @@ class FakeSim:
                                      lambda m: self.states.__setitem__(_ns(m.state_stamp), m), qos)]
         self.js, self.wrench = JointState(), WrenchStamped()
         self.js.name = list(ARM_JOINTS)
+        self.reading = np.zeros(6)
         self.k = 0
 
     def _on_effort(self, msg) -> None:
@@ -67,14 +68,16 @@ class FakeSim:
         self.node.destroy_publisher(self.pub_wrench)
 
     def publish(self, reading=None, q=Q) -> int:
-        """One step: the reading (if any), then the state stamped k ms; returns its stamp (ns)."""
+        """One step, as the simulator publishes it: the reading (None: the last one again),
+        then the state stamped k ms; returns its stamp (ns)."""
         stamp_ns = self.k * 1_000_000
         sec, nanosec = divmod(stamp_ns, 1_000_000_000)
         if reading is not None:
-            self.wrench.header.stamp.sec, self.wrench.header.stamp.nanosec = sec, nanosec
-            f, t = self.wrench.wrench.force, self.wrench.wrench.torque
-            f.x, f.y, f.z, t.x, t.y, t.z = (float(v) for v in reading)
-            self.pub_wrench.publish(self.wrench)
+            self.reading = np.asarray(reading, float)
+        self.wrench.header.stamp.sec, self.wrench.header.stamp.nanosec = sec, nanosec
+        f, t = self.wrench.wrench.force, self.wrench.wrench.torque
+        f.x, f.y, f.z, t.x, t.y, t.z = (float(v) for v in self.reading)
+        self.pub_wrench.publish(self.wrench)
         self.js.header.stamp.sec, self.js.header.stamp.nanosec = sec, nanosec
         self.js.position, self.js.velocity = [float(v) for v in q], [0.0] * 7
         self.pub_state.publish(self.js)

@@ -35,6 +35,7 @@ def _command(store, k: int) -> bytes:
     default = store.types
     cmd = msg(
         header=default["std_msgs/msg/Header"](stamp=default["builtin_interfaces/msg/Time"](sec=0, nanosec=k), frame_id="base"),
+        next_stamp=default["builtin_interfaces/msg/Time"](sec=0, nanosec=k + 10_000_000),
         pose=default["geometry_msgs/msg/Pose"](position=default["geometry_msgs/msg/Point"](x=0.5, y=0.0, z=float(k)),
                                                 orientation=default["geometry_msgs/msg/Quaternion"](x=0.0, y=1.0, z=0.0, w=0.0)),
         twist=default["geometry_msgs/msg/Twist"](linear=default["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0),

@@ -4,7 +4,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dmp_hfpc.cdmp import QuaternionDMP, angle_between, make_continuous, qdist, qexp, qlog, qmul
+from dmp_hfpc.cdmp import (QuaternionDMP, angle_between, check_quaternions, make_continuous, qdist, qdist1, qexp,
+                          qintegrate1, qlog, qmul)
+from dmp_hfpc.dmp import DMPParameters
 
 from .demos import min_jerk, rotation
 
@@ -147,3 +149,64 @@ def test_angle_between_is_per_row_and_zero_for_a_quaternion_with_itself():
                                atol=1e-7)            # arccos near 1: sqrt of the round-off
     slightly_long = q[2] * (1 + 1e-15)          # |q1 . q2| rounds above 1
     assert angle_between(slightly_long, slightly_long) == 0.0
+
+
+def test_the_small_angle_branches_are_first_order_exact():
+    """Below 1e-12 rad the closed forms are replaced by their limits: log, exp, delta and
+    one integration step are still linear in the angle there."""
+    tiny = np.array([4e-13, -2e-13, 1e-13])
+    np.testing.assert_allclose(qlog(np.concatenate([[1.0], tiny])), tiny, rtol=1e-9)
+    np.testing.assert_allclose(qexp(tiny), np.concatenate([[1.0], tiny]), rtol=1e-9)
+    q1 = np.array([0.9, 0.1, 0.3, -0.3]) / np.linalg.norm([0.9, 0.1, 0.3, -0.3])
+    q2 = qmul(qexp(tiny), q1)
+    np.testing.assert_allclose(qdist1(q1, q2), 2.0 * tiny, rtol=1e-3)   # the product's round-off
+    np.testing.assert_allclose(qintegrate1((1.0, 0.0, 0.0, 0.0), 4e-10, -2e-10, 1e-10, 1e-3),
+                               [1.0, *(0.5e-3 * np.array([4e-10, -2e-10, 1e-10]))], rtol=1e-9)
+
+
+def test_one_integration_step_returns_a_unit_quaternion_from_a_drifted_one():
+    q = np.array([0.9, 0.1, 0.3, -0.3]) / np.linalg.norm([0.9, 0.1, 0.3, -0.3])
+    step = qintegrate1(q * 1.01, 0.4, -0.2, 0.3, 1e-3)
+    np.testing.assert_allclose(np.linalg.norm(step), 1.0, rtol=1e-14)
+    np.testing.assert_allclose(step, qintegrate1(q, 0.4, -0.2, 0.3, 1e-3), rtol=1e-14)
+    np.testing.assert_allclose(step, qmul(qexp(0.5e-3 * np.array([0.4, -0.2, 0.3])), q), rtol=1e-12)
+
+
+def test_check_quaternions_normalises_round_off():
+    q = rotation(np.linspace(0.0, 1.0, 10), 90.0) * np.linspace(0.9995, 1.0005, 10)[:, None]
+    np.testing.assert_allclose(np.linalg.norm(check_quaternions(q, "q"), axis=1), 1.0, rtol=1e-14)
+
+
+def test_the_residual_is_eq_10_solved_for_f_on_a_coarse_constant_rate_turn():
+    """1 rad/s about z, 120 samples 10 ms apart: omega' = 0, so f' = beta_v tau omega / alpha_v
+    - delta(q, g), with tau the demo's whole duration (one sample less is 0.8 % off)."""
+    t = np.linspace(0.0, 1.19, 120)
+    q = qexp(0.5 * t[:, None] * np.array([0.0, 0.0, 1.0]))
+    p = DMPParameters()
+    q0, goal, d0, residual = QuaternionDMP.residual_targets(t, q, p)
+    expected = p.beta_v * 1.19 * np.array([0.0, 0.0, 1.0]) / p.alpha_v - qdist(q, goal)
+    np.testing.assert_allclose(residual, expected, atol=1e-4)
+    np.testing.assert_allclose(d0, [0.0, 0.0, 1.19], atol=1e-6)
+
+
+def test_rollout_is_the_step_loop_from_its_own_start_and_tau():
+    t, _ = min_jerk(2.0)
+    dmp = QuaternionDMP.fit(t, rotation(t, 120.0))
+    start, tau = qmul(qexp(np.array([0.1, 0.0, -0.05])), dmp.q0), 1.4 * dmp.tau
+    times, qs, ws = dmp.rollout(tau=tau, q0=start)
+    q, eta = start.copy(), np.zeros(3)
+    for k in range(1, len(times)):
+        q, eta, omega, _ = dmp.step(q, eta, dmp.goal, float(np.exp(-dmp.params.alpha_s * times[k - 1] / tau)),
+                                    1e-3, tau, start)
+    np.testing.assert_allclose(qs[-1], q, atol=1e-12)
+    np.testing.assert_allclose(ws[-1], omega, atol=1e-12)
+
+
+def test_other_parameters_are_used_by_the_fit():
+    t, _ = min_jerk(2.0)
+    q = rotation(t, 120.0)
+    params = DMPParameters(alpha_z=30.0, alpha_s=3.0, n_basis=20)
+    dmp = QuaternionDMP.fit(t, q, params)
+    assert dmp.params == params and dmp.weights.shape == (20, 3) and dmp.basis.alpha_s == 3.0
+    _, qs, _ = dmp.rollout()
+    assert _rmse_deg(qs, q) < 0.05

@@ -136,6 +136,9 @@ def test_short_runs_merge_into_the_run_before_and_the_first_into_the_next():
         np.testing.assert_array_equal(remove_short_runs(whole, 3), whole)
     np.testing.assert_array_equal(remove_short_runs(np.array([0, 1, 0], bool), 1), [0, 1, 0])
     assert remove_short_runs(np.array([], bool), 3).shape == (0,)
+    # Two runs, the first short: one run is left.
+    np.testing.assert_array_equal(remove_short_runs(np.array([0, 0, 1, 1, 1, 1], bool), 3), np.ones(6, bool))
+    np.testing.assert_array_equal(remove_short_runs(np.array([1, 1, 1, 1, 0], bool), 2), np.ones(5, bool))
 
 
 def test_a_demo_in_contact_from_its_first_to_its_last_sample_is_one_phase():
@@ -171,3 +174,24 @@ def test_bad_demos_are_refused(times, forces, match):
 def test_zero_mu0_is_allowed_and_the_offline_threshold_is_strict_too():
     assert ContactClassifier(mu0=0.0).update([0.001]) == (1.0,)
     np.testing.assert_array_equal(classify(np.array([1.0, 1.0, 3.0]), 1.0, window=1), [False, False, True])
+
+
+def test_the_causal_window_mean_over_the_first_samples_is_of_what_has_been_seen():
+    mag = np.array([1.5, 0.4, 0.4, 3.0, 0.0, 0.0, 0.0, 0.0])
+    expected = [np.mean(mag[max(0, k - 3):k + 1]) > 1.0 for k in range(len(mag))]
+    np.testing.assert_array_equal(classify(mag, 1.0, window=4), expected)
+    assert expected[:4] == [True, False, False, True]
+
+
+def test_segments_do_not_depend_on_when_the_demo_started_and_are_named_by_type():
+    t = np.arange(0.0, 3.0, 1e-3)
+    f = np.zeros((len(t), 3))
+    f[1000:2000, 2] = -3.0
+    f += np.random.default_rng(0).normal(0.0, 0.05, f.shape)
+    segments, mu0, sigma = segment(t, f, window=40)
+    later, mu0_later, _ = segment(t + 100.0, f, window=40)
+    assert later == segments and mu0_later == pytest.approx(mu0, rel=1e-2)   # t + 100 - 100 != t to the bit
+    assert [(x.name, x.type) for x in segments] == [(MAKING_CONTACT, MAKING_CONTACT), (IN_CONTACT, IN_CONTACT),
+                                                     (BREAKING_CONTACT, BREAKING_CONTACT)]
+    # A 40-sample window (the default is 20): the mean stays over mu_0 for up to 40 ms after release.
+    assert 1000 <= segments[1].start <= 1010 and 2030 <= segments[1].end <= 2040

@@ -4,7 +4,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dmp_hfpc.dmp import ALPHA_S, DMP, MIN_SAMPLES, Basis, DMPParameters, derivatives, ridge_fit
+from dmp_hfpc.dmp import (ALPHA_S, DMP, MIN_SAMPLES, TAIL_EXTENT, Basis, DMPParameters, check_demo, derivatives,
+                          fit_weights, ridge_fit, smooth_derivative)
 
 from .demos import min_jerk
 
@@ -100,6 +101,8 @@ def test_derivatives_are_smooth_at_1khz(demo):
     (np.arange(100) * 1e-3, np.zeros((99, 3)), "mismatched lengths"),
     (np.arange(100) * 1e-3, np.full((100, 3), np.nan), "NaN"),
     (np.zeros(100), np.zeros((100, 3)), "increase"),
+    (np.zeros((100, 2)), np.zeros((100, 3)), r"times must be \(T,\)"),
+    (np.arange(100) * 1e-3, np.zeros((100, 3, 2)), r"values \(T, n\)"),
 ])
 def test_bad_demos_raise(times, values, match):
     with pytest.raises(ValueError, match=match):
@@ -204,3 +207,96 @@ def test_the_shortest_demo_that_fits_has_min_samples():
     assert DMP.fit(t, y).tau == pytest.approx(t[-1])
     with pytest.raises(ValueError, match="too short"):
         DMP.fit(t[:-1], y[:-1])
+
+
+def test_rollout_is_the_step_loop_of_eq_5_from_its_own_start_tau_and_goal(dmp):
+    """The -(g - y0) s term uses the rollout's start, and tau its tau, not the demo's."""
+    start, goal, tau = dmp.y0 + [0.02, -0.01, 0.03], dmp.goal + [0.01, 0.0, -0.02], 1.3 * dmp.tau
+    times, ys, yds, ydds = dmp.rollout(tau=tau, y0=start, goal=goal)
+    state = dmp.start(start, goal)
+    for k in range(1, len(times)):
+        dmp.step(state, float(np.exp(-ALPHA_S * times[k - 1] / tau)), 1e-3, tau, start)
+        if k in (1, len(times) // 3, len(times) - 1):
+            np.testing.assert_allclose(ys[k], state.y, rtol=1e-12)
+            np.testing.assert_allclose(ydds[k], state.ydd, rtol=1e-9, atol=1e-12)
+
+
+def test_moving_start_and_goal_together_translates_the_path(demo, dmp):
+    """Eq. 5 depends on y only through g - y and g - y0, so the path is translation-invariant."""
+    shift = np.array([0.1, -0.05, 0.2])
+    _, ys, _, _ = dmp.rollout()
+    _, moved, _, _ = dmp.rollout(y0=dmp.y0 + shift, goal=dmp.goal + shift)
+    np.testing.assert_allclose(moved - shift, ys, atol=1e-12)
+
+
+def test_other_parameters_are_used_by_the_fit_and_the_rollout(demo):
+    """A fit with 20 basis functions and a slower phase (s(tau) = 5 %) keeps them, and
+    reproduces the demo with its own basis (the default one would not even fit the weights)."""
+    t, y = demo
+    params = DMPParameters(alpha_z=30.0, alpha_s=3.0, n_basis=20)
+    dmp = DMP.fit(t, y, params)
+    assert dmp.params == params and dmp.weights.shape == (20, 3)
+    assert dmp.basis.alpha_s == 3.0 and dmp.basis.centers[-1] == pytest.approx(np.exp(-3.0))
+    _, ys, _, _ = dmp.rollout()
+    assert rmse(ys, y) < 0.5e-3
+    # The weights are eq. 8's for this basis: the forcing they give is the demo's residual.
+    y0, goal, residual = DMP.residual_targets(t, y, params)
+    s = np.exp(-3.0 * t / t[-1])
+    forcing = dmp.forcing(s) - (goal - y0) * s[:, None]
+    assert np.sqrt(np.mean((forcing - residual)[: int(0.8 * len(t))] ** 2)) < 0.02 * np.abs(residual).max()
+
+
+def test_fit_weights_recovers_the_weights_of_a_sampled_forcing_term():
+    """Residual targets made from known weights at s = exp(-alpha_s t / tau) come back out,
+    on a demo of 120 samples (one sample fewer in tau would shift s by 0.8 %)."""
+    params = DMPParameters(n_basis=8, ridge=1e-12)
+    basis = Basis(params.n_basis, params.alpha_s)
+    t = 0.5 + np.linspace(0.0, 1.19, 120)
+    true = np.random.default_rng(3).normal(size=(8, 2))
+    true[-2:] = 0.0          # rests after tau, as the fit's tail asks
+    residual = basis.features(np.exp(-params.alpha_s * (t - t[0]) / 1.19)) @ true
+    # Measured 0.2 % of the largest weight; with tau one sample short, 5 %.
+    np.testing.assert_allclose(fit_weights(t, residual, params), true, atol=1e-2 * np.abs(true).max())
+
+
+def test_the_fitted_forcing_rests_after_the_demo(demo, dmp):
+    """Eq. 8's weights are fitted with zero targets from s(tau) to s(tau)^1.5: past the
+    demo's end the forcing is two orders below its peak."""
+    peak = np.abs(dmp.forcing(np.linspace(1.0, np.exp(-ALPHA_S), 200)) - (dmp.goal - dmp.y0)
+                  * np.linspace(1.0, np.exp(-ALPHA_S), 200)[:, None]).max()
+    tail = np.exp(-ALPHA_S * np.linspace(1.05, TAIL_EXTENT, 50))
+    residual_after = dmp.forcing(tail) - (dmp.goal - dmp.y0) * tail[:, None]
+    assert np.abs(residual_after).max() < 0.01 * peak
+
+
+@pytest.mark.parametrize("n", [30, 31, 32])
+def test_derivatives_of_a_demo_shorter_than_the_window_are_exact_on_a_cubic(n):
+    """Under 80 samples the Savitzky-Golay window is the whole demo (odd): a cubic is fitted exactly."""
+    t = np.arange(n) * 1e-3
+    y = (1.0 + 2.0 * t - 3.0 * t ** 2 + 40.0 * t ** 3)[:, None]
+    np.testing.assert_allclose(smooth_derivative(t, y, 0), y, atol=1e-12)
+    np.testing.assert_allclose(smooth_derivative(t, y, 1)[:, 0], 2.0 - 6.0 * t + 120.0 * t ** 2, atol=1e-8)
+    np.testing.assert_allclose(smooth_derivative(t, y, 2)[:, 0], -6.0 + 240.0 * t, atol=1e-5)
+
+
+def test_a_coarsely_sampled_demo_gets_the_smallest_window_that_fits_a_cubic():
+    """20 samples 50 ms apart: 80 ms rounds to 3 samples, too few for order 3, so 5 are used."""
+    t = np.arange(20) * 0.05
+    y = (2.0 * t - 3.0 * t ** 2 + 4.0 * t ** 3)[:, None]
+    np.testing.assert_allclose(smooth_derivative(t, y, 1)[:, 0], 2.0 - 6.0 * t + 12.0 * t ** 2, atol=1e-9)
+
+
+def test_check_demo_takes_one_dimensional_values_as_one_column():
+    times, values = check_demo(np.arange(12) * 1e-3, np.arange(12))
+    assert values.shape == (12, 1) and values.dtype == float
+
+
+def test_the_residual_is_eq_5_solved_for_f_on_a_coarse_ramp():
+    """y = 0.1 t sampled 120 times 10 ms apart: y'' = 0, so f' = beta_v tau y' / alpha_v
+    - (g - y), with tau the demo's whole duration (one sample less is 0.8 % off)."""
+    t = np.linspace(0.0, 1.19, 120)
+    y = np.stack([0.1 * t, -0.3 * t], 1)
+    p = DMPParameters()
+    y0, goal, residual = DMP.residual_targets(t, y, p)
+    expected = p.beta_v * 1.19 * np.array([0.1, -0.3]) / p.alpha_v - (goal - y)
+    np.testing.assert_allclose(residual, expected, atol=1e-9)

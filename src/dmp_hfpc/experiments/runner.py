@@ -6,10 +6,11 @@ the scene it is executed in (the paper moves the table between the two).  A
 dimensions).  A `Perturbation` is one seed's randomisation of the execution:
 sensor noise, start pose, table height and friction.
 
-The gains and the extensions' parameters are read from config/controller.yaml
-and config/dmp_server.yaml, the files the ROS nodes read, and the closed loop is
-simulation.execute_task: the executor, the control law and the MuJoCo world the
-nodes run, without the messages in between.
+Everything is read from config/controller.yaml, config/dmp_server.yaml and
+config/sim.yaml, the files the ROS nodes read (gains, the extensions' parameters,
+the setpoint rate and evaluation, the watchdog, the sensor's noise and bias), and
+the closed loop is simulation.execute_task: the run, the supervisor and the MuJoCo
+world the nodes host, on the same schedule, without the messages in between.
 """
 from __future__ import annotations
 
@@ -27,9 +28,10 @@ from ..dmp import DMPParameters
 from ..execution import metrics
 from ..ft_sensor import SensorNoise
 from ..robot import BaxterArm
-from ..simulation import TIMEOUT_FACTOR, SimSession, execute_task, record_demonstration
+from ..simulation import SimSession, execute_task, record_demonstration
 from ..task import Task, learn_task
 from ..task_executor import EXTENSION_PARAMETERS, Extensions, configured_extensions
+from ..task_run import TIMEOUT_FACTOR
 from ..world import SceneConfig
 from .measures import trial_measures
 
@@ -136,11 +138,18 @@ class TrialResult:
 class Runner:
     """Runs trials; demonstrations and learned tasks are cached per (script, scene)."""
 
-    def __init__(self, config_dir: Path = CONFIG_DIR):
+    def __init__(self, config_dir: Path = CONFIG_DIR, setpoint_rate: float | None = None,
+                 evaluation: str | None = None):
+        """setpoint_rate (Hz) and evaluation ("hold" | "extrapolate") override the config's."""
         self.gains = configured_gains(config_dir)
+        controller = node_parameters("controller.yaml", "hybrid_controller", config_dir)
         server = node_parameters("dmp_server.yaml", "dmp_server", config_dir)
+        self.sim = node_parameters("sim.yaml", "sim_bridge", config_dir)
         self.params = {k: server[k] for k in EXTENSION_PARAMETERS}
         self.alpha_z, self.n_basis = float(server["alpha_z"]), int(server["n_basis"])
+        self.setpoint_rate = float(server["setpoint_rate"] if setpoint_rate is None else setpoint_rate)
+        self.evaluation = str(controller["setpoint_evaluation"] if evaluation is None else evaluation)
+        self.command_timeout = float(controller["command_timeout"])
         self.arm = BaxterArm()
         self._learned: dict = {}
 
@@ -156,12 +165,18 @@ class Runner:
     def run(self, setup: Setup, condition: Condition, perturbation: Perturbation = Perturbation()) -> TrialResult:
         task, _ = self.learned(setup)
         scene = perturbation.scene(setup.exec_scene)
-        session = SimSession(scene, noise=SensorNoise(seed=perturbation.seed))
+        sim = self.sim
+        noise = SensorNoise(float(sim["noise_force"]), float(sim["noise_torque"]), np.array(sim["bias"], float),
+                            seed=perturbation.seed)
+        session = SimSession(scene, noise=noise, cutoff=float(sim["filter_cutoff"]))
         tau_scale = 1.0 if condition.tau is None else condition.tau / task.phases[0].tau
         start = time.perf_counter()
+        # The sensor is tared in free space before each run, as the graph's demo does.
         outcome = execute_task(session, task, condition.extensions(self.params), condition.frame_mode,
                                tau_scale, gains=self.gains, start_offset=np.array(perturbation.start_offset),
-                               timeout_factor=condition.timeout_factor)
+                               timeout_factor=condition.timeout_factor, setpoint_rate=self.setpoint_rate,
+                               evaluation=self.evaluation, command_timeout=self.command_timeout,
+                               tare=bool(np.any(noise.bias)))
         wall = time.perf_counter() - start
         log = outcome.recorder.arrays()
         m = metrics(outcome.recorder)

@@ -1,0 +1,149 @@
+"""Lockstep makes the ROS graph the experiment: the four nodes, in separate processes,
+compute exactly what the in-process loop computes, whatever the CPU's load.
+
+A task is learned in process (a slide on sandpaper) and executed three times by the
+graph, each time from the same reset, starting at the same sim time after it
+(ExecuteTask.start_time): twice on a quiet machine and once with two CPU hogs.
+The three execution logs must be identical, and equal the in-process run of the same
+task from the same reset."""
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from .conftest import NodeProcess, call
+
+pytestmark = pytest.mark.graph
+
+ROOT = __import__("pathlib").Path(__file__).resolve().parents[2]
+ONE_RUN = 400                 # s of wall: a 6.5 s task at 0.2x real time under load, and CI's slower cores
+HOLD = 2.0                    # s of sim time from the reset to the run's start (the request must arrive before)
+# A bias-free sensor, so that no tare (which averages what it read before) enters.
+SIM = ["-p", "surface:=sandpaper", "-p", "start_pose:=slide", "-p", "bias:=[0.0, 0.0, 0.0, 0.0, 0.0, 0.0]"]
+
+
+@pytest.fixture(scope="module")
+def task():
+    from dmp_hfpc.demonstrator import DemoScript
+    from dmp_hfpc.ft_sensor import SensorNoise
+    from dmp_hfpc.simulation import record_demonstration
+    from dmp_hfpc.task import learn_task
+    from dmp_hfpc.world import SceneConfig
+    rec = record_demonstration(DemoScript("slide"), SceneConfig(surface="sandpaper"), noise=SensorNoise(seed=0))
+    return learn_task("slide", rec.demonstration(), evaluate=False)
+
+
+@pytest.fixture(scope="module")
+def graph(tmp_path_factory, task):
+    from dmp_hfpc.task import save_task
+    work = tmp_path_factory.mktemp("lockstep")
+    save_task(task, work / "tasks" / "slide.json")
+    nodes = {name: NodeProcess(["bash", str(ROOT / "scripts" / f"{name}.sh"), *extra], work / f"{name}.log", work)
+             for name, extra in (("sim", SIM), ("controller", ()), ("dmp_server", ()))}
+    yield work, nodes
+    for n in nodes.values():
+        n.stop()
+
+
+@pytest.fixture(scope="module")
+def node():
+    import rclpy
+    from rclpy.node import Node
+    rclpy.init()
+    n = Node("lockstep_test")
+    yield n
+    n.destroy_node()
+    rclpy.shutdown()
+
+
+def _start_joints():
+    from dmp_hfpc.simulation import SimSession
+    from dmp_hfpc.world import SceneConfig
+    return SimSession(SceneConfig(surface="sandpaper")).start_configuration("slide")
+
+
+def _graph_run(work, node) -> dict:
+    """Reset (away, then to the slide's start: the held controller latches the new pose
+    at the jump), execute from HOLD s after the reset; returns the execution log."""
+    from dmp_hfpc.report import load_log
+    from dmp_hfpc_msgs.srv import ExecuteTask, ResetScene, SetControlMode
+    end = time.monotonic() + 60.0
+    while not (held := call(node, SetControlMode, "/hybrid_controller/set_mode", SetControlMode.Request(mode=1),
+                            wait=60)).success:
+        assert time.monotonic() < end and "no joint state" in held.message, held.message
+        time.sleep(0.2)                  # the controller has not seen a state yet
+    assert call(node, ResetScene, "/sim/reset_scene", ResetScene.Request(start_pose="straight_down"), wait=60).success
+    time.sleep(0.2)
+    reset = call(node, ResetScene, "/sim/reset_scene",
+                 ResetScene.Request(initial_joint_positions=_start_joints().tolist()))
+    assert reset.success, reset.message
+    start = reset.stamp.sec + reset.stamp.nanosec * 1e-9 + HOLD
+    r = call(node, ExecuteTask, "/dmp_server/execute", ExecuteTask.Request(task_name="slide", start_time=start),
+             wait=60, timeout=ONE_RUN)
+    assert r.success, r.message
+    return load_log(work / r.log_path)
+
+
+@pytest.fixture(scope="module")
+def runs(graph, node):
+    work, nodes = graph
+    quiet = [_graph_run(work, node), _graph_run(work, node)]
+    hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(2)]    # one per core
+    try:
+        loaded = _graph_run(work, node)
+    finally:
+        for h in hogs:
+            h.kill()
+            h.wait()
+    for name, n in nodes.items():
+        assert n.alive(), f"{name} died:\n{n.output()[-3000:]}"
+        assert "watchdog fault" not in n.output(), f"{name}:\n{n.output()[-3000:]}"
+    return quiet, loaded
+
+
+def _assert_identical(a: dict, b: dict) -> None:
+    assert a.keys() == b.keys()
+    for key in a:
+        assert a[key].shape == b[key].shape, (key, a[key].shape, b[key].shape)
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+
+
+@pytest.mark.timeout(4 * ONE_RUN)
+def test_two_lockstep_executions_from_the_same_reset_are_identical(runs):
+    (first, second), _ = runs
+    assert len(first["times"]) > 6000
+    _assert_identical(first, second)
+
+
+@pytest.mark.timeout(4 * ONE_RUN)
+def test_two_cpu_hogs_change_nothing(runs):
+    (first, _), loaded = runs
+    _assert_identical(first, loaded)
+
+
+@pytest.mark.timeout(4 * ONE_RUN)
+def test_the_graph_computes_what_the_in_process_loop_computes(graph, runs):
+    from dmp_hfpc.experiments.runner import Condition, Runner
+    from dmp_hfpc.ft_sensor import SensorNoise
+    from dmp_hfpc.simulation import SimSession, execute_task
+    from dmp_hfpc.task import load_task
+    from dmp_hfpc.world import SceneConfig
+    (graph_log, _), _ = runs
+    task = load_task(graph[0] / "tasks" / "slide.json")       # the very file the server executed
+    runner = Runner()
+    sim = runner.sim
+    session = SimSession(SceneConfig(surface="sandpaper"),
+                         SensorNoise(float(sim["noise_force"]), float(sim["noise_torque"]), np.zeros(6), int(sim["seed"])))
+    outcome = execute_task(session, task, Condition("ours").extensions(runner.params), "learned", gains=runner.gains,
+                           start_joints=_start_joints(), setpoint_rate=runner.setpoint_rate,
+                           evaluation=runner.evaluation, command_timeout=runner.command_timeout, hold_time=HOLD)
+    assert outcome.status == "done", outcome.message
+    here = outcome.recorder.arrays()
+    assert len(here["times"]) == len(graph_log["times"])
+    np.testing.assert_array_equal(here["phase"], graph_log["phase"])
+    np.testing.assert_allclose(here["position"], graph_log["position"], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(here["force"], graph_log["force"], rtol=0, atol=1e-9)
