@@ -1,6 +1,6 @@
 """The in-process experiment runner: real-time factor of whole trials, and where a
-1 kHz tick's time goes (state, kinematics, wrench, executor, command, control law,
-recording, physics).  Prints figures; asserts nothing.
+1 kHz tick's time goes (state, the run, kinematics, wrench, supervisor and control
+law, physics), timed inside simulation.execute_task.  Prints figures; asserts nothing.
 
 usage (repository root, after source scripts/env.sh): python -m benchmarks.bench_runner
 """
@@ -9,52 +9,40 @@ from __future__ import annotations
 import time
 from collections import defaultdict
 
-from dmp_hfpc.cdmp import matrix_from_quat
-from dmp_hfpc.control import HybridController
-from dmp_hfpc.execution import ExecutionRecorder, command_from_setpoint
+from dmp_hfpc import simulation, supervisor, task_run
 from dmp_hfpc.experiments.catalogue import EXPERIMENTS
-from dmp_hfpc.experiments.runner import Condition, Runner
-from dmp_hfpc.simulation import SimSession, contact_wrench_from_state, start_configuration
-from dmp_hfpc.task_executor import TaskExecutor
+from dmp_hfpc.experiments.runner import Runner
+from dmp_hfpc.robot import BaxterArm
+
+# The loop's parts as simulation.execute_task calls them, timed in place (no copy of the loop).
+PARTS = {"state": (simulation.SimSession, "state"), "run (DMP server's share)": (task_run.TaskRun, "tick"),
+         "wrench": (BaxterArm, "contact_wrench"), "kinematics (place)": (BaxterArm, "place"),
+         "supervisor + control law": (supervisor.ControlSupervisor, "tick"), "physics": (simulation.SimSession, "step")}
 
 
-def tick_breakdown(runner: Runner, ticks: int = 3000) -> dict[str, float]:
-    setup = EXPERIMENTS["slide"].setups["plastic"]
-    task, _ = runner.learned(setup)
-    session = SimSession(setup.exec_scene)
-    arm = session.arm
-    first = task.phases[0]
-    q0 = start_configuration(arm, first.position.y0, matrix_from_quat(first.orientation.q0))
-    session.reset(joint_positions=q0)
-    ctl = HybridController(arm, runner.gains, posture=q0)
-    ex = TaskExecutor(task, Condition("ours").extensions(runner.params))
-    rec = ExecutionRecorder()
+def tick_breakdown(runner: Runner) -> tuple[dict[str, float], int]:
+    """us per tick of each part over one slide on plastic, and the ticks."""
     spent: dict[str, float] = defaultdict(float)
-    clock = time.perf_counter
-    for _ in range(ticks):
-        t0 = clock()
-        st = session.state()
-        t1 = clock()
-        arm.update(st.positions, st.velocities)
-        t2 = clock()
-        wrench = contact_wrench_from_state(arm, st, False)
-        t3 = clock()
-        sp = ex.step(wrench[:3])
-        t4 = clock()
-        cmd = command_from_setpoint(sp)
-        t5 = clock()
-        out = ctl.compute(st.positions, st.velocities, cmd, wrench, update=False)
-        t6 = clock()
-        tool = arm.tool_pose()
-        rec.add(st.time, tool.translation, tool.rotation, wrench, sp)
-        t7 = clock()
-        session.step(out.tau)
-        t8 = clock()
-        for name, a, b in (("state", t0, t1), ("kinematics", t1, t2), ("wrench", t2, t3), ("executor", t3, t4),
-                           ("command", t4, t5), ("control law", t5, t6), ("recording", t6, t7),
-                           ("physics", t7, t8)):
-            spent[name] += b - a
-    return {k: v / ticks * 1e6 for k, v in spent.items()}
+    originals = {name: getattr(cls, attr) for name, (cls, attr) in PARTS.items()}
+
+    def timed(name, fn):
+        def wrapper(*args, **kwargs):
+            t0 = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                spent[name] += time.perf_counter() - t0
+        return wrapper
+    for name, (cls, attr) in PARTS.items():
+        setattr(cls, attr, timed(name, originals[name]))
+    try:
+        result = runner.run(EXPERIMENTS["slide"].setups["plastic"], EXPERIMENTS["slide"].conditions[0])
+    finally:
+        for name, (cls, attr) in PARTS.items():
+            setattr(cls, attr, originals[name])
+    ticks = len(result.log["times"])
+    # place and contact_wrench are called by both the run and the host: report them apart.
+    return {k: v / ticks * 1e6 for k, v in spent.items()}, ticks
 
 
 def main() -> None:
@@ -67,10 +55,11 @@ def main() -> None:
         result = runner.run(exp.setups[setup], condition)
         print(f"{name}/{setup}/{cond}: {result.sim_time:.1f} s simulated in {result.wall_time:.1f} s wall: "
               f"real-time factor {result.real_time_factor:.1f}x ({result.status})")
-    parts = tick_breakdown(runner)
-    total = sum(parts.values())
-    print(f"one tick: {total:.0f} us (RTF {1e3 / total:.1f}x):",
-          ", ".join(f"{k} {v:.0f} us ({v / total:.0%})" for k, v in parts.items()))
+    parts, ticks = tick_breakdown(runner)
+    print(f"one tick of the slide on plastic ({ticks} ticks), us (the run's share includes its own "
+          "kinematics and wrench, which are also counted on their lines):")
+    for k, v in parts.items():
+        print(f"  {k:28s} {v:7.1f}")
 
 
 if __name__ == "__main__":

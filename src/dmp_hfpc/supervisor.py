@@ -145,7 +145,9 @@ class ControlSupervisor:
                 cmd = self._stale_hold
             else:
                 self._stale_hold = None
-                cmd = command_at(self._command, t - self._command_time, self.evaluation)
+                # In whole nanoseconds, as stamps hold them: the same at any absolute time.
+                age = round((t - self._command_time) * 1e9) * 1e-9
+                cmd = command_at(self._command, age, self.evaluation)
         else:
             if self._hold is None:
                 self._hold = self._pose_here()

@@ -331,7 +331,9 @@ class TaskExecutor:
         fvd = (av * (self.fg - self.f - (self.fg - self.f0) * s + f[9]) - bv * self.fv) / tau
         self.fv += fvd * dt
         self.f += self.fv / tau * dt
-        self.s = s - self._as * s / tau * dt
+        # Eq. 7 integrated exactly over the step (tau held over it): Euler's s (1 - alpha_s dt / tau)
+        # would end each phase alpha_s dt / 2 early, 23 ms at 100 Hz.
+        self.s = s * math.exp(-self._as / tau * dt)
         if making:
             self._making_contact_selection(in_contact)
         if self._phase_over():

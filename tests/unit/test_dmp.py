@@ -148,8 +148,9 @@ def test_the_basis_spans_the_phase_evenly_in_time():
     w = np.random.default_rng(0).normal(size=(5, 2))
     for si in s:
         np.testing.assert_allclose(b.forcing_at(si, w), b.features(si) @ w, rtol=1e-13)
-    # Far from every centre (s = 2, beyond the phase's start) the normalisation still holds.
-    assert np.isfinite(b.forcing_at(2.0, w)).all()
+    # Far from every centre (beyond the phase's start, where sum psi < 1) the normalisation still holds.
+    for far in (1.3, 2.0):
+        np.testing.assert_allclose(b.forcing_at(far, w), b.features(far) @ w, rtol=1e-12)
     with pytest.raises(ValueError, match="n_basis must be at least 2"):
         Basis(1)
     assert Basis(2).centers.tolist() == [1.0, pytest.approx(0.01)]
@@ -300,3 +301,14 @@ def test_the_residual_is_eq_5_solved_for_f_on_a_coarse_ramp():
     y0, goal, residual = DMP.residual_targets(t, y, p)
     expected = p.beta_v * 1.19 * np.array([0.1, -0.3]) / p.alpha_v - (goal - y)
     np.testing.assert_allclose(residual, expected, atol=1e-9)
+
+
+def test_the_residual_uses_the_kinematics_it_is_given():
+    """Phases cut from one recording are differentiated once, over the whole recording."""
+    t = np.arange(200) * 1e-3
+    y = np.stack([0.1 * t, 0.2 + 0 * t], 1)
+    given = (y + 0.01, np.full_like(y, 0.5), np.zeros_like(y))
+    p = DMPParameters()
+    y0, goal, residual = DMP.residual_targets(t, y, p, kinematics=given)
+    np.testing.assert_array_equal(y0, given[0][0])
+    np.testing.assert_allclose(residual, p.beta_v * t[-1] * 0.5 / p.alpha_v - (goal - given[0]), atol=1e-15)

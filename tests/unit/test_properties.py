@@ -120,7 +120,10 @@ def test_a_rollout_ends_at_any_new_goal_at_any_tau(offset, tau_scale):
     if not offset.any():
         _, fast, _, _ = _POSITION.rollout()
         k = np.arange(0, len(fast), 100)
-        np.testing.assert_allclose(ys[np.round(k * tau_scale).astype(int)], fast[k], atol=2e-3 * abs(tau_scale - 1) + 1e-9)
+        # At the same s: time k * tau_scale ms of the stretched rollout, interpolated (rounding
+        # it to a sample would add up to 0.5 ms at 0.3 m/s).
+        same_s = np.stack([np.interp(k * tau_scale, np.arange(len(ys)), ys[:, i]) for i in range(3)], 1)
+        np.testing.assert_allclose(same_s, fast[k], atol=2e-3 * abs(tau_scale - 1) + 1e-9)
 
 
 @settings(max_examples=20, deadline=None)

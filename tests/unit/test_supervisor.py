@@ -127,3 +127,79 @@ def test_rearming_after_a_safety_stop_starts_from_zero_force(sup):
     # ...and a fresh sustained 60 N stops it again after the same 7 ticks.
     again = [sup.tick(0.2 + k * 1e-3, Q, ZERO, np.array([0.0, 0.0, -60.0, 0, 0, 0])) for k in range(10)]
     assert [r.mode for r in again].index(SAFETY_STOP) == 6
+
+
+def test_a_setpoint_is_extrapolated_along_its_twist_and_acceleration_or_held():
+    import pinocchio as pin
+    from dmp_hfpc.control import command_at
+    arm = BaxterArm()
+    pose = _pose(arm, Q)
+    cmd = HybridCommandSet(pose=pose, twist=np.array([0.1, -0.2, 0.05, 0.3, 0.0, -0.1]),
+                           accel=np.array([1.0, 0.5, -2.0, 0.0, 2.0, 0.0]), selection=np.array([1, 1, 0, 1, 1, 1.0]))
+    dt = 0.004
+    at = command_at(cmd, dt)
+    np.testing.assert_allclose(at.pose.translation, pose.translation + cmd.twist[:3] * dt + 0.5 * cmd.accel[:3] * dt ** 2,
+                               atol=1e-15)
+    np.testing.assert_allclose(at.pose.rotation, pin.exp3(cmd.twist[3:] * dt + 0.5 * cmd.accel[3:] * dt ** 2)
+                               @ pose.rotation, atol=1e-15)
+    np.testing.assert_allclose(at.twist, cmd.twist + cmd.accel * dt, atol=1e-15)
+    assert at.selection is cmd.selection and at.frame is cmd.frame and at.wrench is cmd.wrench
+    assert command_at(cmd, dt, "hold") is cmd and command_at(cmd, 0.0) is cmd
+
+
+def test_the_supervisor_follows_the_setpoint_between_setpoints(sup):
+    """Setpoints 10 ms apart: each tick in between is controlled towards the setpoint
+    evaluated at that tick; with 'hold', towards the setpoint as it is."""
+    sup.tick(0.0, Q, ZERO, np.zeros(6))
+    here = _pose(sup.arm, Q)
+    cmd = HybridCommandSet(pose=here.copy(), twist=np.array([0.1, 0.0, 0.0, 0.0, 0.0, 0.0]))
+    sup.set_mode(HYBRID)
+    sup.set_command(cmd, 0.1, 0.11)
+    for k in range(10):
+        r = sup.tick(0.1 + k * 1e-3, Q, ZERO, np.zeros(6))
+        np.testing.assert_allclose(r.output.error[:3], [0.1 * k * 1e-3, 0.0, 0.0], atol=1e-12)
+    held = ControlSupervisor(BaxterArm(), posture=Q, evaluation="hold", mode=HYBRID)
+    held.set_command(cmd, 0.1, 0.11)
+    np.testing.assert_allclose(held.tick(0.105, Q, ZERO, np.zeros(6)).output.error[:3], 0.0, atol=1e-12)
+    with pytest.raises(ValueError, match="setpoint evaluation"):
+        ControlSupervisor(BaxterArm(), evaluation="linear")
+
+
+def test_a_setpoint_is_due_on_the_first_hybrid_tick_then_when_announced(sup):
+    sup.tick(0.0, Q, ZERO, np.zeros(6))
+    assert not sup.setpoint_due(0.001)                     # gravity compensation needs none
+    sup.set_mode(HYBRID)
+    assert sup.setpoint_due(0.001)                          # nothing since the mode was set
+    sup.set_command(HybridCommandSet(pose=_pose(sup.arm, Q)), 0.001, 0.011)
+    assert not sup.setpoint_due(0.002) and not sup.setpoint_due(0.0109) and sup.setpoint_due(0.011)
+    sup.set_command(HybridCommandSet(pose=_pose(sup.arm, Q)), 0.011, None)     # the last one
+    assert not sup.setpoint_due(5.0)
+    sup.set_mode(HOLD)
+    assert not sup.setpoint_due(5.0)
+
+
+def test_a_mode_set_for_a_later_time_switches_at_the_first_tick_at_or_after_it(sup):
+    sup.tick(0.0, Q, ZERO, np.zeros(6))
+    sup.set_mode(HOLD)
+    assert sup.set_mode(HYBRID, at=0.005) == "hybrid from t = 0.005 s"
+    for t in (0.001, 0.004):
+        assert sup.tick(t, Q, ZERO, np.zeros(6)).mode == HOLD and not sup.setpoint_due(t + 1e-4)
+    # The switching tick waits for its setpoint; one stamped with it counts as received.
+    assert sup.setpoint_due(0.005)
+    target = _pose(sup.arm, Q)
+    target.translation += np.array([0.0, 0.01, 0.0])
+    sup.set_command(HybridCommandSet(pose=target), 0.005, 0.015)
+    assert not sup.setpoint_due(0.005)
+    r = sup.tick(0.005, Q, ZERO, np.zeros(6))
+    assert r.mode == HYBRID and not r.command_stale
+    np.testing.assert_allclose(r.output.error[:3], [0.0, 0.01, 0.0], atol=1e-12)
+    with pytest.raises(ValueError, match="finite"):
+        sup.set_mode(HOLD, at=float("nan"))
+
+
+def test_the_held_pose_becomes_the_null_space_posture(sup):
+    q1 = Q + np.array([0.1, 0.0, 0.0, -0.1, 0.0, 0.0, 0.2])
+    sup.tick(0.0, Q, ZERO, np.zeros(6))
+    sup.set_mode(HOLD)
+    sup.tick(0.001, q1, ZERO, np.zeros(6))
+    np.testing.assert_array_equal(sup.controller.posture, q1)

@@ -196,14 +196,13 @@ def test_the_learned_force_profile_is_followed_in_contact(turning_task, turning_
     expected = np.hypot(1.0, 0.3) * (2.0 + 2.0 * np.sin(np.pi * t))
     assert sliding.max() == pytest.approx(4.0 * np.hypot(1.0, 0.3), abs=0.15)
     assert np.sqrt(np.mean((sliding - expected) ** 2)) < 0.1
-    # The phase lasts until s, stepped by explicit Euler, is below exp(-alpha_s).
-    a_s = turning_task.params.alpha_s
-    assert len(sliding) == int(np.ceil(-a_s / np.log1p(-a_s * DT / phase.tau)))
+    # The phase lasts until s = exp(-alpha_s t / tau), sampled every DT, is below exp(-alpha_s).
+    assert len(sliding) in (round(phase.tau / DT), round(phase.tau / DT) + 1)
 
 
 def _reference_rollout(task):
     """The whole task open loop, stepped with DMP.step and QuaternionDMP.step on the
-    executor's phase schedule (s by explicit Euler, a phase ends at s <= exp(-alpha_s),
+    executor's phase schedule (s by eq. 7 over each step, a phase ends at s <= exp(-alpha_s),
     the next starts from the last state and its rates)."""
     p = task.params
     y, yd = task.phases[0].position.y0.copy(), np.zeros(3)
@@ -223,7 +222,7 @@ def _reference_rollout(task):
             q, eta, omega, _ = phase.orientation.step(q, eta, phase.orientation.goal, s, DT, tau, q0)
             c, c_eta, c_omega, _ = phase.frame.step(c, c_eta, phase.frame.goal, s, DT, tau, c0)
             phase.force.step(force, s, DT, tau, f0)
-            s = s - p.alpha_s * s / tau * DT
+            s = s * np.exp(-p.alpha_s / tau * DT)
             out.append(np.concatenate([pos.y, q, c, force.y]))
             if s <= np.exp(-p.alpha_s):
                 break
@@ -345,7 +344,7 @@ def test_halting_through_the_phase_slows_s_by_eq_11s_divisor(task):
         s, tau = ex.s, ex.tau
         ex.step(force)
         divisor = 1.0 + 4.0 * abs(force[2])          # sigma_z = 1 in contact
-        assert ex.s == pytest.approx(s - task.params.alpha_s * s / (tau * divisor) * DT, rel=1e-12)
+        assert ex.s == pytest.approx(s * np.exp(-task.params.alpha_s / (tau * divisor) * DT), rel=1e-12)
 
 
 def test_halting_per_dimension_divides_the_halted_velocity_only(task):

@@ -66,7 +66,7 @@ def _figures(sweep: SweepResult, out: Path) -> list[str]:
     return made
 
 
-def write_report(sweeps: list[SweepResult], out: str | Path, seeds: int) -> Path:
+def write_report(sweeps: list[SweepResult], out: str | Path, seeds: int, schedule: str = "") -> Path:
     """Write report.md and figures into `out`; returns the report's path."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -90,7 +90,8 @@ def write_report(sweeps: list[SweepResult], out: str | Path, seeds: int) -> Path
             f"Generated {time.strftime('%Y-%m-%d %H:%M:%S')} on {platform.node()} by "
             f"`python -m dmp_hfpc.experiments`, {seeds} seed(s) per condition (seed 0 nominal; "
             "the others perturb the start pose by 3 mm, the table height by 2 mm, the friction by 5 % "
-            "and reseed the sensor noise). Values are mean ± std over seeds.", "",
+            "and reseed the sensor noise). Values are mean ± std over seeds."
+            + (f" {schedule}." if schedule else ""), "",
             "## Verdicts", ""] + verdicts + [""] + sections
     path = out / "report.md"
     path.write_text("\n".join(text))

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from ..control import GAIN_NAMES, HybridGains
+from ..control import GAIN_NAMES, SETPOINT_EVALUATIONS, HybridGains
 from ..demonstration import Demonstration
 from ..demonstrator import DemoScript
 from ..dmp import DMPParameters
@@ -150,6 +150,10 @@ class Runner:
         self.setpoint_rate = float(server["setpoint_rate"] if setpoint_rate is None else setpoint_rate)
         self.evaluation = str(controller["setpoint_evaluation"] if evaluation is None else evaluation)
         self.command_timeout = float(controller["command_timeout"])
+        if not 0.0 < self.setpoint_rate <= 1e4:
+            raise ValueError(f"setpoint_rate must be in (0, 10000] Hz, got {self.setpoint_rate}")
+        if self.evaluation not in SETPOINT_EVALUATIONS:
+            raise ValueError(f"setpoint evaluation must be one of {SETPOINT_EVALUATIONS}, got {self.evaluation!r}")
         self.arm = BaxterArm()
         self._learned: dict = {}
 

@@ -1,0 +1,142 @@
+"""The run state machine (task_run.TaskRun) without ROS and without physics: the test
+feeds it states (time, joints, F/T reading) as a host would."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from dmp_hfpc.ft_sensor import weight_reading
+from dmp_hfpc.robot import BaxterArm
+from dmp_hfpc.task import learn_task
+from dmp_hfpc.task_executor import FORCE_MODES, SETTLE_TIME
+from dmp_hfpc.task_run import TaskRun, to_ns
+
+from .demos import contact_demo
+
+Q = np.array([0.3, -0.6, 0.0, 1.6, 0.0, 1.0, 0.0])
+
+
+@pytest.fixture(scope="module")
+def task():
+    return learn_task("slide", contact_demo(), evaluate=False)
+
+
+@pytest.fixture(scope="module")
+def free():
+    """The reading of the tool in free space at Q: a contact wrench of zero."""
+    arm = BaxterArm()
+    arm.place(Q)
+    return weight_reading(arm.data.oMf[arm.sensor_frame].rotation, arm.tool.mass_below_sensor,
+                          arm.tool.com_below_sensor)
+
+
+def _feed(run, times, reading):
+    """Tick the run at each time; returns {tick index: setpoint} of the ticks that sent one."""
+    sent = {}
+    for k, t in enumerate(times):
+        sp = run.tick(t, Q, reading(k) if callable(reading) else reading)
+        if sp is not None:
+            sent[k] = sp
+        if run.finished:
+            break
+    return sent
+
+
+def test_it_settles_holding_where_the_arm_is_then_runs_on_the_setpoint_schedule(task, free):
+    run = TaskRun(task, setpoint_rate=100.0)
+    times = 100.0 + np.arange(1000) * 1e-3
+    sent = _feed(run, times[:300], free)
+    assert run.status == "settling" and run.recorder.times == []
+    assert sorted(sent) == list(range(0, 300, 10))                   # every 10 ms from the first state
+    run.arm.place(Q)
+    for sp in sent.values():                                          # the start pose, held
+        np.testing.assert_allclose(sp.position, run.arm.tool_pose().translation, atol=1e-12)
+        assert sp.linear_velocity == (0.0, 0.0, 0.0) and sp.selection == (1.0,) * 6
+    assert run.next_time == pytest.approx(times[300])
+    sent = _feed(run, times[300:], free)
+    assert run.status == "running"
+    assert sorted(sent) == list(range(0, 700, 10))                   # from the settle's end, every 10 ms
+    assert run.executor.dt == pytest.approx(0.01)
+    # The phase variable is eq. 7's at the run's time (steps of 10 ms, semi-implicit Euler).
+    elapsed = 70 * 0.01
+    assert run.executor.s == pytest.approx(math.exp(-task.params.alpha_s * elapsed / task.phases[0].tau), rel=2e-2)
+    assert len(run.recorder.times) == 700 and run.recorder.times[1] == pytest.approx(1e-3)
+
+
+def test_mu0_is_calibrated_from_the_settle(task, free):
+    rng = np.random.default_rng(0)
+    noise = rng.normal(0.0, 0.4, (400, 6)) * [1, 1, 1, 0, 0, 0]
+    run = TaskRun(task)
+    _feed(run, np.arange(400) * 1e-3, lambda k: free + noise[k])
+    assert run.status == "running"
+    assert len(run.free_space) == round(SETTLE_TIME / 1e-3) + 1
+    level = np.asarray(run.free_space)
+    from dmp_hfpc.contact import estimate_mu0
+    assert run.executor.classifier.mu0[0] == pytest.approx(max(task.mu0, estimate_mu0(level[len(level) // 2:])))
+    assert run.executor.classifier.mu0[0] > task.mu0          # 0.4 N of noise is above the demo's
+
+
+def test_a_missed_state_does_not_stretch_the_trajectory(task, free):
+    """States 1 ms apart, then a 37 ms gap: the executor catches up by the steps due."""
+    run = TaskRun(task, setpoint_rate=1000.0)
+    times = list(np.arange(400) * 1e-3) + [0.399 + 0.037 + k * 1e-3 for k in range(5)]
+    _feed(run, times, free)
+    run_start = 0.300
+    assert run.executor is not None and run._steps == round((times[-1] - run_start) / 1e-3) + 1
+
+
+def test_the_run_computes_the_same_at_any_absolute_time(task, free):
+    a, b = TaskRun(task, setpoint_rate=250.0), TaskRun(task, setpoint_rate=250.0)
+    t = np.arange(900) * 1e-3
+    sa, sb = _feed(a, t, free), _feed(b, 12345.678 + t, free)
+    assert sa == sb
+    np.testing.assert_array_equal(a.recorder.arrays()["desired_position"], b.recorder.arrays()["desired_position"])
+
+
+def test_a_run_without_contact_times_out_in_sim_time(task, free):
+    run = TaskRun(task, timeout_factor=0.05)
+    limit = 0.05 * sum(p.tau for p in task.phases) + 1.0
+    _feed(run, np.arange(int((SETTLE_TIME + limit + 0.1) / 1e-3)) * 1e-3, free)
+    assert run.status == "timeout" and run.next_time is None
+    assert f"stopped after {limit:.1f} s of sim time in phase 'making_contact'" in run.message
+    assert run.recorder.times[-1] == pytest.approx(limit, abs=2e-3)
+
+
+def test_open_loop_runs_every_phase_to_done(task, free):
+    run = TaskRun(task, FORCE_MODES["open_loop"], setpoint_rate=100.0)
+    sent = _feed(run, np.arange(20000) * 1e-3, free)
+    assert run.status == "done", run.message
+    last = sent[max(sent)]
+    assert last.done and run.next_time is None
+    assert run.recorder.times[-1] == pytest.approx(sum(p.tau for p in task.phases), abs=3 * 0.01)   # steps of 10 ms
+    assert run.tick(100.0, Q, free) is None                     # finished: nothing more
+
+
+def test_nan_in_the_reading_is_an_error_and_a_stop_ends_the_run(task, free):
+    run = TaskRun(task)
+    _feed(run, np.arange(350) * 1e-3, lambda k: free if k < 340 else np.full(6, np.nan))
+    assert run.status == "error" and "NaN or inf" in run.message and run.finished
+    run = TaskRun(task)
+    _feed(run, np.arange(350) * 1e-3, free)
+    run.stop("safety_stop", "contact force 45.0 N above the limit")
+    assert run.finished and run.status == "safety_stop" and run.tick(0.351, Q, free) is None
+    run.stop("error", "later")                                  # the first end stays
+    assert run.status == "safety_stop"
+    with pytest.raises(ValueError, match="a run ends as one of"):
+        run.stop("paused", "")
+
+
+@pytest.mark.parametrize("kwargs,match", [
+    (dict(setpoint_rate=0.0), "setpoint_rate"), (dict(setpoint_rate=float("nan")), "setpoint_rate"),
+    (dict(timeout_factor=-1.0), "timeout_factor"), (dict(evaluation="spline"), "setpoint evaluation"),
+    (dict(tau_scale=-1.0), "tau_scale"), (dict(frame_mode="sideways"), "unknown frame mode"),
+])
+def test_bad_parameters_are_refused_before_anything_moves(task, kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        TaskRun(task, **kwargs)
+
+
+def test_to_ns_rounds_to_whole_nanoseconds():
+    assert to_ns(1.0000000004) == 1_000_000_000 and to_ns(0.0015) == 1_500_000
