@@ -71,6 +71,8 @@ def execute(argv: list[str] | None = None) -> None:
     parser.add_argument("--force-mode", default="ours", help="ours | open_loop | pi | pi_ies | phase_halting")
     parser.add_argument("--halting", nargs="*", default=[], help="subset of x y z (default: configured)")
     parser.add_argument("--goal-offset", type=float, nargs=3, default=[0.0, 0.0, 0.0], metavar=("X", "Y", "Z"))
+    parser.add_argument("--start-time", type=float, default=0.0,
+                        help="s of sim time to start at (e.g. reset_scene's stamp plus a margin); 0 = at once")
     parser.add_argument("--service", default="/dmp_server/execute")
     parser.set_defaults(timeout=600.0)
     argv = sys.argv if argv is None else argv
@@ -78,7 +80,7 @@ def execute(argv: list[str] | None = None) -> None:
     request = ExecuteTask.Request(task_name=args.task, tau=args.tau, frame_mode=args.frame,
                                   force_mode=args.force_mode, halting_dimensions=args.halting,
                                   goal_offset=Vector3(x=args.goal_offset[0], y=args.goal_offset[1],
-                                                      z=args.goal_offset[2]))
+                                                      z=args.goal_offset[2]), start_time=args.start_time)
     sys.exit(run_client(ExecuteTask, args.service, request, timeout=args.timeout, wait=args.wait, args=argv))
 
 

@@ -33,7 +33,7 @@ from .robot import BaxterArm
 from .task import Task
 from .task_executor import FORCE_MODES, SETTLE_TIME, Extensions, Setpoint, TaskExecutor
 
-SETPOINT_RATE = 1000.0          # Hz of sim time (see README, "The schedule")
+SETPOINT_RATE = 250.0           # Hz of sim time (see README, "The schedule"; config/dmp_server.yaml)
 TIMEOUT_FACTOR = 3.0            # a run stops after this many times the task's duration (plus 1 s)
 FINISHED = ("done", "timeout", "safety_stop", "error")
 
