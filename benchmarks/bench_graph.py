@@ -62,22 +62,16 @@ def main(seconds: float = 20.0) -> None:
           f"{np.median(settled):.2f}x (min {np.min(settled):.2f}, max {np.max(settled):.2f})")
 
 
-def _call(node, srv_type, name, request, timeout=600.0):
-    import rclpy
-    client = node.create_client(srv_type, name)
-    if not client.wait_for_service(timeout_sec=60):
-        raise RuntimeError(f"{name} did not appear")
-    future = client.call_async(request)
-    rclpy.spin_until_future_complete(node, future, timeout_sec=timeout)
-    node.destroy_client(client)
-    if not future.done():
-        raise RuntimeError(f"{name} did not answer in {timeout} s")
-    return future.result()
+def _call(srv_type, name, request, timeout=600.0):
+    from dmp_hfpc_ros.service_cli import call_service
+    response = call_service(srv_type, name, request, timeout=timeout, wait=60.0)
+    if response is None:
+        raise RuntimeError(f"{name} did not answer")
+    return response
 
 
 def execution(rates: list[float]) -> None:
     import rclpy
-    from rclpy.node import Node
 
     from dmp_hfpc.demonstrator import DemoScript
     from dmp_hfpc.experiments.runner import Condition, Runner
@@ -94,7 +88,6 @@ def execution(rates: list[float]) -> None:
     joints = SimSession(cfg).start_configuration("slide")
     runner = Runner()
     rclpy.init()
-    node = Node("bench_graph_execution")
     try:
         for rate in rates:
             work = Path(tempfile.mkdtemp(prefix="bench_graph_exec_"))
@@ -105,12 +98,12 @@ def execution(rates: list[float]) -> None:
                      for name, extra in (("sim", ["-p", "surface:=sandpaper"]), ("controller", []),
                                          ("dmp_server", ["-p", f"setpoint_rate:={rate}"]))]
             try:
-                while not _call(node, SetControlMode, "/hybrid_controller/set_mode",
+                while not _call(SetControlMode, "/hybrid_controller/set_mode",
                                 SetControlMode.Request(mode=1)).success:
                     time.sleep(0.2)
-                _call(node, ResetScene, "/sim/reset_scene", ResetScene.Request(initial_joint_positions=joints.tolist()))
+                _call(ResetScene, "/sim/reset_scene", ResetScene.Request(initial_joint_positions=joints.tolist()))
                 wall = time.monotonic()
-                r = _call(node, ExecuteTask, "/dmp_server/execute", ExecuteTask.Request(task_name="slide"))
+                r = _call(ExecuteTask, "/dmp_server/execute", ExecuteTask.Request(task_name="slide"))
                 wall = time.monotonic() - wall
             finally:
                 for p in procs:
@@ -128,7 +121,6 @@ def execution(rates: list[float]) -> None:
                   f"{wall:.1f} s of wall, real-time factor {sim / wall:.2f}x; in process {in_process:.2f}x "
                   f"(graph / in process = {sim / wall / in_process:.2f})", flush=True)
     finally:
-        node.destroy_node()
         rclpy.shutdown()
 
 

@@ -50,14 +50,8 @@ def graph(tmp_path_factory, task):
 
 
 @pytest.fixture(scope="module")
-def node():
-    import rclpy
-    from rclpy.node import Node
-    rclpy.init()
-    n = Node("lockstep_test")
-    yield n
-    n.destroy_node()
-    rclpy.shutdown()
+def node(rclpy_node):
+    return rclpy_node
 
 
 def _start_joints():
