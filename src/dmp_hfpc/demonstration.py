@@ -5,7 +5,7 @@ bag).  `from_robot_samples` turns those into the base-frame quantities the
 task learner needs: the tool pose by forward kinematics (robot.BaxterArm, the
 same model the controller uses) and the contact force, i.e. the sensor reading
 with the tool's weight removed and rotated into the base frame
-(ft_sensor.contact_wrench).
+(BaxterArm.contact_wrench, as the controller and the task run compute it).
 """
 from __future__ import annotations
 
@@ -13,11 +13,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import pinocchio as pin
 
 from .cdmp import check_quaternions, make_continuous, quat_from_matrix
 from .dmp import check_demo
-from .ft_sensor import contact_wrench
 from .bag import make_typestore, read_messages
 from .robot import ARM_JOINTS, BaxterArm
 
@@ -58,16 +56,13 @@ def from_robot_samples(times: np.ndarray, joint_positions: np.ndarray, wrenches:
         raise ValueError(f"need joint positions (T, 7) and wrenches (T, 6), got {joint_positions.shape}, "
                          f"{wrenches.shape}")
     arm = arm or BaxterArm()
-    mass, com = arm.tool.mass_below_sensor, arm.tool.com_below_sensor
     n = len(times)
     positions, rotations, forces = np.empty((n, 3)), np.empty((n, 3, 3)), np.empty((n, 3))
     for k in range(n):
-        pin.forwardKinematics(arm.model, arm.data, joint_positions[k])
-        pin.updateFramePlacements(arm.model, arm.data)
-        tool = arm.data.oMf[arm.tool_frame]
-        sensor_R = arm.data.oMf[arm.sensor_frame].rotation
+        arm.place(joint_positions[k])
+        tool = arm.tool_pose()
         positions[k], rotations[k] = tool.translation, tool.rotation
-        forces[k] = contact_wrench(wrenches[k], sensor_R, mass, com)[:3]
+        forces[k] = arm.contact_wrench(wrenches[k])[:3]
     return Demonstration(times, positions, quat_from_matrix(rotations), forces, source)
 
 
