@@ -24,6 +24,7 @@ import numpy as np
 import pinocchio as pin
 import rclpy
 from geometry_msgs.msg import WrenchStamped
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -73,7 +74,8 @@ class HybridControllerNode(Node):
         self.create_subscription(WrenchStamped, str(self.get_parameter("wrench_topic").value), self._on_wrench, qos)
         self.create_subscription(HybridCommand, "/hybrid_controller/command", self._on_command, qos)
         self.create_service(SetControlMode, "/hybrid_controller/set_mode", guarded(self, self._on_set_mode))
-        self.create_timer(0.1, self._check_state_age)
+        # On the steady clock: with use_sim_time a sim-time timer would stop with the simulator.
+        self.create_timer(0.1, self._check_state_age, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._reading = np.zeros(6)               # the last finite reading
         self._effort = JointEffortCommand()
         self._effort.name = list(ARM_JOINTS)

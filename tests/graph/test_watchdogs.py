@@ -207,7 +207,9 @@ def test_bad_commands_are_dropped_with_a_log_line_and_the_last_good_one_kept(sta
 
 
 def test_a_silent_simulator_trips_the_state_watchdog(start_node, sim):
-    ctl = _controller(start_node, "initial_mode:=hold", "state_timeout:=0.3")
+    # On sim time, as in the graph: the watchdog must still run on the wall clock when the
+    # simulator (the only source of /clock) falls silent.
+    ctl = _controller(start_node, "initial_mode:=hold", "state_timeout:=0.3", "use_sim_time:=true")
     _wait_for_controller(sim)
     last = sim.step()
     answered = len(sim.effort_log)
