@@ -67,12 +67,14 @@ def test_it_settles_holding_where_the_arm_is_then_runs_on_the_setpoint_schedule(
 
 def test_mu0_is_calibrated_from_the_settle(task, free):
     rng = np.random.default_rng(0)
-    noise = rng.normal(0.0, 0.4, (400, 6)) * [1, 1, 1, 0, 0, 0]
+    noise = rng.normal(0.0, 0.4, (400, 6)) * [1, 1, 1, 0.05, 0.05, 0.05]     # torques do not count
     run = TaskRun(task)
     _feed(run, np.arange(400) * 1e-3, lambda k: free + noise[k])
     assert run.status == "running"
     assert len(run.free_space) == round(SETTLE_TIME / 1e-3) + 1
-    level = np.asarray(run.free_space)
+    # |F| of the contact wrench is the force noise's norm (a rotation keeps it); torques do not enter.
+    level = np.linalg.norm(noise[:len(run.free_space), :3], axis=1)
+    np.testing.assert_allclose(run.free_space, level, rtol=1e-9)
     from dmp_hfpc.contact import estimate_mu0
     assert run.executor.classifier.mu0[0] == pytest.approx(max(task.mu0, estimate_mu0(level[len(level) // 2:])))
     assert run.executor.classifier.mu0[0] > task.mu0          # 0.4 N of noise is above the demo's
@@ -100,7 +102,8 @@ def test_a_run_without_contact_times_out_in_sim_time(task, free):
     limit = 0.05 * sum(p.tau for p in task.phases) + 1.0
     _feed(run, np.arange(int((SETTLE_TIME + limit + 0.1) / 1e-3)) * 1e-3, free)
     assert run.status == "timeout" and run.next_time is None
-    assert f"stopped after {limit:.1f} s of sim time in phase 'making_contact'" in run.message
+    assert f"stopped after {limit:.1f} s of sim time in phase 'making_contact' (no contact reached?)" in run.message
+    assert TaskRun(task, timeout_factor=0.05, tau_scale=2.0).limit == pytest.approx(2 * (limit - 1.0) + 1.0)
     assert run.recorder.times[-1] == pytest.approx(limit, abs=2e-3)
 
 
@@ -108,6 +111,7 @@ def test_open_loop_runs_every_phase_to_done(task, free):
     run = TaskRun(task, FORCE_MODES["open_loop"], setpoint_rate=100.0)
     sent = _feed(run, np.arange(20000) * 1e-3, free)
     assert run.status == "done", run.message
+    assert run.message.startswith(f"finished {len(task.phases)} phase(s) in ")
     last = sent[max(sent)]
     assert last.done and run.next_time is None
     assert run.recorder.times[-1] == pytest.approx(sum(p.tau for p in task.phases), abs=3 * 0.01)   # steps of 10 ms
@@ -130,6 +134,7 @@ def test_nan_in_the_reading_is_an_error_and_a_stop_ends_the_run(task, free):
 
 @pytest.mark.parametrize("kwargs,match", [
     (dict(setpoint_rate=0.0), "setpoint_rate"), (dict(setpoint_rate=float("nan")), "setpoint_rate"),
+    (dict(setpoint_rate=10000.5), "setpoint_rate"), (dict(timeout_factor=0.0), "timeout_factor"),
     (dict(timeout_factor=-1.0), "timeout_factor"), (dict(evaluation="spline"), "setpoint evaluation"),
     (dict(tau_scale=-1.0), "tau_scale"), (dict(frame_mode="sideways"), "unknown frame mode"),
 ])
@@ -140,3 +145,53 @@ def test_bad_parameters_are_refused_before_anything_moves(task, kwargs, match):
 
 def test_to_ns_rounds_to_whole_nanoseconds():
     assert to_ns(1.0000000004) == 1_000_000_000 and to_ns(0.0015) == 1_500_000
+
+
+def test_the_rate_bounds_are_inclusive_and_the_period_is_whole_nanoseconds(task):
+    assert TaskRun(task, setpoint_rate=1.0).period_ns == 1_000_000_000
+    assert TaskRun(task, setpoint_rate=1e4).period_ns == 100_000
+    assert TaskRun(task, setpoint_rate=0.5).period_ns == 2_000_000_000
+
+
+def test_it_starts_at_the_tools_pose_with_the_goal_offset(task, free):
+    offset = np.array([0.01, -0.02, 0.0])
+    run = TaskRun(task, goal_offset=offset)
+    sp = run.tick(0.0, Q, free)
+    run.arm.place(Q)
+    tool = run.arm.tool_pose()
+    import pinocchio as pin
+    q = pin.Quaternion(tool.rotation)
+    np.testing.assert_allclose(sp.orientation, (q.w, q.x, q.y, q.z), atol=1e-12)
+    np.testing.assert_allclose(sp.position, tool.translation, atol=1e-12)
+    np.testing.assert_array_equal(run.executor.goal_offset, offset)
+
+
+def test_a_late_state_while_settling_moves_the_hold_schedule_to_the_next_period(task, free):
+    run = TaskRun(task, setpoint_rate=100.0)
+    assert run.tick(0.0, Q, free) is not None and run.next_time == pytest.approx(0.01)
+    assert run.tick(0.034, Q, free) is not None                # 24 ms late: sent, and the next is at 40 ms
+    assert run.next_time == pytest.approx(0.04)
+    assert run.tick(0.039, Q, free) is None and run.tick(0.040, Q, free) is not None
+
+
+def test_the_log_holds_the_tool_and_the_setpoint_as_the_controller_evaluates_it(task, free):
+    """Between two setpoints (100 Hz) the logged desired position is the last one moved on
+    along its twist and acceleration, as control.command_at gives the controller."""
+    run = TaskRun(task, FORCE_MODES["open_loop"], setpoint_rate=100.0)
+    times = np.arange(1500) * 1e-3
+    sent = _feed(run, times, free)
+    log = run.recorder.arrays()
+    run.arm.place(Q)
+    np.testing.assert_allclose(log["position"], np.tile(run.arm.tool_pose().translation, (len(log["times"]), 1)),
+                               atol=1e-12)
+    k = max(i for i in sent if i < 1490)                        # a setpoint sent while running
+    sp, row = sent[k], k - 300                                 # the log starts at the settle's end (tick 300)
+    for d in range(1, 10):
+        dt = d * 1e-3
+        expected = (np.array(sp.position) + np.array(sp.linear_velocity) * dt
+                    + 0.5 * np.array(sp.linear_acceleration) * dt * dt)
+        np.testing.assert_allclose(log["desired_position"][row + d], expected, atol=1e-12)
+    assert np.abs(np.array(sp.linear_velocity)).max() > 1e-3      # it moves, so the test can tell
+    held = TaskRun(task, FORCE_MODES["open_loop"], setpoint_rate=100.0, evaluation="hold")
+    sent_h = _feed(held, times, free)
+    np.testing.assert_allclose(held.recorder.arrays()["desired_position"][row + 5], sent_h[k].position, atol=1e-12)
