@@ -260,9 +260,11 @@ def test_fit_weights_recovers_the_weights_of_a_sampled_forcing_term():
     np.testing.assert_allclose(fit_weights(t, residual, params), true, atol=1e-2 * np.abs(true).max())
 
 
-def test_the_fitted_forcing_rests_after_the_demo(demo, dmp):
+def test_the_fitted_forcing_rests_after_the_demo(demo):
     """Eq. 8's weights are fitted with zero targets from s(tau) to s(tau)^1.5: past the
-    demo's end the forcing is two orders below its peak."""
+    demo's end the forcing is two orders below its peak.  (Fitted here, not taken from the
+    module's fixture, so that mutation testing sees this test call the fit.)"""
+    dmp = DMP.fit(*demo)
     peak = np.abs(dmp.forcing(np.linspace(1.0, np.exp(-ALPHA_S), 200)) - (dmp.goal - dmp.y0)
                   * np.linspace(1.0, np.exp(-ALPHA_S), 200)[:, None]).max()
     tail = np.exp(-ALPHA_S * np.linspace(1.05, TAIL_EXTENT, 50))
