@@ -37,10 +37,6 @@ class StatePairing:
     def waiting(self) -> int:
         return len(self._states)
 
-    def oldest_waiting(self):
-        """(stamp ns, state) of the first state still waiting, or None."""
-        return self._states[0] if self._states else None
-
     def first_ready(self):
         """(stamp ns, state, reading) of the first waiting state if its reading is in
         (a state whose reading was lost gets the newest earlier one), else None.  Until

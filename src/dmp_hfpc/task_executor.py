@@ -54,7 +54,6 @@ from .contact_dmp import (ALPHA_C, ALPHA_F, ALPHA_NC, EPSILON, DynamicGoal, Epsi
                           IncrementalSelection, PhaseHalting)
 from .task import Task
 
-SETTLE_TIME = 0.3            # s of holding the start pose before a run (mu_0 calibration)
 SELECTION_DONE = 0.01        # S_z below this ends a making-contact phase
 GOAL_REACHED = 1e-4          # m, |y - g| that ends it without eq. 14
 FREE_GOAL_REACHED = 1e-3     # m, and with it: |y - g| across the contact direction

@@ -31,9 +31,10 @@ from .control import SETPOINT_EVALUATIONS, HybridCommandSet, command_at
 from .execution import ExecutionRecorder, command_from_setpoint
 from .robot import BaxterArm
 from .task import Task
-from .task_executor import FORCE_MODES, SETTLE_TIME, Extensions, Setpoint, TaskExecutor
+from .task_executor import FORCE_MODES, Extensions, Setpoint, TaskExecutor
 
 SETPOINT_RATE = 250.0           # Hz of sim time (see README, "The schedule"; config/dmp_server.yaml)
+SETTLE_TIME = 0.3               # s of holding the start pose before a run (mu_0 calibration)
 TIMEOUT_FACTOR = 3.0            # a run stops after this many times the task's duration (plus 1 s)
 FINISHED = ("done", "timeout", "safety_stop", "error")
 

@@ -10,8 +10,8 @@ import pytest
 from dmp_hfpc.ft_sensor import weight_reading
 from dmp_hfpc.robot import BaxterArm
 from dmp_hfpc.task import learn_task
-from dmp_hfpc.task_executor import FORCE_MODES, SETTLE_TIME
-from dmp_hfpc.task_run import TaskRun, to_ns
+from dmp_hfpc.task_executor import FORCE_MODES
+from dmp_hfpc.task_run import SETTLE_TIME, TaskRun, to_ns
 
 from .demos import contact_demo
 
