@@ -1,14 +1,18 @@
-"""Graph benchmark, two parts; asserts nothing.
+"""Graph benchmark: the four nodes (sim, controller, DMP server, recorder) as
+separate processes, in hold mode and during a task execution.  Asserts nothing.
 
-1. Hold: the four nodes in lockstep (scripts/graph.sh), the controller holding the
-   arm.  Prints the controller's callback compute time (p50, p99, from
-   /hybrid_controller/state) and the simulator's real-time factor.
-2. Execution: sim, controller and DMP server in lockstep execute a slide on sandpaper
-   (learned in process) at each setpoint rate given; prints the real-time factor
-   during the execution, and the in-process loop's on the same task in the same run.
+For each phase it prints
+- the real-time factor (sim time / wall time);
+- the cost model: each node's CPU time (user + system, all threads, from
+  /proc/<pid>/stat) per simulated millisecond;
+- the controller's compute per state, measured in the node (ControllerState.compute_time);
+- the simulator's step period p50 / p99 / max and its steps over 1.5 ms per 10,000
+  (its /sim/timing report, every 10,000 steps; realtime mode only says much).
+The execution phase runs a slide on sandpaper, learned in process, at each setpoint
+rate given, and the in-process loop on the same task for comparison.
 
 usage (repository root, after source scripts/env.sh):
-    python -m benchmarks.bench_graph [--rates 1000 100] [--skip-hold]
+    python -m benchmarks.bench_graph [--mode lockstep|realtime] [--rates 250 1000] [--hold 10]
 """
 from __future__ import annotations
 
@@ -16,61 +20,147 @@ import os
 import signal
 import subprocess
 import tempfile
+import threading
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+NODES = ("sim", "controller", "dmp_server", "recorder")
+CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
 
 
-def main(seconds: float = 20.0) -> None:
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time (s) of a process, all its threads."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / CLOCK_TICKS
+
+
+@contextmanager
+def graph(work: Path, mode: str, setpoint_rate: float | None = None, surface: str = "sandpaper"):
+    """Start the four node scripts in work/; yield {node: pid}; SIGTERM them after."""
+    extra = {"sim": ["-p", f"surface:={surface}", "-p", f"mode:={mode}"],
+             "controller": ["-p", f"sync_setpoints:={'true' if mode == 'lockstep' else 'false'}"],
+             "dmp_server": ["-p", f"setpoint_rate:={setpoint_rate}"] if setpoint_rate else [], "recorder": []}
+    procs = {name: subprocess.Popen(["bash", str(ROOT / "scripts" / f"{name}.sh"), *extra[name]], cwd=work,
+                                    stdout=(work / f"{name}.log").open("w"), stderr=subprocess.STDOUT,
+                                    start_new_session=True)
+             for name in NODES}
+    try:
+        yield {name: p.pid for name, p in procs.items()}
+    finally:
+        for p in procs.values():
+            os.killpg(p.pid, signal.SIGTERM)
+        for p in procs.values():
+            p.wait(timeout=30)
+
+
+class Probe:
+    """A node on its own thread that watches /hybrid_controller/state and /sim/timing
+    and calls services."""
+
+    def __init__(self) -> None:
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+        from std_msgs.msg import Float64MultiArray
+
+        from dmp_hfpc_msgs.msg import ControllerState
+
+        self.node = Node("bench_graph")
+        self.lock = threading.Lock()
+        self.stamps: list[float] = []
+        self.compute: list[float] = []
+        self.timing: list[list[float]] = []
+        self.node.create_subscription(ControllerState, "/hybrid_controller/state", self._on_state, 1000)
+        self.node.create_subscription(Float64MultiArray, "/sim/timing", lambda m: self.timing.append(list(m.data)), 10)
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+        self._rclpy = rclpy
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _spin(self) -> None:
+        from rclpy.executors import ExternalShutdownException
+        try:
+            while self._rclpy.ok():
+                self.executor.spin_once(timeout_sec=0.05)
+        except ExternalShutdownException:
+            pass
+
+    def _on_state(self, msg) -> None:
+        with self.lock:
+            self.stamps.append(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
+            self.compute.append(msg.compute_time)
+
+    def call(self, srv_type, name: str, request, timeout: float = 600.0):
+        client = self.node.create_client(srv_type, name)
+        try:
+            if not client.wait_for_service(timeout_sec=60):
+                raise RuntimeError(f"{name} is not available")
+            done = threading.Event()
+            future = client.call_async(request)
+            future.add_done_callback(lambda _: done.set())
+            if not done.wait(timeout):
+                raise RuntimeError(f"{name} did not answer in {timeout} s")
+            return future.result()
+        finally:
+            self.node.destroy_client(client)
+
+    def mark(self, pids: dict[str, int]) -> dict:
+        with self.lock:
+            return {"wall": time.monotonic(), "sim": self.stamps[-1] if self.stamps else 0.0,
+                    "ticks": len(self.compute), "timing": len(self.timing),
+                    "cpu": {n: cpu_seconds(p) for n, p in pids.items()}}
+
+    def close(self) -> None:
+        self.node.destroy_node()
+
+
+def report(title: str, probe: Probe, a: dict, b: dict, sim_seconds: float | None = None) -> None:
+    sim = sim_seconds if sim_seconds is not None else b["sim"] - a["sim"]
+    wall = b["wall"] - a["wall"]
+    print(f"\n== {title}: {sim:.2f} s of sim time in {wall:.2f} s of wall, real-time factor {sim / wall:.2f}x")
+    print("   CPU per simulated ms:  " + "  ".join(
+        f"{n} {(b['cpu'][n] - a['cpu'][n]) / (sim * 1e3) * 1e6:.0f} us" for n in NODES)
+          + f"  (total {sum(b['cpu'][n] - a['cpu'][n] for n in NODES) / (sim * 1e3) * 1e6:.0f} us)")
+    with probe.lock:
+        c = np.array(probe.compute[a["ticks"]:b["ticks"]]) * 1e6
+        timing = probe.timing[a["timing"]:b["timing"]]
+    if len(c):
+        print(f"   controller compute per state (in the node, every 5th state): p50 {np.percentile(c, 50):.0f} us, "
+              f"p99 {np.percentile(c, 99):.0f} us, max {c.max():.0f} us over {len(c)}")
+    for p50, p99, mx, missed in timing:
+        print(f"   sim step period: p50 {p50 * 1e6:.0f} us, p99 {p99 * 1e6:.0f} us, max {mx * 1e6:.0f} us, "
+              f"{missed:.0f} per 10,000 over 1.5 ms")
+
+
+def hold(mode: str, seconds: float) -> None:
     import rclpy
-    from rclpy.node import Node
-    from std_msgs.msg import Float64
 
     from dmp_hfpc_msgs.msg import ControllerState
     from dmp_hfpc_msgs.srv import SetControlMode
 
-    work = Path(tempfile.mkdtemp(prefix="bench_graph_"))
-    env = dict(os.environ, DMP_HFPC_GRAPH_LOGS=str(work / "logs"))
-    graph = subprocess.Popen(["bash", str(ROOT / "scripts" / "graph.sh")], cwd=work, env=env,
-                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    work = Path(tempfile.mkdtemp(prefix="bench_graph_hold_"))
     rclpy.init()
-    node = Node("bench_graph")
-    rtf, compute = [], []
-    node.create_subscription(Float64, "/sim/real_time_factor", lambda m: rtf.append(m.data), 10)
-    node.create_subscription(ControllerState, "/hybrid_controller/state", lambda m: compute.append(m.compute_time), 1000)
-    client = node.create_client(SetControlMode, "/hybrid_controller/set_mode")
+    probe = Probe()
     try:
-        client.wait_for_service(timeout_sec=60)
-        future = client.call_async(SetControlMode.Request(mode=ControllerState.MODE_HOLD))
-        rclpy.spin_until_future_complete(node, future, timeout_sec=20)
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            rclpy.spin_once(node, timeout_sec=0.05)
+        with graph(work, mode) as pids:
+            probe.call(SetControlMode, "/hybrid_controller/set_mode", SetControlMode.Request(mode=ControllerState.MODE_HOLD))
+            time.sleep(3.0)
+            a = probe.mark(pids)
+            time.sleep(seconds)
+            b = probe.mark(pids)
+        report(f"{mode}, hold mode, four nodes", probe, a, b)
+        print(f"   (node logs in {work})")
     finally:
-        node.destroy_node()
+        probe.close()
         rclpy.shutdown()
-        os.killpg(graph.pid, signal.SIGTERM)
-        graph.wait(timeout=30)
-    c = np.array(compute[200:]) * 1e6
-    settled = rtf[2:] or rtf
-    print(f"controller callback (hold mode, control law + dynamics + messages): p50 {np.percentile(c, 50):.0f} us, "
-          f"p99 {np.percentile(c, 99):.0f} us over {len(c)} ticks")
-    print(f"lockstep real-time factor with sim, controller, DMP server and recorder running: median "
-          f"{np.median(settled):.2f}x (min {np.min(settled):.2f}, max {np.max(settled):.2f})")
 
 
-def _call(srv_type, name, request, timeout=600.0):
-    from dmp_hfpc_ros.service_cli import call_service
-    response = call_service(srv_type, name, request, timeout=timeout, wait=60.0)
-    if response is None:
-        raise RuntimeError(f"{name} did not answer")
-    return response
-
-
-def execution(rates: list[float]) -> None:
+def execution(mode: str, rates: list[float]) -> None:
     import rclpy
 
     from dmp_hfpc.demonstrator import DemoScript
@@ -80,6 +170,7 @@ def execution(rates: list[float]) -> None:
     from dmp_hfpc.task import learn_task, save_task
     from dmp_hfpc.task_run import SETTLE_TIME
     from dmp_hfpc.world import SceneConfig
+    from dmp_hfpc_msgs.msg import ControllerState
     from dmp_hfpc_msgs.srv import ExecuteTask, ResetScene, SetControlMode
 
     cfg = SceneConfig(surface="sandpaper")
@@ -88,48 +179,40 @@ def execution(rates: list[float]) -> None:
     joints = SimSession(cfg).start_configuration("slide")
     runner = Runner()
     rclpy.init()
+    probe = Probe()
     try:
         for rate in rates:
             work = Path(tempfile.mkdtemp(prefix="bench_graph_exec_"))
             save_task(task, work / "tasks" / "slide.json")
-            procs = [subprocess.Popen(["bash", str(ROOT / "scripts" / f"{name}.sh"), *extra], cwd=work,
-                                      stdout=(work / f"{name}.log").open("w"), stderr=subprocess.STDOUT,
-                                      start_new_session=True)
-                     for name, extra in (("sim", ["-p", "surface:=sandpaper"]), ("controller", []),
-                                         ("dmp_server", ["-p", f"setpoint_rate:={rate}"]))]
-            try:
-                while not _call(SetControlMode, "/hybrid_controller/set_mode",
-                                SetControlMode.Request(mode=1)).success:
+            with graph(work, mode, rate) as pids:
+                while not probe.call(SetControlMode, "/hybrid_controller/set_mode",
+                                     SetControlMode.Request(mode=ControllerState.MODE_HOLD)).success:
                     time.sleep(0.2)
-                _call(ResetScene, "/sim/reset_scene", ResetScene.Request(initial_joint_positions=joints.tolist()))
-                wall = time.monotonic()
-                r = _call(ExecuteTask, "/dmp_server/execute", ExecuteTask.Request(task_name="slide"))
-                wall = time.monotonic() - wall
-            finally:
-                for p in procs:
-                    os.killpg(p.pid, signal.SIGTERM)
-                for p in procs:
-                    p.wait(timeout=30)
-            sim = r.metrics.duration + SETTLE_TIME
+                probe.call(ResetScene, "/sim/reset_scene", ResetScene.Request(initial_joint_positions=joints.tolist()))
+                a = probe.mark(pids)
+                r = probe.call(ExecuteTask, "/dmp_server/execute", ExecuteTask.Request(task_name="slide"))
+                b = probe.mark(pids)
+            report(f"{mode}, execution at {rate:.0f} Hz setpoints ({r.message}; force error RMS along C z "
+                   f"{r.metrics.force_error_rms:.3f} N)", probe, a, b, r.metrics.duration + SETTLE_TIME)
             start = time.perf_counter()
             outcome = execute_task(SimSession(cfg, SensorNoise(seed=0)), task, Condition("ours").extensions(runner.params),
                                    gains=runner.gains, start_joints=joints, setpoint_rate=rate,
                                    evaluation=runner.evaluation, command_timeout=runner.command_timeout)
             in_process = (outcome.recorder.times[-1] + SETTLE_TIME) / (time.perf_counter() - start)
-            print(f"(node logs in {work})")
-            print(f"setpoints at {rate:6.0f} Hz: graph execution {r.message!r}: {sim:.2f} s of sim time in "
-                  f"{wall:.1f} s of wall, real-time factor {sim / wall:.2f}x; in process {in_process:.2f}x "
-                  f"(graph / in process = {sim / wall / in_process:.2f})", flush=True)
+            print(f"   in process, same task and rate: real-time factor {in_process:.2f}x   (node logs in {work})",
+                  flush=True)
     finally:
+        probe.close()
         rclpy.shutdown()
 
 
 if __name__ == "__main__":
     import argparse
     parser = argparse.ArgumentParser(prog="python -m benchmarks.bench_graph")
-    parser.add_argument("--rates", type=float, nargs="*", default=[1000.0, 100.0], help="setpoint rates (Hz)")
-    parser.add_argument("--skip-hold", action="store_true", help="only the execution part")
+    parser.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
+    parser.add_argument("--rates", type=float, nargs="*", default=[250.0], help="setpoint rates (Hz)")
+    parser.add_argument("--hold", type=float, default=12.0, help="s of wall time measured in hold mode (0: skip)")
     args = parser.parse_args()
-    if not args.skip_hold:
-        main()
-    execution(args.rates)
+    if args.hold > 0:
+        hold(args.mode, args.hold)
+    execution(args.mode, args.rates)
