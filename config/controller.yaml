@@ -35,6 +35,11 @@ hybrid_controller:
     state_timeout: 0.5
     # /hybrid_controller/state every this many ticks (every tick costs the 1 kHz loop ~60 us).
     state_decimation: 5
+    # The 1 kHz input: arm_state (/arm_state, the joint state and the F/T reading in
+    # one dmp_hfpc_msgs/ArmState: what the simulator publishes for the loop) or
+    # joint_states (/joint_states paired with wrench_topic by stamp, as the
+    # broadcasters of a ros2_control robot publish them).
+    state_input: arm_state
     # The force loop's feedback: the raw wrench.  The 1.5 Hz-filtered wrench lags ~0.1 s,
     # which with KI = 70 drives the force loop into oscillation (see dmp_hfpc.simulation.execute_task).
     wrench_topic: /ft_sensor/wrench

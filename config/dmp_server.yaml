@@ -4,7 +4,9 @@ dmp_server:
     # Where learned tasks (versioned JSON) and execution logs (npz) go; relative to the node's cwd.
     task_dir: tasks
     log_dir: logs
-    # Contact wrench source for the online extensions (raw: see controller.yaml).
+    # The 1 kHz input, as the controller's (see controller.yaml): arm_state or joint_states.
+    state_input: arm_state
+    # With joint_states: the F/T topic for the online extensions (raw: see controller.yaml).
     wrench_topic: /ft_sensor/wrench
     # DMPs (Ijspeert 2013): alpha_z (beta = alpha_z / 4), basis functions per DoF.
     alpha_z: 25.0

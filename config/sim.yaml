@@ -27,5 +27,7 @@ sim_bridge:
     lockstep_timeout: 5.0
     # Safe hold: gravity (less the shoulder spring) plus this joint damping (N m s/rad).
     safe_hold_damping: 2.0
-    # Ground truth (/sim/tool_pose, /sim/contact_wrench) every this many steps.
-    truth_decimation: 10
+    # The monitoring topics (/ft_sensor/wrench_filtered, /sim/tool_pose,
+    # /sim/contact_wrench) every this many steps; the loop needs only /joint_states
+    # and /ft_sensor/wrench, which go every step.
+    monitor_decimation: 10

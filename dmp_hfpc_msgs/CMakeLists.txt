@@ -8,6 +8,7 @@ find_package(std_msgs REQUIRED)
 find_package(geometry_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
+  "msg/ArmState.msg"
   "msg/HybridCommand.msg"
   "msg/JointEffortCommand.msg"
   "msg/ControllerState.msg"

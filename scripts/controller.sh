@@ -5,4 +5,4 @@ set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 # shellcheck disable=SC1091
 source "$ROOT/scripts/env.sh"
-exec ros2 run dmp_hfpc_control hybrid_controller --ros-args --params-file "$ROOT/config/controller.yaml" -p use_sim_time:=true "$@"
+exec ros2 run dmp_hfpc_control hybrid_controller --ros-args --params-file "$ROOT/config/controller.yaml" -p use_sim_time:=false "$@"

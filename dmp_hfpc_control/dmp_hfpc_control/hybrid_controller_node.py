@@ -1,9 +1,11 @@
-"""Hybrid force/position controller node: answers every /joint_states with torques.
+"""Hybrid force/position controller node: answers every arm state with torques.
 
-Subscribes /joint_states, the F/T wrench (parameter `wrench_topic`) and
-/hybrid_controller/command (dmp_hfpc_msgs/HybridCommand).  Publishes
-/hybrid_controller/effort_command (JointEffortCommand, state_stamp = the joint
-state answered) and /hybrid_controller/state (ControllerState, every
+Takes its 1 kHz input per `state_input` (dmp_hfpc_ros.pairing): "arm_state"
+(/arm_state, dmp_hfpc_msgs/ArmState: joint state and F/T reading in one message)
+or "joint_states" (/joint_states paired with the F/T wrench on `wrench_topic`).
+Subscribes /hybrid_controller/command (dmp_hfpc_msgs/HybridCommand).  Publishes
+/hybrid_controller/effort_command (JointEffortCommand, state_stamp = the state
+answered) and /hybrid_controller/state (ControllerState, every
 `state_decimation` ticks).  Service /hybrid_controller/set_mode (SetControlMode).
 
 The law, the modes, the setpoint's evaluation between setpoints and the setpoint
@@ -23,21 +25,22 @@ import time
 import numpy as np
 import pinocchio as pin
 import rclpy
-from geometry_msgs.msg import WrenchStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import JointState
 
 from dmp_hfpc.control import GAIN_NAMES, SETPOINT_EVALUATIONS, HybridGains
 from dmp_hfpc.robot import ARM_JOINTS, BaxterArm
 from dmp_hfpc.supervisor import HOLD, HYBRID, SETTABLE_MODES, ControlSupervisor
 from dmp_hfpc_msgs.msg import ControllerState, HybridCommand, JointEffortCommand
 from dmp_hfpc_msgs.srv import SetControlMode
-from dmp_hfpc_ros.conversions import command_from_msg, stamp_ns, wrench_values
-from dmp_hfpc_ros.pairing import StatePairing
+from dmp_hfpc_ros.conversions import command_from_msg, decode, set_wrench, stamp_from_ns, stamp_ns
+from dmp_hfpc_ros.pairing import STATE_INPUTS, StatePairing, subscribe_state_input
 from dmp_hfpc_ros.service_guard import guarded
 from dmp_hfpc_ros.spinning import spin_events
+
+
+_ZERO6 = np.zeros(6)
 
 
 class HybridControllerNode(Node):
@@ -50,6 +53,7 @@ class HybridControllerNode(Node):
         self.declare_parameter("command_timeout", 0.05)
         self.declare_parameter("state_timeout", 0.5)
         self.declare_parameter("state_decimation", 5)
+        self.declare_parameter("state_input", STATE_INPUTS[0])
         self.declare_parameter("wrench_topic", "/ft_sensor/wrench")
         self.declare_parameter("initial_mode", "gravity_compensation")
         self.declare_parameter("sync_setpoints", True)
@@ -70,13 +74,14 @@ class HybridControllerNode(Node):
         qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         self.pub_effort = self.create_publisher(JointEffortCommand, "/hybrid_controller/effort_command", qos)
         self.pub_state = self.create_publisher(ControllerState, "/hybrid_controller/state", qos)
-        self.create_subscription(JointState, "/joint_states", self._on_state, qos)
-        self.create_subscription(WrenchStamped, str(self.get_parameter("wrench_topic").value), self._on_wrench, qos)
-        self.create_subscription(HybridCommand, "/hybrid_controller/command", self._on_command, qos)
+        subscribe_state_input(self, str(self.get_parameter("state_input").value),
+                              str(self.get_parameter("wrench_topic").value), qos, self._on_reading, self._on_state)
+        self.create_subscription(HybridCommand, "/hybrid_controller/command", self._on_command, qos, raw=True)
         self.create_service(SetControlMode, "/hybrid_controller/set_mode", guarded(self, self._on_set_mode))
         # On the steady clock: with use_sim_time a sim-time timer would stop with the simulator.
         self.create_timer(0.1, self._check_state_age, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._reading = np.zeros(6)               # the last finite reading
+        self._state = ControllerState()
         self._effort = JointEffortCommand()
         self._effort.name = list(ARM_JOINTS)
         self._index = None
@@ -94,16 +99,16 @@ class HybridControllerNode(Node):
                                f"setpoints {evaluation}, " + ("in sync with the simulator's steps" if self.sync
                                                               else "answering at once"))
 
-    def _on_wrench(self, msg: WrenchStamped) -> None:
-        reading = wrench_values(msg.wrench)
+    def _on_reading(self, stamp: int, reading: np.ndarray) -> None:
         if np.all(np.isfinite(reading)):          # a NaN reading is dropped, the last good one kept
             self._reading = reading
         else:
             self.get_logger().error("non-finite F/T reading ignored", throttle_duration_sec=1.0)
-        self._pairing.add_reading(stamp_ns(msg.header.stamp), self._reading)
+        self._pairing.add_reading(stamp, self._reading)
         self._answer_ready()
 
-    def _on_command(self, msg: HybridCommand) -> None:
+    def _on_command(self, data: bytes) -> None:
+        msg = decode(data, HybridCommand)
         try:
             cmd = command_from_msg(msg)
         except ValueError as exc:
@@ -113,13 +118,13 @@ class HybridControllerNode(Node):
         self.supervisor.set_command(cmd, stamp_ns(msg.header.stamp) * 1e-9, next_ns * 1e-9 if next_ns else None)
         self._answer_ready()
 
-    def _on_state(self, msg: JointState) -> None:
+    def _on_state(self, stamp: int, msg) -> None:
         if not self.sync:
             self._answer(msg, self._reading)
             return
         if self._pairing.waiting == 0:
             self._waiting_since = time.monotonic()
-        self._pairing.add_state(stamp_ns(msg.header.stamp), msg)
+        self._pairing.add_state(stamp, msg)
         self._answer_ready()
 
     def _answer_ready(self) -> None:
@@ -149,7 +154,7 @@ class HybridControllerNode(Node):
         self._waiting_since = time.monotonic() if self._pairing.waiting else None
         self._answer_ready()
 
-    def _joint_arrays(self, msg: JointState):
+    def _joint_arrays(self, msg):
         if self._index is None or len(self._index) != len(msg.name):
             where = {n: i for i, n in enumerate(msg.name)}
             if not all(n in where for n in ARM_JOINTS):
@@ -159,7 +164,8 @@ class HybridControllerNode(Node):
         dq = np.array(msg.velocity)[self._index] if len(msg.velocity) == len(msg.name) else np.zeros(7)
         return q, dq
 
-    def _answer(self, msg: JointState, reading: np.ndarray) -> None:
+    def _answer(self, msg, reading: np.ndarray) -> None:
+        """Answer the (decoded) joint state msg with torques."""
         start = time.perf_counter()
         arrays = self._joint_arrays(msg)
         if arrays is None:
@@ -168,50 +174,55 @@ class HybridControllerNode(Node):
         self._last_state_wall, self._last_q, self._stale_logged = time.monotonic(), q, False
         self.arm.place(q)
         wrench = self.arm.contact_wrench(reading)
-        t = stamp_ns(msg.header.stamp) * 1e-9
-        result = self.supervisor.tick(t, q, dq, wrench)
+        t_ns = stamp_ns(msg.header.stamp)
+        result = self.supervisor.tick(t_ns * 1e-9, q, dq, wrench)
+        stamp = stamp_from_ns(t_ns)
         e = self._effort
-        e.header.stamp = msg.header.stamp
-        e.state_stamp = msg.header.stamp
+        e.header.stamp = stamp
+        e.state_stamp = stamp
         e.effort = result.tau.tolist()
+        elapsed = time.perf_counter() - start        # the compute: state in, law, torques out
         self.pub_effort.publish(e)
-        elapsed = time.perf_counter() - start
         self.compute_times.append(elapsed)
         if len(self.compute_times) > 20000:
             del self.compute_times[:10000]
         self._ticks += 1
         if self._ticks % self.decimation == 0:
-            self.pub_state.publish(self._state_msg(msg, result, wrench, elapsed))
+            self.pub_state.publish(self._state_msg(stamp, result, wrench, elapsed))
 
-    def _state_msg(self, js: JointState, result, wrench: np.ndarray, elapsed: float) -> ControllerState:
-        s = ControllerState()
-        s.header.stamp = js.header.stamp
-        s.state_stamp = js.header.stamp
-        x = self.arm.tool_pose() if result.output is not None else None
-        if x is not None:
-            qt = pin.Quaternion(x.rotation)
-            s.tool_pose.position.x, s.tool_pose.position.y, s.tool_pose.position.z = x.translation.tolist()
-            s.tool_pose.orientation.x, s.tool_pose.orientation.y, s.tool_pose.orientation.z, \
-                s.tool_pose.orientation.w = qt.x, qt.y, qt.z, qt.w
-        f = s.wrench_base
-        f.force.x, f.force.y, f.force.z, f.torque.x, f.torque.y, f.torque.z = (float(v) for v in wrench)
+    def _state_msg(self, stamp, result, wrench: np.ndarray, elapsed: float) -> ControllerState:
+        """The preallocated ControllerState, filled in place (every field, every time)."""
+        s = self._state
+        s.header.stamp = stamp
+        s.state_stamp = stamp
+        p, o = s.tool_pose.position, s.tool_pose.orientation
+        if result.output is not None:
+            x = self.arm.tool_pose()
+            p.x, p.y, p.z = x.translation.tolist()
+            o.x, o.y, o.z, o.w = pin.Quaternion(x.rotation).coeffs().tolist()
+        else:
+            p.x = p.y = p.z = o.x = o.y = o.z = o.w = 0.0
+        set_wrench(s.wrench_base, wrench)
         cmd = result.command
         if cmd is not None and result.output is not None:
             R = cmd.frame
-            wc = np.concatenate([R.T @ wrench[:3], R.T @ wrench[3:]])
-            g = s.wrench_constraint
-            g.force.x, g.force.y, g.force.z, g.torque.x, g.torque.y, g.torque.z = (float(v) for v in wc)
+            set_wrench(s.wrench_constraint, np.concatenate([R.T @ wrench[:3], R.T @ wrench[3:]]))
             err = result.output.error
             s.position_error.x, s.position_error.y, s.position_error.z = err[:3].tolist()
             s.orientation_error.x, s.orientation_error.y, s.orientation_error.z = err[3:].tolist()
             s.force_error = float(R[:, 2] @ result.output.force_error[:3])
             s.selection = cmd.selection.tolist()
-            qc = pin.Quaternion(R)
-            s.constraint_frame.x, s.constraint_frame.y, s.constraint_frame.z, s.constraint_frame.w = \
-                qc.x, qc.y, qc.z, qc.w
+            c = s.constraint_frame
+            c.x, c.y, c.z, c.w = pin.Quaternion(R).coeffs().tolist()
         else:
+            set_wrench(s.wrench_constraint, _ZERO6)
+            s.position_error.x = s.position_error.y = s.position_error.z = 0.0
+            s.orientation_error.x = s.orientation_error.y = s.orientation_error.z = 0.0
+            s.force_error = 0.0
             s.selection = [1.0] * 6
-            s.constraint_frame.w = 1.0
+            c = s.constraint_frame
+            c.x = c.y = c.z = 0.0
+            c.w = 1.0
         s.mode = result.mode
         s.safety_stop = result.mode == ControllerState.MODE_SAFETY_STOP
         s.safety_reason = result.safety_reason

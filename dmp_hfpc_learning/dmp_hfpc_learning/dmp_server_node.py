@@ -1,9 +1,9 @@
 """DMP trajectory / constraint-frame server: learns tasks from bags and executes them.
 
 Services (/dmp_server/...): learn (LearnTask), execute (ExecuteTask), list_tasks (ListTasks).
-While executing it hosts a dmp_hfpc.task_run.TaskRun: each /joint_states message,
-paired with the F/T reading of the same step (`wrench_topic`), is one tick of the
-run, and on the run's setpoint ticks (`setpoint_rate` Hz of sim time) it publishes
+While executing it hosts a dmp_hfpc.task_run.TaskRun: each arm state with the
+F/T reading of the same step (`state_input`, as the controller's: /arm_state, or
+/joint_states paired with `wrench_topic`) is one tick of the run, and on the run's setpoint ticks (`setpoint_rate` Hz of sim time) it publishes
 /hybrid_controller/command (HybridCommand, stamped with the state, announcing the
 next).  It switches the controller to hybrid mode for the run (at the request's
 start_time, if given) and to hold afterwards; the controller's safety stop, or
@@ -23,13 +23,11 @@ from pathlib import Path
 
 import numpy as np
 import rclpy
-from geometry_msgs.msg import WrenchStamped
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import JointState
 
 from dmp_hfpc.demonstration import load_bag
 from dmp_hfpc.dmp import DMPParameters
@@ -40,8 +38,8 @@ from dmp_hfpc.task_executor import EXTENSION_PARAMETERS, Extensions, configured_
 from dmp_hfpc.task_run import SETPOINT_RATE, TIMEOUT_FACTOR, TaskRun
 from dmp_hfpc_msgs.msg import ControllerState, ExecutionMetrics, HybridCommand, PhaseInfo
 from dmp_hfpc_msgs.srv import ExecuteTask, LearnTask, ListTasks, SetControlMode
-from dmp_hfpc_ros.conversions import PHASE_TYPE_CODES, fill_command, stamp_from_seconds, stamp_ns, wrench_values
-from dmp_hfpc_ros.pairing import StatePairing
+from dmp_hfpc_ros.conversions import PHASE_TYPE_CODES, decode, fill_command, stamp_from_ns, stamp_from_seconds
+from dmp_hfpc_ros.pairing import STATE_INPUTS, StatePairing, subscribe_state_input
 from dmp_hfpc_ros.service_guard import guarded
 from dmp_hfpc_ros.spinning import spin_events
 
@@ -74,6 +72,7 @@ class DmpServer(Node):
         super().__init__("dmp_server")
         self.declare_parameter("task_dir", "tasks")
         self.declare_parameter("log_dir", "logs")
+        self.declare_parameter("state_input", STATE_INPUTS[0])
         self.declare_parameter("wrench_topic", "/ft_sensor/wrench")
         self.declare_parameter("timeout_factor", TIMEOUT_FACTOR)
         self.declare_parameter("setpoint_rate", SETPOINT_RATE)
@@ -86,9 +85,9 @@ class DmpServer(Node):
         self.arm = BaxterArm()                    # for learning: the bag's joint states -> tool poses
         qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         self.pub = self.create_publisher(HybridCommand, "/hybrid_controller/command", qos)
-        self.create_subscription(JointState, "/joint_states", self._on_state, qos)
-        self.create_subscription(WrenchStamped, str(self.get_parameter("wrench_topic").value), self._on_wrench, qos)
-        self.create_subscription(ControllerState, "/hybrid_controller/state", self._on_controller, qos)
+        subscribe_state_input(self, str(self.get_parameter("state_input").value),
+                              str(self.get_parameter("wrench_topic").value), qos, self._on_reading, self._on_state)
+        self.create_subscription(ControllerState, "/hybrid_controller/state", self._on_controller, qos, raw=True)
         self.mode_client = self.create_client(SetControlMode, "/hybrid_controller/set_mode")
         self.lock = threading.Lock()
         self.run: Run | None = None
@@ -118,11 +117,12 @@ class DmpServer(Node):
 
     # -- 1 kHz path -------------------------------------------------------------------------------
 
-    def _on_wrench(self, msg: WrenchStamped) -> None:
-        self._pairing.add_reading(stamp_ns(msg.header.stamp), wrench_values(msg.wrench))
+    def _on_reading(self, stamp: int, reading: np.ndarray) -> None:
+        self._pairing.add_reading(stamp, reading)
         self._tick_ready()
 
-    def _on_controller(self, msg: ControllerState) -> None:
+    def _on_controller(self, data: bytes) -> None:
+        msg = decode(data, ControllerState)
         run = self.run
         if run is None or run.task_run.finished:
             return
@@ -133,8 +133,8 @@ class DmpServer(Node):
         elif run.hybrid_seen:
             self._finish(run, "error", "the controller left hybrid mode during the run (set_mode?): run aborted")
 
-    def _on_state(self, msg: JointState) -> None:
-        self._pairing.add_state(stamp_ns(msg.header.stamp), msg)
+    def _on_state(self, stamp: int, msg) -> None:
+        self._pairing.add_state(stamp, msg)
         self._tick_ready()
 
     def _tick_ready(self) -> None:
@@ -144,9 +144,10 @@ class DmpServer(Node):
             self.latest_time = stamp * 1e-9
             run = self.run
             if reading is not None and run is not None and not run.task_run.finished and self.latest_time >= run.start:
-                self._tick(run, msg, reading)
+                self._tick(run, stamp, msg, reading)
 
-    def _tick(self, run: Run, msg: JointState, reading: np.ndarray) -> None:
+    def _tick(self, run: Run, stamp: int, msg, reading: np.ndarray) -> None:
+        """One tick of the run for the decoded joint state msg and its reading."""
         if self._index is None or len(self._index) != len(msg.name):
             try:
                 self._index = [list(msg.name).index(n) for n in ARM_JOINTS]
@@ -157,7 +158,7 @@ class DmpServer(Node):
         sp = task_run.tick(self.latest_time, np.array(msg.position)[self._index], reading)
         if sp is not None:
             nxt = task_run.next_time
-            fill_command(self._msg, msg.header.stamp, sp)
+            fill_command(self._msg, stamp_from_ns(stamp), sp)
             self._msg.next_stamp = stamp_from_seconds(nxt) if nxt is not None else stamp_from_seconds(0.0)
             self.pub.publish(self._msg)
         if task_run.finished:

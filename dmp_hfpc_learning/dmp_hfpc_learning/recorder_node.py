@@ -4,8 +4,12 @@ Services (relative to the node, default /recorder/...):
   start (dmp_hfpc_msgs/StartRecording), stop (dmp_hfpc_msgs/StopRecording).
 
 Subscriptions are `raw=True`, so each message is stored as the bytes that came
-over the wire; the bag format lives in dmp_hfpc.bag.  SIGINT and SIGTERM finish
-the open bag before the process exits.
+over the wire; the bag format lives in dmp_hfpc.bag.  The node subscribes only
+while it records: to the recorded topics and, when /clock has a publisher at the
+start (a simulator), to /clock, whose newest time (sim time) is then each message's
+log time; messages that come before the first /clock wait for it and get its time.
+Without a /clock publisher (a robot), the log time is the node's clock.  SIGINT and SIGTERM finish the open bag before
+the process exits.
 """
 from __future__ import annotations
 
@@ -17,6 +21,7 @@ from ament_index_python.packages import PackageNotFoundError, get_package_share_
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.validate_topic_name import validate_topic_name
+from rosgraph_msgs.msg import Clock
 
 from dmp_hfpc.bag import BagError, BagWriter, make_typestore, register_msg_dir, reliable_qos
 from dmp_hfpc_msgs.srv import SegmentDemonstration, StartRecording, StopRecording
@@ -41,6 +46,9 @@ class Recorder(Node):
         self._bag: BagWriter | None = None
         self._wanted: list[str] = []
         self._recorded: dict[str, object] = {}
+        self._clock_sub = None
+        self._clock_ns: int | None = None       # the newest /clock while recording
+        self._early: list[tuple[str, bytes]] = []   # received before the first /clock
         self.create_service(StartRecording, "~/start", guarded(self, self._on_start))
         self.create_service(StopRecording, "~/stop", guarded(self, self._on_stop))
         self.create_service(SegmentDemonstration, "~/segment", guarded(self, self._on_segment))
@@ -70,11 +78,16 @@ class Recorder(Node):
             response.success, response.message = False, f"cannot create bag: {exc}"
             return response
         self._wanted = topics
+        self._clock_ns, self._early = None, []
+        sim_time = self.count_publishers("/clock") > 0
+        if sim_time:
+            self._clock_sub = self.create_subscription(Clock, "/clock", self._on_clock, 10)
         self._discover()
         pending = [t for t in topics if t not in self._recorded]
         response.success = True
         response.bag_path = str(path)
-        response.message = f"recording {len(topics)} topic(s) into {path}" + (
+        response.message = f"recording {len(topics)} topic(s) into {path}, " + (
+            "log times from /clock" if sim_time else "log times from the wall clock (no /clock)") + (
             f"; waiting for {', '.join(pending)} to appear" if pending else "")
         self.get_logger().info(response.message)
         return response
@@ -147,10 +160,26 @@ class Recorder(Node):
             return False
         return msgtype in self._typestore.fielddefs
 
+    def _on_clock(self, msg: Clock) -> None:
+        self._clock_ns = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
+        if self._bag is not None:
+            self._flush_early(self._bag, self._clock_ns)
+
+    def _flush_early(self, bag: BagWriter, log_ns: int) -> None:
+        early, self._early = self._early, []
+        for topic, data in early:
+            bag.write(topic, log_ns, data)
+
     def _store(self, topic: str, data: bytes) -> None:
         bag = self._bag
-        if bag is not None and not bag.closed:
+        if bag is None or bag.closed:
+            return
+        if self._clock_sub is None:
             bag.write(topic, self.get_clock().now().nanoseconds, data)
+        elif self._clock_ns is None:
+            self._early.append((topic, data))
+        else:
+            bag.write(topic, self._clock_ns, data)
 
     def _finish(self) -> BagWriter:
         bag, self._bag = self._bag, None
@@ -158,6 +187,10 @@ class Recorder(Node):
             if sub is not None:
                 self.destroy_subscription(sub)
         self._recorded.clear()
+        if self._clock_sub is not None:
+            self.destroy_subscription(self._clock_sub)
+            self._clock_sub = None
+        self._flush_early(bag, self.get_clock().now().nanoseconds)    # no /clock came at all
         bag.close()
         return bag
 

@@ -29,4 +29,4 @@ uint8 mode
 bool safety_stop
 string safety_reason
 bool command_stale          # true while the setpoint watchdog holds the pose
-float64 compute_time        # s of wall time spent in this tick
+float64 compute_time        # s of wall time this tick took from the decoded state to the torques (publishing excluded)

@@ -8,8 +8,11 @@ messages in place, because the nodes publish them at 1 kHz.
 from __future__ import annotations
 
 import math
+from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
+from ament_index_python.packages import get_package_share_directory
 from builtin_interfaces.msg import Time
 
 from dmp_hfpc.contact import BREAKING_CONTACT, IN_CONTACT, MAKING_CONTACT
@@ -24,13 +27,30 @@ PHASE_TYPE_CODES = {MAKING_CONTACT: HybridCommand.PHASE_MAKING_CONTACT, IN_CONTA
 
 
 def stamp_ns(stamp: Time) -> int:
-    """A builtin_interfaces/Time as integer nanoseconds."""
+    """A builtin_interfaces/Time (rclpy's or a decoded one) as integer nanoseconds."""
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
-def stamp_from_seconds(t: float) -> Time:
-    ns = int(round(t * 1e9))
+def stamp_from_ns(ns: int) -> Time:
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+@lru_cache(maxsize=1)
+def _typestore():
+    from dmp_hfpc.bag import make_typestore
+    return make_typestore({"dmp_hfpc_msgs": Path(get_package_share_directory("dmp_hfpc_msgs")) / "msg"})
+
+
+def decode(data: bytes, msg_type: type):
+    """The CDR bytes of a `raw=True` subscription to msg_type, decoded by rosbags: a
+    dataclass with the message's fields (float64 sequences as numpy arrays).  At 1 kHz
+    this is several times cheaper than rclpy's message objects."""
+    package = msg_type.__module__.split(".")[0]
+    return _typestore().deserialize_cdr(data, f"{package}/msg/{msg_type.__name__}")
+
+
+def stamp_from_seconds(t: float) -> Time:
+    return stamp_from_ns(int(round(t * 1e9)))
 
 
 def wrench_values(wrench) -> np.ndarray:

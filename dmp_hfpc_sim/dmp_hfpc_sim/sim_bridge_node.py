@@ -1,13 +1,16 @@
 """Simulator bridge: the MuJoCo Baxter world (dmp_hfpc.simulation.SimSession) on the ROS graph.
 
-Publishes every physics step (1 kHz of sim time):
-  /clock (rosgraph_msgs/Clock), /joint_states (sensor_msgs/JointState, right arm),
-  /ft_sensor/wrench and /ft_sensor/wrench_filtered (geometry_msgs/WrenchStamped,
-  frame ft_sensor, convention of dmp_hfpc.ft_sensor), /sim/tool_pose
-  (geometry_msgs/PoseStamped, frame base, ground truth) and /sim/contact_wrench
-  (geometry_msgs/WrenchStamped, frame base, ground truth force on the scene),
-  these two every `truth_decimation` steps,
-  and once a second /sim/real_time_factor (std_msgs/Float64).
+Publishes every physics step (1 kHz of sim time): /arm_state
+  (dmp_hfpc_msgs/ArmState: the joint state and the F/T reading, the loop's input),
+  /clock (rosgraph_msgs/Clock), /ft_sensor/wrench (geometry_msgs/WrenchStamped,
+  frame ft_sensor, convention of dmp_hfpc.ft_sensor) and /joint_states
+  (sensor_msgs/JointState, right arm);
+and, for monitoring, every `monitor_decimation` steps: /ft_sensor/wrench_filtered
+  (the paper's 1.5 Hz low-pass of the reading), /sim/tool_pose (geometry_msgs/PoseStamped,
+  frame base, ground truth) and /sim/contact_wrench (geometry_msgs/WrenchStamped,
+  frame base, ground truth force on the scene);
+once a second /sim/real_time_factor (std_msgs/Float64), and every 10,000 steps
+/sim/timing (the step period's statistics).
 Subscribes /hybrid_controller/effort_command (dmp_hfpc_msgs/JointEffortCommand).
 Services: /sim/reset_scene (ResetScene), /sim/run_demonstration (RunDemonstration),
   /ft_sensor/tare (std_srvs/Trigger).
@@ -38,13 +41,15 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
+from dmp_hfpc.demonstrator import DemoScript
 from dmp_hfpc.ft_sensor import SensorNoise
 from dmp_hfpc.robot import ARM_JOINTS
 from dmp_hfpc.simulation import SimSession
 from dmp_hfpc.world import SceneConfig
-from dmp_hfpc_msgs.msg import JointEffortCommand
+from dmp_hfpc_msgs.msg import ArmState, JointEffortCommand
 from dmp_hfpc_msgs.srv import ResetScene, RunDemonstration
-from dmp_hfpc_ros.conversions import efforts_in_order, set_wrench, stamp_from_seconds, stamp_ns
+from dmp_hfpc_ros.conversions import decode, efforts_in_order, set_wrench, stamp_from_seconds, stamp_ns
+from dmp_hfpc_ros.pairing import ARM_STATE_TOPIC
 from dmp_hfpc_ros.service_guard import guarded
 
 MODES = ("lockstep", "realtime")
@@ -70,7 +75,7 @@ class SimBridge(Node):
         p("command_timeout", 0.02)
         p("lockstep_timeout", 5.0)
         p("safe_hold_damping", 2.0)
-        p("truth_decimation", 10)
+        p("monitor_decimation", 10)
         self.mode = self._param("mode")
         if self.mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {self.mode!r}")
@@ -85,12 +90,15 @@ class SimBridge(Node):
         self.command_timeout = float(self._param("command_timeout"))
         self.lockstep_timeout = float(self._param("lockstep_timeout"))
         self.damping = float(self._param("safe_hold_damping"))
-        self.truth_decimation = max(1, int(self._param("truth_decimation")))
+        self.monitor_decimation = int(self._param("monitor_decimation"))
+        if self.monitor_decimation < 1:
+            raise ValueError(f"monitor_decimation must be at least 1, got {self.monitor_decimation}")
         self._steps = 0
 
         # Reliable delivery only holds within the writer's history: 1 s of it lets a
         # subscriber (the recorder) stall for up to a second without losing a message.
         qos = QoSProfile(depth=PUBLISH_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
+        self.pub_arm = self.create_publisher(ArmState, ARM_STATE_TOPIC, qos)
         self.pub_clock = self.create_publisher(Clock, "/clock", qos)
         self.pub_joints = self.create_publisher(JointState, "/joint_states", qos)
         self.pub_wrench = self.create_publisher(WrenchStamped, "/ft_sensor/wrench", qos)
@@ -100,12 +108,12 @@ class SimBridge(Node):
         self.pub_rtf = self.create_publisher(Float64, "/sim/real_time_factor", qos)
         self.pub_timing = self.create_publisher(Float64MultiArray, "/sim/timing", qos)
         self.command_topic = "/hybrid_controller/effort_command"
-        self.create_subscription(JointEffortCommand, self.command_topic, self._on_command, qos)
+        self.create_subscription(JointEffortCommand, self.command_topic, self._on_command, qos, raw=True)
         self.create_service(ResetScene, "/sim/reset_scene", guarded(self, self._on_reset))
         self.create_service(RunDemonstration, "/sim/run_demonstration", guarded(self, self._on_demo))
         self.create_service(Trigger, "/ft_sensor/tare", guarded(self, self._on_tare))
 
-        self._command: JointEffortCommand | None = None
+        self._command = None            # the newest JointEffortCommand, decoded
         self._command_wall = 0.0
         self._index = {name: i for i, name in enumerate(ARM_JOINTS)}
         self.watchdog_trips = 0
@@ -118,43 +126,50 @@ class SimBridge(Node):
         return self.get_parameter(name).value
 
     def _preallocate(self):
-        js = JointState()
-        js.name = list(ARM_JOINTS)
+        js, arm = JointState(), ArmState()
+        js.name = arm.name = list(ARM_JOINTS)
         w, wf, c = WrenchStamped(), WrenchStamped(), WrenchStamped()
-        w.header.frame_id = wf.header.frame_id = "ft_sensor"
+        w.header.frame_id = wf.header.frame_id = arm.header.frame_id = "ft_sensor"
         c.header.frame_id = "base"
         pose = PoseStamped()
         pose.header.frame_id = "base"
-        return Clock(), js, w, wf, pose, c
+        return Clock(), arm, js, w, wf, pose, c
 
     # -- commands ---------------------------------------------------------------------------------
 
-    def _on_command(self, msg: JointEffortCommand) -> None:
-        self._command = msg
+    def _on_command(self, data: bytes) -> None:
+        self._command = decode(data, JointEffortCommand)
         self._command_wall = time.monotonic()
 
-    def _torques(self, msg: JointEffortCommand | None) -> np.ndarray | None:
+    def _torques(self, msg) -> np.ndarray | None:
         return None if msg is None else efforts_in_order(msg.name, msg.effort, self._index, len(ARM_JOINTS))
 
     # -- the loop ---------------------------------------------------------------------------------
 
     def _publish(self, state) -> int:
-        clock, js, w, wf, pose, c = self._msgs
+        clock, arm, js, w, wf, pose, c = self._msgs
         stamp = stamp_from_seconds(state.time)
+        position, velocity, effort = state.positions.tolist(), state.velocities.tolist(), state.efforts.tolist()
+        arm.header.stamp = stamp
+        arm.position, arm.velocity, arm.effort = position, velocity, effort
+        set_wrench(arm.wrench, state.wrench)
+        self.pub_arm.publish(arm)
         clock.clock = stamp
         self.pub_clock.publish(clock)
-        # The wrench goes out before the joint state: the state triggers the controller
-        # and the DMP server, which should then hold this step's reading, not the last.
-        for msg, v in ((w, state.wrench), (wf, state.wrench_filtered)):
-            msg.header.stamp = stamp
-            set_wrench(msg.wrench, v)
-            (self.pub_wrench if msg is w else self.pub_filtered).publish(msg)
+        # The wrench goes out before the joint state, for a node that pairs the two
+        # (dmp_hfpc_ros.pairing): it then rarely waits for the reading.
+        w.header.stamp = stamp
+        w.wrench = arm.wrench
+        self.pub_wrench.publish(w)
         js.header.stamp = stamp
-        js.position, js.velocity, js.effort = state.positions.tolist(), state.velocities.tolist(), state.efforts.tolist()
+        js.position, js.velocity, js.effort = position, velocity, effort
         self.pub_joints.publish(js)
         self._steps += 1
-        if self._steps % self.truth_decimation:
+        if self._steps % self.monitor_decimation:
             return stamp_ns(stamp)
+        wf.header.stamp = stamp
+        set_wrench(wf.wrench, state.wrench_filtered)
+        self.pub_filtered.publish(wf)
         pose.header.stamp = stamp
         pp, po = pose.pose.position, pose.pose.orientation
         pp.x, pp.y, pp.z = (float(x) for x in state.tool_position)
@@ -278,8 +293,20 @@ class SimBridge(Node):
         self.get_logger().info(response.message)
         return response
 
+    def _controller_answering(self) -> bool:
+        """Whether the arm is driven by a controller's commands (not the safe hold)."""
+        if self._command is None:
+            return False
+        return self.mode == "lockstep" or time.monotonic() - self._command_wall <= self.command_timeout
+
     def _on_demo(self, request: RunDemonstration.Request, response: RunDemonstration.Response):
         try:
+            DemoScript(request.task)                 # an unknown task is refused first
+            if not self._controller_answering():
+                # The safe hold would resist the hand, which the sensor then reads as a push.
+                raise ValueError("no controller is answering the arm's states yet, so the safe hold "
+                                 "holds the arm; start the hybrid controller in gravity compensation "
+                                 "and call again once its commands arrive")
             response.duration = float(self.session.start_demonstration(request.task, float(request.duration)))
             self._replaced()
             response.start = stamp_from_seconds(self.session.world.time)

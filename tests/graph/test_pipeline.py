@@ -99,7 +99,11 @@ def _record(graph, node, bag, demo_task="slide", seconds=None, topics=()):
     assert started.success, started.message
     demo = None
     if demo_task:
-        demo = call(node, RunDemonstration, "/sim/run_demonstration", RunDemonstration.Request(task=demo_task))
+        # Refused until the controller's commands arrive (the sim's safe hold would resist the hand).
+        end = time.monotonic() + 30.0
+        while not (demo := call(node, RunDemonstration, "/sim/run_demonstration",
+                                RunDemonstration.Request(task=demo_task))).success and time.monotonic() < end:
+            time.sleep(0.1)
         assert demo.success, demo.message
         seconds = demo.duration + 0.3
     _sim_time(node, seconds)

@@ -2,6 +2,7 @@
 realtime pacing, and bad service input answered without dying."""
 from __future__ import annotations
 
+import subprocess
 import sys
 import time
 
@@ -64,33 +65,58 @@ def _wait_for_lockstep(node, sim, seconds=20.0):
     pytest.fail("the simulator never saw the controller:\n" + sim.output())
 
 
-def test_publishes_every_topic_at_1khz_sim_time(start_node, rclpy_node):
+def test_publishes_the_loop_topics_at_1khz_and_the_monitor_topics_decimated(start_node, rclpy_node):
     from geometry_msgs.msg import WrenchStamped
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
-    sim = _sim(start_node)
+    from dmp_hfpc_msgs.msg import ArmState
+    sim = _sim(start_node, "monitor_decimation:=10")
     _controller(start_node)
     _wait_for_lockstep(rclpy_node, sim)
+    arm = Collector(rclpy_node, ArmState, "/arm_state")
     js = Collector(rclpy_node, JointState, "/joint_states")
     w = Collector(rclpy_node, WrenchStamped, "/ft_sensor/wrench")
     wf = Collector(rclpy_node, WrenchStamped, "/ft_sensor/wrench_filtered")
     clock = Collector(rclpy_node, Clock, "/clock")
-    # 2 s of sim time on every topic, however slowly this machine runs it.
-    _spin_until(rclpy_node, lambda: min(len(c.items) for c in (js, w, wf, clock)) >= 2000,
-                "2000 messages on each topic")
-    for c in (js, w, wf, clock):
+    # 2 s of sim time on every 1 kHz topic, however slowly this machine runs it.
+    _spin_until(rclpy_node, lambda: min(len(c.items) for c in (arm, js, w, clock)) >= 2000 and len(wf.items) >= 200,
+                "2000 messages on each 1 kHz topic")
+    for c in (arm, js, w, wf, clock):
         rclpy_node.destroy_subscription(c.sub)
     stamps = np.array([_ns(m.header.stamp) for _, m in js.items])
     steps = np.diff(stamps)
     assert np.all(steps == 1_000_000), f"sim-time steps other than 1 ms: {set(steps.tolist())}"
-    # The other topics carry the same 1 ms grid (a few messages may straddle the window's edges).
-    for c in (w, wf):
+    # The other 1 kHz topics carry the same 1 ms grid, the filtered wrench every 10th step.
+    for c, step in ((arm, 1_000_000), (w, 1_000_000), (wf, 10_000_000)):
         s = np.array([_ns(m.header.stamp) for _, m in c.items])
-        assert np.all(np.diff(s) == 1_000_000)
+        assert np.all(np.diff(s) == step)
     assert abs(len(clock.items) - len(js.items)) < 50
+    # /arm_state is /joint_states and /ft_sensor/wrench of the same step, in one message.
+    by_stamp = {_ns(m.header.stamp): m for _, m in js.items}
+    wrench_by_stamp = {_ns(m.header.stamp): m.wrench for _, m in w.items}
+    common = [m for _, m in arm.items if _ns(m.header.stamp) in by_stamp and _ns(m.header.stamp) in wrench_by_stamp]
+    assert len(common) > 1000
+    for m in common:
+        j, f = by_stamp[_ns(m.header.stamp)], wrench_by_stamp[_ns(m.header.stamp)]
+        assert list(m.position) == list(j.position) and list(m.velocity) == list(j.velocity)
+        assert (m.wrench.force.x, m.wrench.force.z, m.wrench.torque.y) == (f.force.x, f.force.z, f.torque.y)
     names = js.items[0][1].name
     assert list(names) == ["right_s0", "right_s1", "right_e0", "right_e1", "right_w0", "right_w1", "right_w2"]
+    assert list(arm.items[0][1].name) == list(names)
     assert sim.alive()
+
+
+def _start_demonstration(node, task="slide", wall_limit=30.0):
+    """Call run_demonstration until the simulator accepts it: it refuses until the
+    controller's first commands have come."""
+    from dmp_hfpc_msgs.srv import RunDemonstration
+    end = time.monotonic() + wall_limit
+    while True:
+        demo = call(node, RunDemonstration, "/sim/run_demonstration", RunDemonstration.Request(task=task))
+        if demo.success or time.monotonic() > end:
+            return demo
+        assert "no controller is answering" in demo.message, demo.message
+        _spin(node, 0.1)
 
 
 def _trajectory(start_node, rclpy_node):
@@ -101,7 +127,7 @@ def _trajectory(start_node, rclpy_node):
     _wait_for_lockstep(rclpy_node, sim)
     reset = call(rclpy_node, ResetScene, "/sim/reset_scene", ResetScene.Request(start_pose="slide"))
     assert reset.success, reset.message
-    demo = call(rclpy_node, RunDemonstration, "/sim/run_demonstration", RunDemonstration.Request(task="slide"))
+    demo = _start_demonstration(rclpy_node)
     assert demo.success, demo.message
     js = Collector(rclpy_node, JointState, "/joint_states")
     t0 = _ns(demo.start)
@@ -128,6 +154,37 @@ def test_lockstep_is_deterministic(start_node, rclpy_node):
     # command would show as 1e-4 rad or more.
     worst = max(np.abs(a[t] - b[t]).max() for t in common)
     assert worst < 1e-12
+
+
+def test_a_demonstration_waits_for_the_controller_and_reads_no_phantom_push_under_load(start_node, rclpy_node):
+    """With no controller answering, the simulator holds the arm in its safe hold, which
+    resists the demonstrator's hand: the sensor then reads the push (~8 N, the old
+    "phantom wrench").  So run_demonstration is refused until commands arrive, and a
+    demonstration started on a loaded machine reads, over its first 2 s (free motion above
+    the table: the hand pushes the wrist, not the tool), the tool's weight as at its start
+    plus noise (0.1 N per axis) and the tool's inertia (~0.1 kg times ~1 m/s^2)."""
+    from geometry_msgs.msg import WrenchStamped
+    hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(2)]    # one per core
+    try:
+        sim = _sim(start_node, "start_pose:=slide")
+        refused = _start_demonstration(rclpy_node, wall_limit=0.0)
+        assert not refused.success and "no controller is answering" in refused.message, refused.message
+        _controller(start_node)
+        demo = _start_demonstration(rclpy_node)
+        assert demo.success, demo.message
+        w = Collector(rclpy_node, WrenchStamped, "/ft_sensor/wrench")
+        t0 = _ns(demo.start)
+        _spin_until(rclpy_node, lambda: bool(w.items) and _ns(w.items[-1][1].header.stamp) - t0 >= 2_000_000_000,
+                    "2 s of sim time after the demonstration's start")
+        rclpy_node.destroy_subscription(w.sub)
+    finally:
+        for h in hogs:
+            h.kill()
+    forces = np.array([[m.wrench.force.x, m.wrench.force.y, m.wrench.force.z] for _, m in w.items
+                       if t0 <= _ns(m.header.stamp) <= t0 + 2_000_000_000])
+    assert len(forces) > 1500
+    assert np.linalg.norm(forces - forces[:20].mean(axis=0), axis=1).max() < 1.0
+    assert sim.alive()
 
 
 def test_realtime_mode_never_runs_ahead_of_wall_time(start_node, rclpy_node):

@@ -2,9 +2,11 @@
 wrench or a bad command is dropped and the last good one kept, a silent simulator
 trips the state watchdog, and a run aborts on a NaN F/T reading or at its timeout.
 
-The test plays the simulator: it publishes joint states (stamped 1 ms apart, so the
-nodes' sim time is the test's count, not the wall clock) and F/T readings, and
-waits for conditions it can observe on the nodes' outputs, each with a wall limit."""
+The test plays the simulator: it publishes each step as the simulator does, an
+ArmState and the F/T reading and joint state apart (stamped 1 ms apart, so the nodes'
+sim time is the test's count, not the wall clock), and waits for conditions it can
+observe on the nodes' outputs, each with a wall limit.  The NaN tests run with both
+state inputs (dmp_hfpc_ros.pairing.STATE_INPUTS)."""
 from __future__ import annotations
 
 import time
@@ -36,12 +38,13 @@ class FakeSim:
     """The test's node as the simulator: states and readings out, efforts and controller states in."""
 
     def __init__(self, node):
-        from dmp_hfpc_msgs.msg import ControllerState, JointEffortCommand
+        from dmp_hfpc_msgs.msg import ArmState, ControllerState, JointEffortCommand
         from geometry_msgs.msg import WrenchStamped
         from rclpy.qos import QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import JointState
         qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         self.node = node
+        self.pub_arm = node.create_publisher(ArmState, "/arm_state", qos)
         self.pub_state = node.create_publisher(JointState, "/joint_states", qos)
         self.pub_wrench = node.create_publisher(WrenchStamped, "/ft_sensor/wrench", qos)
         self.efforts: dict[int, np.ndarray] = {}
@@ -51,8 +54,8 @@ class FakeSim:
             node.create_subscription(JointEffortCommand, "/hybrid_controller/effort_command", self._on_effort, qos),
             node.create_subscription(ControllerState, "/hybrid_controller/state",
                                      lambda m: self.states.__setitem__(_ns(m.state_stamp), m), qos)]
-        self.js, self.wrench = JointState(), WrenchStamped()
-        self.js.name = list(ARM_JOINTS)
+        self.arm, self.js, self.wrench = ArmState(), JointState(), WrenchStamped()
+        self.arm.name = self.js.name = list(ARM_JOINTS)
         self.reading = np.zeros(6)
         self.k = 0
 
@@ -64,22 +67,26 @@ class FakeSim:
     def close(self) -> None:
         for sub in self.subs:
             self.node.destroy_subscription(sub)
+        self.node.destroy_publisher(self.pub_arm)
         self.node.destroy_publisher(self.pub_state)
         self.node.destroy_publisher(self.pub_wrench)
 
     def publish(self, reading=None, q=Q) -> int:
-        """One step, as the simulator publishes it: the reading (None: the last one again),
-        then the state stamped k ms; returns its stamp (ns)."""
+        """One step, as the simulator publishes it: the ArmState, then the reading (None:
+        the last one again) and the joint state, stamped k ms; returns the stamp (ns)."""
         stamp_ns = self.k * 1_000_000
         sec, nanosec = divmod(stamp_ns, 1_000_000_000)
         if reading is not None:
             self.reading = np.asarray(reading, float)
-        self.wrench.header.stamp.sec, self.wrench.header.stamp.nanosec = sec, nanosec
-        f, t = self.wrench.wrench.force, self.wrench.wrench.torque
-        f.x, f.y, f.z, t.x, t.y, t.z = (float(v) for v in self.reading)
+        for msg in (self.arm, self.wrench):
+            msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+            f, t = msg.wrench.force, msg.wrench.torque
+            f.x, f.y, f.z, t.x, t.y, t.z = (float(v) for v in self.reading)
+        for msg in (self.arm, self.js):
+            msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+            msg.position, msg.velocity = [float(v) for v in q], [0.0] * 7
+        self.pub_arm.publish(self.arm)
         self.pub_wrench.publish(self.wrench)
-        self.js.header.stamp.sec, self.js.header.stamp.nanosec = sec, nanosec
-        self.js.position, self.js.velocity = [float(v) for v in q], [0.0] * 7
         self.pub_state.publish(self.js)
         self.k += 1
         return stamp_ns
@@ -137,8 +144,9 @@ def _wait_for_controller(sim, reading=None):
                 raise
 
 
-def test_a_nan_wrench_is_dropped_and_the_last_good_reading_kept(start_node, sim):
-    ctl = _controller(start_node, "initial_mode:=hold")
+@pytest.mark.parametrize("state_input", ["arm_state", "joint_states"])
+def test_a_nan_wrench_is_dropped_and_the_last_good_reading_kept(start_node, sim, state_input):
+    ctl = _controller(start_node, "initial_mode:=hold", f"state_input:={state_input}")
     _wait_for_controller(sim, READING)
     good = _base_wrench(READING)
     # The reading reaches the controller on its own topic: wait until it is the one used.
@@ -231,13 +239,13 @@ def task_dir(tmp_path):
     return d
 
 
-def _execute(start_node, sim, rclpy_node, task_dir, reading_at, *server_params):
-    """Start controller and server, execute 'slide' while publishing states with
-    reading_at(k) as the F/T reading; returns the ExecuteTask response."""
+def _execute(start_node, sim, rclpy_node, task_dir, reading_at, *server_params, state_input="arm_state"):
+    """Start controller and server (taking state_input), execute 'slide' while publishing
+    states with reading_at(k) as the F/T reading; returns the ExecuteTask response."""
     from dmp_hfpc_msgs.srv import ExecuteTask
-    _controller(start_node)
+    _controller(start_node, f"state_input:={state_input}")
     args = ["ros2", "run", "dmp_hfpc_learning", "dmp_server", "--ros-args", "-p", f"task_dir:={task_dir}",
-            "-p", f"log_dir:={task_dir.parent / 'logs'}"]
+            "-p", f"log_dir:={task_dir.parent / 'logs'}", "-p", f"state_input:={state_input}"]
     for p in server_params:
         args += ["-p", p]
     server = start_node(args, "server")
@@ -258,14 +266,15 @@ def _execute(start_node, sim, rclpy_node, task_dir, reading_at, *server_params):
         rclpy_node.destroy_client(client)
 
 
-def test_a_run_aborts_on_a_nan_reading(start_node, sim, rclpy_node, task_dir):
+@pytest.mark.parametrize("state_input", ["arm_state", "joint_states"])
+def test_a_run_aborts_on_a_nan_reading(start_node, sim, rclpy_node, task_dir, state_input):
     start = None
 
     def reading(k):
         nonlocal start
         start = k if start is None else start
         return np.full(6, np.nan) if k - start > 800 else np.zeros(6)      # NaN after the 0.3 s settle
-    response, server = _execute(start_node, sim, rclpy_node, task_dir, reading)
+    response, server = _execute(start_node, sim, rclpy_node, task_dir, reading, state_input=state_input)
     assert not response.success
     assert "NaN or inf" in response.message and "aborted" in response.message, response.message
 
