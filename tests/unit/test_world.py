@@ -166,3 +166,25 @@ def test_renders_a_png_of_each_scene(arm, tmp_path):
         image = matplotlib.image.imread(path)
         assert image.shape[:2] == (240, 320)
         assert image[..., :3].std() > 0.05          # a picture, not a blank frame
+
+
+@pytest.mark.parametrize("damping", [2.0, 20.0])
+def test_the_safe_hold_only_takes_energy_at_any_damping(damping):
+    """The safe hold's damping is implicit: the kinetic energy of a kicked arm never
+    grows (gravity is held, the damper only dissipates), also with the light wrist roll
+    (~1e-3 kg m^2, under damping * dt / 2, where an explicit damper would be unstable)."""
+    from dmp_hfpc.simulation import SimSession
+    s = SimSession()
+    s.reset(start_pose="slide")
+    s.world.data.qvel[:] = [0.05, -0.05, 0.05, -0.05, 0.1, -0.1, 0.1]
+    m, d = s.world.model, s.world.data
+    M = np.zeros((m.nv, m.nv))
+    energy = []
+    for _ in range(300):
+        mujoco.mj_forward(m, d)
+        mujoco.mj_fullM(m, d, M)
+        energy.append(0.5 * d.qvel @ M @ d.qvel)
+        s.step(s.safe_hold(damping))
+    energy = np.array(energy)
+    assert np.all(np.diff(energy) <= 1e-9 * energy[0])
+    assert energy[-1] < 0.75 * energy[0]
