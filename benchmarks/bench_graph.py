@@ -7,7 +7,8 @@ For each phase it prints
   /proc/<pid>/stat) per simulated millisecond;
 - the controller's compute per state, measured in the node (ControllerState.compute_time);
 - the simulator's step period p50 / p99 / max and its steps over 1.5 ms per 10,000
-  (its /sim/timing report, every 10,000 steps; realtime mode only says much).
+  (its /sim/timing report, every 10,000 steps; realtime mode only says much);
+- each node's garbage-collector pauses in its loop (logged by the node as it stops).
 The execution phase runs a slide on sandpaper, learned in process, at each setpoint
 rate given, and the in-process loop on the same task for comparison.
 
@@ -119,6 +120,13 @@ class Probe:
         self.node.destroy_node()
 
 
+def gc_report(work: Path) -> None:
+    for name in NODES:
+        for line in (work / f"{name}.log").read_text().splitlines():
+            if "garbage collector" in line:
+                print(f"   {name}: {line.split(']: ', 1)[-1]}")
+
+
 def report(title: str, probe: Probe, a: dict, b: dict, sim_seconds: float | None = None) -> None:
     sim = sim_seconds if sim_seconds is not None else b["sim"] - a["sim"]
     wall = b["wall"] - a["wall"]
@@ -154,6 +162,7 @@ def hold(mode: str, seconds: float) -> None:
             time.sleep(seconds)
             b = probe.mark(pids)
         report(f"{mode}, hold mode, four nodes", probe, a, b)
+        gc_report(work)
         print(f"   (node logs in {work})")
     finally:
         probe.close()
@@ -194,6 +203,7 @@ def execution(mode: str, rates: list[float]) -> None:
                 b = probe.mark(pids)
             report(f"{mode}, execution at {rate:.0f} Hz setpoints ({r.message}; force error RMS along C z "
                    f"{r.metrics.force_error_rms:.3f} N)", probe, a, b, r.metrics.duration + SETTLE_TIME)
+            gc_report(work)
             start = time.perf_counter()
             outcome = execute_task(SimSession(cfg, SensorNoise(seed=0)), task, Condition("ours").extensions(runner.params),
                                    gains=runner.gains, start_joints=joints, setpoint_rate=rate,

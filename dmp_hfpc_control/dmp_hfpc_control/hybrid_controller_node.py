@@ -24,7 +24,6 @@ import time
 
 import numpy as np
 import pinocchio as pin
-import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -37,7 +36,7 @@ from dmp_hfpc_msgs.srv import SetControlMode
 from dmp_hfpc_ros.conversions import command_from_msg, decode, set_wrench, stamp_from_ns, stamp_ns
 from dmp_hfpc_ros.pairing import STATE_INPUTS, StatePairing, subscribe_state_input
 from dmp_hfpc_ros.service_guard import guarded
-from dmp_hfpc_ros.spinning import spin_events
+from dmp_hfpc_ros.spinning import init, spin_events
 
 
 _ZERO6 = np.zeros(6)
@@ -255,7 +254,7 @@ class HybridControllerNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
+    init(args)
     node = HybridControllerNode()
     spin_events(node, period=0.001, each=node.flush)
 

@@ -22,7 +22,6 @@ from datetime import datetime
 from pathlib import Path
 
 import numpy as np
-import rclpy
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
@@ -41,7 +40,7 @@ from dmp_hfpc_msgs.srv import ExecuteTask, LearnTask, ListTasks, SetControlMode
 from dmp_hfpc_ros.conversions import PHASE_TYPE_CODES, decode, fill_command, stamp_from_ns, stamp_from_seconds
 from dmp_hfpc_ros.pairing import STATE_INPUTS, StatePairing, subscribe_state_input
 from dmp_hfpc_ros.service_guard import guarded
-from dmp_hfpc_ros.spinning import spin_events
+from dmp_hfpc_ros.spinning import STOP_POLL, init, running, spin_events
 
 
 def phase_infos(task) -> list[PhaseInfo]:
@@ -260,7 +259,8 @@ class DmpServices(Node):
             # Sim time can run slower than wall time; allow a generous wall budget.
             if not run.done.wait(timeout=max(60.0, 20.0 * limit)):
                 s._finish(run, "timeout", "no joint states arrived: is the simulator running?")
-            s.set_mode(ControllerState.MODE_HOLD)
+            if running():                 # at shutdown the controller may be gone already
+                s.set_mode(ControllerState.MODE_HOLD)
             response.success = task_run.status == "done"
             response.message = task_run.message
             if len(task_run.recorder.times) >= 2:
@@ -292,18 +292,26 @@ class DmpServices(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
+    init(args)
     server = DmpServer()
     services = DmpServices(server)
     service_executor = MultiThreadedExecutor(num_threads=3)
     service_executor.add_node(services)
-    threading.Thread(target=service_executor.spin, daemon=True).start()
-    try:
-        spin_events(server)
-    finally:
+
+    def spin_services() -> None:
+        while running():
+            service_executor.spin_once(timeout_sec=STOP_POLL)
+    thread = threading.Thread(target=spin_services, daemon=True)
+    thread.start()
+
+    def stop_services() -> None:
         run = server.run
         if run is not None:
             server._finish(run, "error", "server shutting down")
+        thread.join(timeout=1.0)
+        service_executor.shutdown(timeout_sec=1.0)     # lets a running execute answer
+        services.destroy_node()
+    spin_events(server, on_exit=stop_services)
 
 
 if __name__ == "__main__":

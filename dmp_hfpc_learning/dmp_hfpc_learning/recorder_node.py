@@ -16,7 +16,6 @@ from __future__ import annotations
 from datetime import datetime
 from pathlib import Path
 
-import rclpy
 from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -30,7 +29,7 @@ from dmp_hfpc.contact import WINDOW, segment
 from dmp_hfpc.demonstration import load_bag, save_segments
 from dmp_hfpc_msgs.msg import PhaseInfo
 from dmp_hfpc_ros.service_guard import guarded
-from dmp_hfpc_ros.spinning import spin_events
+from dmp_hfpc_ros.spinning import init, spin_events
 
 
 class Recorder(Node):
@@ -208,7 +207,7 @@ def _import_message(msgtype: str):
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
+    init(args)
     node = Recorder()
     # The EventsExecutor dispatches several times faster than rclpy.spin: at 3-6
     # topics of 1 kHz the default executor fell behind under load and lost messages.

@@ -1,30 +1,92 @@
-"""Spinning a node on rclpy's EventsExecutor.
+"""A node process's life: start-up, the spin loop, the garbage collector, shutdown.
 
-`EventsExecutor.spin()` stopped dispatching our callbacks on these wheels (rclpy 7.1.6)
-while `spin_once` works, so nodes spin with this loop; `each` runs between spins
-(e.g. the controller's held-state flush), `period` bounds the wait (s) and
+`init` starts rclpy without its signal handlers and installs ours: SIGINT and
+SIGTERM only ask the loops to stop (`running()` turns false).  Each loop waits at
+most STOP_POLL s per spin, leaves, and then the node is destroyed and rclpy shut
+down by the process itself, so no callback ever publishes into a context already
+shut down (rclpy's own handler shut it down under running callbacks: RCLError
+tracebacks at every exit).
+
+`spin_events` spins a node on rclpy's EventsExecutor (`spin()` stopped dispatching our
+callbacks on these wheels, rclpy 7.1.6, while `spin_once` works); `each` runs between
+spins (e.g. the controller's held-state flush), `period` bounds the wait (s) and
 `on_exit` runs before the node is destroyed (e.g. the recorder closing its bag).
+
+`GcPauses` moves everything alive after start-up out of the collector's reach
+(`gc.freeze()`) and times every collection in the loop; the nodes log the figures
+when they stop.
 """
 from __future__ import annotations
 
+import gc
+import signal
+import threading
+import time
+
+import numpy as np
 import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
+from rclpy.signals import SignalHandlerOptions
+
+STOP_POLL = 0.1          # s: the longest a loop waits before it looks at the stop request
+_stop = threading.Event()
+
+
+def _request_stop(signum, frame) -> None:
+    _stop.set()
+
+
+def init(args: list[str] | None = None) -> None:
+    """rclpy.init with SIGINT and SIGTERM asking the loops to stop (see the module doc)."""
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGINT, _request_stop)
+    signal.signal(signal.SIGTERM, _request_stop)
+
+
+def running() -> bool:
+    """False once SIGINT or SIGTERM came (or rclpy was shut down)."""
+    return not _stop.is_set() and rclpy.ok()
+
+
+class GcPauses:
+    """Freezes what start-up allocated (gc.freeze) and times each collection after."""
+
+    def __init__(self) -> None:
+        gc.collect()
+        gc.freeze()
+        self.pauses: list[tuple[int, float]] = []         # (generation, s)
+        self._start = 0.0
+        gc.callbacks.append(self._on_gc)
+
+    def _on_gc(self, phase: str, info: dict) -> None:
+        if phase == "start":
+            self._start = time.perf_counter()
+        else:
+            self.pauses.append((info["generation"], time.perf_counter() - self._start))
+
+    def summary(self) -> str:
+        if not self.pauses:
+            return "garbage collector: no collection in the loop"
+        p = np.array([s for _, s in self.pauses]) * 1e6
+        full = sum(1 for g, _ in self.pauses if g == 2)
+        return (f"garbage collector in the loop: {len(p)} collections ({full} full), pause p50 "
+                f"{np.percentile(p, 50):.0f} us, p99 {np.percentile(p, 99):.0f} us, max {p.max():.0f} us")
 
 
 def spin_events(node, period: float = 0.1, each=None, executor: EventsExecutor | None = None,
                 on_exit=None) -> None:
-    """Spin until shutdown (SIGINT/SIGTERM), then destroy the node and shut rclpy down."""
+    """Spin until SIGINT/SIGTERM, then destroy the node and shut rclpy down."""
     executor = executor or EventsExecutor()
     executor.add_node(node)
+    pauses = GcPauses()
+    wait = min(period, STOP_POLL)
     try:
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=period)
+        while running():
+            executor.spin_once(timeout_sec=wait)
             if each is not None:
                 each()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
     finally:
+        node.get_logger().info(pauses.summary())
         if on_exit is not None:
             on_exit()
         node.destroy_node()

@@ -32,7 +32,6 @@ import time
 import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseStamped, WrenchStamped
-from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -51,6 +50,7 @@ from dmp_hfpc_msgs.srv import ResetScene, RunDemonstration
 from dmp_hfpc_ros.conversions import decode, efforts_in_order, set_wrench, stamp_from_seconds, stamp_ns
 from dmp_hfpc_ros.pairing import ARM_STATE_TOPIC
 from dmp_hfpc_ros.service_guard import guarded
+from dmp_hfpc_ros.spinning import STOP_POLL, GcPauses, init, running
 
 MODES = ("lockstep", "realtime")
 TIMING_WINDOW = 10_000      # steps per /sim/timing report
@@ -189,7 +189,7 @@ class SimBridge(Node):
         last_step = time.monotonic()
         warned = graph_checked = 0.0
         controlled = False
-        while rclpy.ok():
+        while running():
             now = time.monotonic()
             if now - graph_checked > 0.2:               # a graph query is too slow for every step
                 was, controlled = controlled, self.count_publishers(self.command_topic) > 0
@@ -208,11 +208,13 @@ class SimBridge(Node):
             # subscription may not have matched, and the state would never reach it.
             if self.mode == "lockstep" and controlled and self._command is not None:
                 deadline = time.monotonic() + self.lockstep_timeout
-                while not self._answers(step_ns):
+                while not self._answers(step_ns) and running():
                     left = deadline - time.monotonic()
                     if left <= 0:
                         break
-                    executor.spin_once(timeout_sec=left)
+                    executor.spin_once(timeout_sec=min(left, STOP_POLL))
+                if not running():
+                    break
                 tau = self._torques(self._command) if self._answers(step_ns) else None
                 if tau is None:
                     self.watchdog_trips += 1
@@ -337,15 +339,15 @@ class SimBridge(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
+    init(args)
     node = SimBridge()
     executor = EventsExecutor()
     executor.add_node(node)
+    pauses = GcPauses()
     try:
         node.run(executor)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
     finally:
+        node.get_logger().info(pauses.summary())
         node.destroy_node()
         rclpy.try_shutdown()
 
