@@ -2,9 +2,21 @@
 # Set everything up and run the main demo: bring up the graph in lockstep, record a
 # kinesthetic slide on sandpaper, learn it, execute it with the learned constraint
 # frame and with the world frame, print the comparison and write a report.
-# Output folder: $1, or demo_output/<timestamp>.  No process is left running.
+# Output folder: the first argument, or demo_output/<timestamp>.  No process is left
+# running.  --realtime runs the graph in realtime mode (1 kHz of wall clock, as a real
+# arm's driver would) instead of lockstep.
 set -uo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+MODE=lockstep
+ARGS=()
+for arg in "$@"; do
+    case "$arg" in
+        --realtime) MODE=realtime ;;
+        -*) echo "usage: demo.sh [--realtime] [OUTPUT_DIR]" >&2; exit 2 ;;
+        *) ARGS+=("$arg") ;;
+    esac
+done
+set -- "${ARGS[@]+"${ARGS[@]}"}"
 bash "$ROOT/scripts/setup.sh" || exit 1
 # shellcheck disable=SC1091
 source "$ROOT/scripts/env.sh"
@@ -13,7 +25,8 @@ mkdir -p "$OUT"
 OUT="$(cd "$OUT" && pwd)"
 cd "$OUT" || exit 1
 export DMP_HFPC_GRAPH_LOGS="$OUT/graph_logs"
-"$ROOT/scripts/graph.sh" -p surface:=sandpaper -p start_pose:=slide &
+echo "demo.sh: the graph in $MODE mode; output in $OUT"
+"$ROOT/scripts/graph.sh" -p surface:=sandpaper -p start_pose:=slide -p mode:="$MODE" &
 GRAPH=$!
 python "$ROOT/scripts/demo_pipeline.py" "$OUT"
 status=$?

@@ -73,8 +73,13 @@ class HybridControllerNode(Node):
         qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         self.pub_effort = self.create_publisher(JointEffortCommand, "/hybrid_controller/effort_command", qos)
         self.pub_state = self.create_publisher(ControllerState, "/hybrid_controller/state", qos)
+        self.sync = bool(self.get_parameter("sync_setpoints").value)
+        # Lockstep answers every state; realtime only the newest (a backlog of old states
+        # would answer the arm with torques for where it was).
+        state_qos = qos if self.sync else QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
         subscribe_state_input(self, str(self.get_parameter("state_input").value),
-                              str(self.get_parameter("wrench_topic").value), qos, self._on_reading, self._on_state)
+                              str(self.get_parameter("wrench_topic").value), state_qos, self._on_reading,
+                              self._on_state)
         self.create_subscription(HybridCommand, "/hybrid_controller/command", self._on_command, qos, raw=True)
         self.create_service(SetControlMode, "/hybrid_controller/set_mode", guarded(self, self._on_set_mode))
         # On the steady clock: with use_sim_time a sim-time timer would stop with the simulator.
@@ -89,7 +94,6 @@ class HybridControllerNode(Node):
         self._stale_logged = False
         self._ticks = 0
         self.compute_times: list[float] = []
-        self.sync = bool(self.get_parameter("sync_setpoints").value)
         self.sync_timeout = float(self.get_parameter("sync_timeout").value)
         self.faults = 0
         self._pairing = StatePairing()
