@@ -31,6 +31,7 @@ class Driver(Node):
     def __init__(self) -> None:
         super().__init__("demo_driver")
         self.sim_time = 0.0
+        self._clients = {}
         # Sim time from the controller's state (200 Hz), not /clock: a 1 kHz subscription
         # costs the 2-core machine that the loop runs on about 15 % of a core.
         self.create_subscription(ControllerState, "/hybrid_controller/state", self._on_state, 10)
@@ -39,12 +40,15 @@ class Driver(Node):
         self.sim_time = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
 
     def call(self, srv_type, name: str, request, timeout: float = 60.0):
-        client = self.create_client(srv_type, name)
+        # One client per service, kept: a client made just before its call can lose the
+        # response while the server has not matched its response reader yet.
+        client = self._clients.get(name)
+        if client is None:
+            client = self._clients[name] = self.create_client(srv_type, name)
         if not client.wait_for_service(timeout_sec=60.0):
             raise RuntimeError(f"service {name} did not appear (see graph_logs/)")
         future = client.call_async(request)
         rclpy.spin_until_future_complete(self, future, timeout_sec=timeout)
-        self.destroy_client(client)
         if not future.done():
             raise RuntimeError(f"{name} did not answer within {timeout} s")
         result = future.result()

@@ -70,17 +70,24 @@ def rclpy_node():
 
 
 def call(node, srv_type, name: str, request, wait: float = 20.0, timeout: float = 20.0):
-    """Call a service from the test's node; fail the test if it never answers."""
+    """Call a service from the test's node; fail the test if it never answers.
+
+    One client per (node, service) for the node's life: a client created just before
+    its call can lose the response, when the server has not yet matched the client's
+    response reader (Fast DDS: "failed to send response"), and a new client per call
+    made every call a first one."""
     import rclpy
-    client = node.create_client(srv_type, name)
-    try:
-        assert client.wait_for_service(timeout_sec=wait), f"service {name} did not appear"
-        future = client.call_async(request)
-        rclpy.spin_until_future_complete(node, future, timeout_sec=timeout)
-        assert future.done(), f"service {name} did not answer within {timeout} s"
-        return future.result()
-    finally:
-        node.destroy_client(client)
+    clients = node.__dict__.setdefault("_test_clients", {})       # they go with the node
+    client = clients.get((srv_type, name))
+    if client is None:
+        client = clients[(srv_type, name)] = node.create_client(srv_type, name)
+    assert client.wait_for_service(timeout_sec=wait), f"service {name} did not appear"
+    future = client.call_async(request)
+    rclpy.spin_until_future_complete(node, future, timeout_sec=timeout)
+    if not future.done():
+        client.remove_pending_request(future)
+    assert future.done(), f"service {name} did not answer within {timeout} s"
+    return future.result()
 
 
 def ros2(*args: str, timeout: float = 60.0, **kw) -> subprocess.CompletedProcess:

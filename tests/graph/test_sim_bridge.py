@@ -119,8 +119,18 @@ def _start_demonstration(node, task="slide", wall_limit=30.0):
         _spin(node, 0.1)
 
 
+def _collect_demonstration(node, msg_type, topic, demo, seconds):
+    """The messages of topic over the first `seconds` of sim time of the demonstration."""
+    c = Collector(node, msg_type, topic)
+    t0, span = _ns(demo.start), int(seconds * 1e9)
+    _spin_until(node, lambda: bool(c.items) and _ns(c.items[-1][1].header.stamp) - t0 >= span,
+                f"{seconds} s of sim time after the demonstration's start")
+    node.destroy_subscription(c.sub)
+    return [m for _, m in c.items if t0 <= _ns(m.header.stamp) <= t0 + span]
+
+
 def _trajectory(start_node, rclpy_node):
-    from dmp_hfpc_msgs.srv import ResetScene, RunDemonstration
+    from dmp_hfpc_msgs.srv import ResetScene
     from sensor_msgs.msg import JointState
     sim = _sim(start_node, "noise_force:=0.1", "seed:=7")
     ctl = _controller(start_node)
@@ -129,15 +139,10 @@ def _trajectory(start_node, rclpy_node):
     assert reset.success, reset.message
     demo = _start_demonstration(rclpy_node)
     assert demo.success, demo.message
-    js = Collector(rclpy_node, JointState, "/joint_states")
-    t0 = _ns(demo.start)
-    # 0.9 s of the demonstration, counted in sim time.
-    _spin_until(rclpy_node, lambda: bool(js.items) and _ns(js.items[-1][1].header.stamp) - t0 >= 900_000_000,
-                "0.9 s of sim time after the demonstration's start")
-    rclpy_node.destroy_subscription(js.sub)
+    states = _collect_demonstration(rclpy_node, JointState, "/joint_states", demo, 0.9)
     sim.stop()
     ctl.stop()
-    return {_ns(m.header.stamp) - t0: np.array(m.position) for _, m in js.items if _ns(m.header.stamp) >= t0}
+    return {_ns(m.header.stamp) - _ns(demo.start): np.array(m.position) for m in states}
 
 
 def test_lockstep_is_deterministic(start_node, rclpy_node):
@@ -172,16 +177,11 @@ def test_a_demonstration_waits_for_the_controller_and_reads_no_phantom_push_unde
         _controller(start_node)
         demo = _start_demonstration(rclpy_node)
         assert demo.success, demo.message
-        w = Collector(rclpy_node, WrenchStamped, "/ft_sensor/wrench")
-        t0 = _ns(demo.start)
-        _spin_until(rclpy_node, lambda: bool(w.items) and _ns(w.items[-1][1].header.stamp) - t0 >= 2_000_000_000,
-                    "2 s of sim time after the demonstration's start")
-        rclpy_node.destroy_subscription(w.sub)
+        readings = _collect_demonstration(rclpy_node, WrenchStamped, "/ft_sensor/wrench", demo, 2.0)
     finally:
         for h in hogs:
             h.kill()
-    forces = np.array([[m.wrench.force.x, m.wrench.force.y, m.wrench.force.z] for _, m in w.items
-                       if t0 <= _ns(m.header.stamp) <= t0 + 2_000_000_000])
+    forces = np.array([[m.wrench.force.x, m.wrench.force.y, m.wrench.force.z] for m in readings])
     assert len(forces) > 1500
     assert np.linalg.norm(forces - forces[:20].mean(axis=0), axis=1).max() < 1.0
     assert sim.alive()
