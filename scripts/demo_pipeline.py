@@ -31,7 +31,7 @@ class Driver(Node):
     def __init__(self) -> None:
         super().__init__("demo_driver")
         self.sim_time = 0.0
-        self._clients = {}
+        self._service_clients = {}
         # Sim time from the controller's state (200 Hz), not /clock: a 1 kHz subscription
         # costs the 2-core machine that the loop runs on about 15 % of a core.
         self.create_subscription(ControllerState, "/hybrid_controller/state", self._on_state, 10)
@@ -42,9 +42,9 @@ class Driver(Node):
     def call(self, srv_type, name: str, request, timeout: float = 60.0):
         # One client per service, kept: a client made just before its call can lose the
         # response while the server has not matched its response reader yet.
-        client = self._clients.get(name)
+        client = self._service_clients.get(name)
         if client is None:
-            client = self._clients[name] = self.create_client(srv_type, name)
+            client = self._service_clients[name] = self.create_client(srv_type, name)
         if not client.wait_for_service(timeout_sec=60.0):
             raise RuntimeError(f"service {name} did not appear (see graph_logs/)")
         future = client.call_async(request)
