@@ -74,6 +74,7 @@ class Probe:
         self.lock = threading.Lock()
         self.stamps: list[float] = []
         self.compute: list[float] = []
+        self.stale: list[bool] = []
         self.timing: list[list[float]] = []
         self.node.create_subscription(ControllerState, "/hybrid_controller/state", self._on_state, 1000)
         self.node.create_subscription(Float64MultiArray, "/sim/timing", lambda m: self.timing.append(list(m.data)), 10)
@@ -95,6 +96,7 @@ class Probe:
         with self.lock:
             self.stamps.append(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
             self.compute.append(msg.compute_time)
+            self.stale.append(bool(msg.command_stale))
 
     def call(self, srv_type, name: str, request, timeout: float = 600.0):
         client = self.node.create_client(srv_type, name)
@@ -140,6 +142,9 @@ def report(title: str, probe: Probe, a: dict, b: dict, sim_seconds: float | None
     if len(c):
         print(f"   controller compute per state (in the node, every 5th state): p50 {np.percentile(c, 50):.0f} us, "
               f"p99 {np.percentile(c, 99):.0f} us, max {c.max():.0f} us over {len(c)}")
+        with probe.lock:
+            stale = probe.stale[a["ticks"]:b["ticks"]]
+        print(f"   states answered with a stale setpoint (held pose): {sum(stale)} of {len(stale)} reported")
     for p50, p99, mx, missed in timing:
         print(f"   sim step period: p50 {p50 * 1e6:.0f} us, p99 {p99 * 1e6:.0f} us, max {mx * 1e6:.0f} us, "
               f"{missed:.0f} per 10,000 over 1.5 ms")
