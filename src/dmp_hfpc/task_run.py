@@ -13,11 +13,13 @@ Setpoints come at `setpoint_rate` Hz of the states' clock: on a setpoint tick th
 executor advances by as many of its steps (1 / setpoint_rate s each) as are due by
 then, so a late or missing state never stretches the trajectory, and `tick` returns
 the setpoint to send, stamped with this tick, announcing `next_time` for the next.
-Between setpoint ticks nothing is computed but the log.  While settling, the
+Between setpoint ticks nothing is computed.  While settling, the
 setpoint holds the start pose.
 
 Every tick of the run is logged (execution.ExecutionRecorder) with the setpoint
-as the controller evaluates it at that tick (control.command_at).  Times inside
+as the controller evaluates it at that tick (control.command_at); a tick between
+setpoints only stores its joints and reading, and the log's kinematics are computed
+when it is read (`recorder`).  Times inside
 are integers of nanoseconds, so a run computes the same at any absolute time.
 """
 from __future__ import annotations
@@ -68,7 +70,8 @@ class TaskRun:
         self.limit = timeout_factor * tau_scale * sum(p.tau for p in task.phases) + 1.0
         self.settle_ns = to_ns(settle_time)
         self.arm = arm or BaxterArm()
-        self.recorder = ExecutionRecorder()
+        self._recorder = ExecutionRecorder()
+        self._pending: list[tuple] = []               # ticks logged but not yet computed (see recorder)
         self.executor: TaskExecutor | None = None
         self.status, self.message = "settling", ""
         self.free_space: list[float] = []             # |F| (N) while settling
@@ -103,6 +106,9 @@ class TaskRun:
             self.stop("error", "the F/T sensor sent NaN or inf: run aborted")
             return None
         t_ns = to_ns(t)
+        if self.status == "running" and t_ns < self._next_ns:
+            self._log(t_ns, q, reading)        # a tick between setpoints computes nothing else
+            return None
         arm = self.arm
         arm.place(q)
         wrench = arm.contact_wrench(reading)
@@ -130,9 +136,15 @@ class TaskRun:
             self._steps += due
             self._next_ns = self._run_ns + self._steps * self.period_ns
             self._send(sp, t_ns)
+        self._log(t_ns, q, reading)
+        return sp
+
+    def _log(self, t_ns: int, q: np.ndarray, reading: np.ndarray) -> None:
+        """Log the tick (its kinematics are computed when the log is read: `recorder`)
+        and end the run when the task is done or the time is up."""
         elapsed = (t_ns - self._run_ns) * 1e-9
-        desired = command_at(self._cmd, (t_ns - self._cmd_ns) * 1e-9, self.evaluation)
-        self.recorder.add(elapsed, tool.translation, tool.rotation, wrench, self._sp, desired.pose)
+        self._pending.append((elapsed, t_ns, np.array(q, float), np.array(reading, float), self._sp, self._cmd,
+                              self._cmd_ns))
         if self._sp.done:
             self.status = "done"
             self.message = f"finished {len(self.task.phases)} phase(s) in {elapsed:.2f} s"
@@ -140,7 +152,21 @@ class TaskRun:
             self.status = "timeout"
             self.message = (f"stopped after {self.limit:.1f} s of sim time in phase {self._sp.phase_name!r} "
                             "(no contact reached?)")
-        return sp
+
+    @property
+    def recorder(self) -> ExecutionRecorder:
+        """The log of every running tick so far (execution.ExecutionRecorder): the tool
+        pose and contact wrench from each tick's joints and reading, and the setpoint as
+        the controller evaluated it there.  Computed here, when read, so that the 1 kHz
+        ticks between setpoints do no kinematics."""
+        arm = self.arm
+        for elapsed, t_ns, q, reading, sp, cmd, cmd_ns in self._pending:
+            arm.place(q)
+            tool = arm.tool_pose()
+            desired = command_at(cmd, (t_ns - cmd_ns) * 1e-9, self.evaluation)
+            self._recorder.add(elapsed, tool.translation, tool.rotation, arm.contact_wrench(reading), sp, desired.pose)
+        self._pending.clear()
+        return self._recorder
 
     def _send(self, sp: Setpoint, t_ns: int) -> Setpoint:
         self._sp, self._cmd, self._cmd_ns = sp, command_from_setpoint(sp), t_ns
