@@ -14,7 +14,7 @@ from dmp_hfpc.supervisor import MODE_NAMES, SETTABLE_MODES
 from dmp_hfpc.task import learn_task
 from dmp_hfpc.task_executor import FORCE_MODES, TaskExecutor
 from dmp_hfpc_msgs.msg import ControllerState, HybridCommand, PhaseInfo
-from dmp_hfpc_ros.conversions import (PHASE_TYPE_CODES, command_from_msg, efforts_in_order, fill_command,
+from dmp_hfpc_ros.conversions import (PHASE_TYPE_CODES, command_from_msg, decode, efforts_in_order, fill_command,
                                       set_wrench, stamp_from_seconds, stamp_ns, wrench_values)
 from geometry_msgs.msg import Wrench
 
@@ -36,11 +36,13 @@ def setpoints():
     return out
 
 
-def test_a_setpoint_through_a_hybrid_command_is_the_in_process_command(setpoints):
+# The nodes decode raw CDR with conversions.decode (rosbags); rclpy's own decoding must agree.
+@pytest.mark.parametrize("decoder", [deserialize_message, decode], ids=["rclpy", "conversions.decode"])
+def test_a_setpoint_through_a_hybrid_command_is_the_in_process_command(setpoints, decoder):
     for k, sp in enumerate(setpoints):
         stamp = stamp_from_seconds(12.345 + k * 0.05)
         wire = serialize_message(fill_command(HybridCommand(), stamp, sp))
-        msg = deserialize_message(wire, HybridCommand)
+        msg = decoder(wire, HybridCommand)
         got, want = command_from_msg(msg), command_from_setpoint(sp)
         assert stamp_ns(msg.header.stamp) == round((12.345 + k * 0.05) * 1e9)
         np.testing.assert_allclose(got.pose.translation, want.pose.translation, rtol=0, atol=0)
@@ -109,3 +111,18 @@ def test_wrench_and_stamp_round_trip():
     np.testing.assert_array_equal(wrench_values(w), [4.0, 5.0, 6.0, 0.1, -0.2, 0.3])
     for t in (0.0, 0.001, 1.999999999, 12345.678901234):
         assert stamp_ns(stamp_from_seconds(t)) == round(t * 1e9)
+
+
+def test_an_arm_state_decodes_to_the_joint_state_and_reading_it_carries():
+    from dmp_hfpc_msgs.msg import ArmState
+    m = ArmState()
+    m.header.stamp = stamp_from_seconds(3.25)
+    m.name = list(ARM_JOINTS)
+    m.position, m.velocity, m.effort = [0.1 * i for i in range(7)], [-0.2 * i for i in range(7)], [1.5] * 7
+    set_wrench(m.wrench, [1.0, -2.0, 3.5, 0.01, -0.02, 0.03])
+    got = decode(serialize_message(m), ArmState)
+    assert stamp_ns(got.header.stamp) == 3_250_000_000
+    assert list(got.name) == list(ARM_JOINTS)
+    np.testing.assert_array_equal(got.position, m.position)
+    np.testing.assert_array_equal(got.velocity, m.velocity)
+    np.testing.assert_array_equal(wrench_values(got.wrench), [1.0, -2.0, 3.5, 0.01, -0.02, 0.03])
