@@ -161,7 +161,8 @@ def hold(mode: str, seconds: float) -> None:
     probe = Probe()
     try:
         with graph(work, mode) as pids:
-            probe.call(SetControlMode, "/hybrid_controller/set_mode", SetControlMode.Request(mode=ControllerState.MODE_HOLD))
+            probe.call(SetControlMode, "/hybrid_controller/set_mode",
+                       SetControlMode.Request(mode=ControllerState.MODE_HOLD))
             time.sleep(3.0)
             a = probe.mark(pids)
             time.sleep(seconds)
@@ -210,7 +211,8 @@ def execution(mode: str, rates: list[float]) -> None:
                    f"{r.metrics.force_error_rms:.3f} N)", probe, a, b, r.metrics.duration + SETTLE_TIME)
             gc_report(work)
             start = time.perf_counter()
-            outcome = execute_task(SimSession(cfg, SensorNoise(seed=0)), task, Condition("ours").extensions(runner.params),
+            outcome = execute_task(SimSession(cfg, SensorNoise(seed=0)), task,
+                                   Condition("ours").extensions(runner.params),
                                    gains=runner.gains, start_joints=joints, setpoint_rate=rate,
                                    evaluation=runner.evaluation, command_timeout=runner.command_timeout)
             in_process = (outcome.recorder.times[-1] + SETTLE_TIME) / (time.perf_counter() - start)

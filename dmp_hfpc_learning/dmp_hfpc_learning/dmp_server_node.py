@@ -3,7 +3,8 @@
 Services (/dmp_server/...): learn (LearnTask), execute (ExecuteTask), list_tasks (ListTasks).
 While executing it hosts a dmp_hfpc.task_run.TaskRun: each arm state with the
 F/T reading of the same step (`state_input`, as the controller's: /arm_state, or
-/joint_states paired with `wrench_topic`) is one tick of the run, and on the run's setpoint ticks (`setpoint_rate` Hz of sim time) it publishes
+/joint_states paired with `wrench_topic`) is one tick of the run, and on the run's
+setpoint ticks (`setpoint_rate` Hz of sim time) it publishes
 /hybrid_controller/command (HybridCommand, stamped with the state, announcing the
 next).  It switches the controller to hybrid mode for the run (at the request's
 start_time, if given) and to hold afterwards; the controller's safety stop, or
