@@ -195,3 +195,18 @@ def test_the_log_holds_the_tool_and_the_setpoint_as_the_controller_evaluates_it(
     held = TaskRun(task, FORCE_MODES["open_loop"], setpoint_rate=100.0, evaluation="hold")
     sent_h = _feed(held, times, free)
     np.testing.assert_allclose(held.recorder.arrays()["desired_position"][row + 5], sent_h[k].position, atol=1e-12)
+
+
+def test_the_log_holds_each_ticks_contact_force_between_setpoints_too(task, free):
+    """Every logged tick, a setpoint tick or not, holds the contact force of its own
+    reading (robot.contact_wrench at the tick's joints): here free space plus a known push."""
+    run = TaskRun(task, FORCE_MODES["open_loop"], setpoint_rate=100.0)
+    times = np.arange(600) * 1e-3
+    push = lambda k: np.array([0.0, 0.0, -0.01 * k, 0.0, 0.0, 0.0])   # N, sensor axes
+    _feed(run, times, lambda k: free + push(k))
+    log = run.recorder.arrays()
+    arm = BaxterArm()
+    arm.place(Q)
+    expected = np.array([arm.contact_wrench(free + push(k))[:3] for k in range(300, 300 + len(log["times"]))])
+    np.testing.assert_allclose(log["force"], expected, atol=1e-12)
+    assert np.ptp(log["force"][:, 2]) > 1.0 or np.ptp(np.linalg.norm(log["force"], axis=1)) > 1.0
