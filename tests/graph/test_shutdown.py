@@ -1,5 +1,6 @@
-"""SIGINT or SIGTERM stops every node of the graph within 2 s, cleanly: exit code 0,
-no traceback in any log, and the recording that was open is a readable bag."""
+"""The nodes' lives: SIGINT or SIGTERM stops every node of the graph within 2 s,
+cleanly (exit code 0, no traceback in any log, the open recording a readable bag),
+and an idle DMP server stays idle on a loaded machine."""
 from __future__ import annotations
 
 import signal
@@ -52,3 +53,34 @@ def test_every_node_stops_within_2_s_without_a_traceback(tmp_path, rclpy_node, s
         assert "garbage collector" in log, f"{name} did not report its collector pauses:\n{log}"
     with AnyReader([bag]) as reader:
         assert sum(1 for _ in reader.messages()) > 500
+
+
+def _cpu_seconds(pid: int) -> float:
+    import os
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def test_an_idle_dmp_server_stays_idle_under_load(start_node, rclpy_node, tmp_path):
+    """With the simulator stepping (states and /clock at 1 kHz) and two CPU hogs, a DMP
+    server that executes nothing takes one state message per step and nothing else:
+    about a fifth of a core (measured 21-23 %).  Its services thread once took every
+    /clock message on sim time and sat at 100 % of a core; the bound, half a core, sits
+    between the two."""
+    import subprocess
+    import sys
+    from dmp_hfpc_msgs.srv import ListTasks
+    hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(2)]    # one per core
+    try:
+        start_node(["bash", str(ROOT / "scripts" / "sim.sh")], "sim", cwd=tmp_path)
+        server = start_node(["bash", str(ROOT / "scripts" / "dmp_server.sh")], "server", cwd=tmp_path)
+        assert call(rclpy_node, ListTasks, "/dmp_server/list_tasks", ListTasks.Request(), wait=60).success
+        time.sleep(1.0)
+        before, wall = _cpu_seconds(server.proc.pid), time.monotonic()
+        time.sleep(4.0)
+        share = (_cpu_seconds(server.proc.pid) - before) / (time.monotonic() - wall)
+    finally:
+        for h in hogs:
+            h.kill()
+    assert share < 0.5, f"the idle server used {share:.0%} of a core"
+    assert server.alive()
