@@ -3,6 +3,7 @@ cleanly (exit code 0, no traceback in any log, the open recording a readable bag
 and an idle DMP server stays idle on a loaded machine."""
 from __future__ import annotations
 
+import ast
 import signal
 import time
 from pathlib import Path
@@ -34,7 +35,10 @@ def test_every_node_stops_within_2_s_without_a_traceback(tmp_path, rclpy_node, s
         bag = tmp_path / "open_bag"
         assert call(rclpy_node, StartRecording, "/recorder/start", StartRecording.Request(bag_path=str(bag)),
                     wait=60).success
-        time.sleep(1.0)
+        # Until the bag holds a flushed chunk: then data is flowing (the subscriptions matched).
+        while not (bag / "open_bag_0.mcap").is_file() or (bag / "open_bag_0.mcap").stat().st_size < 20_000:
+            assert time.monotonic() < end + 60, "no data reached the recorder"
+            time.sleep(0.2)
         for node in nodes.values():
             node.proc.send_signal(sig)
         sent = time.monotonic()
@@ -51,8 +55,13 @@ def test_every_node_stops_within_2_s_without_a_traceback(tmp_path, rclpy_node, s
         assert node.proc.returncode == 0, f"{name} exited with {node.proc.returncode}:\n{log}"
         assert "Traceback" not in log and "RCLError" not in log, f"{name}:\n{log}"
         assert "garbage collector" in log, f"{name} did not report its collector pauses:\n{log}"
+    # Nothing lost: the bag holds every message the recorder says it wrote as it stopped.
+    written = ast.literal_eval(nodes["recorder"].output().split("on shutdown: ", 1)[1].splitlines()[0])
     with AnyReader([bag]) as reader:
-        assert sum(1 for _ in reader.messages()) > 500
+        read = {}
+        for connection, _, _ in reader.messages():
+            read[connection.topic] = read.get(connection.topic, 0) + 1
+    assert read == {t: n for t, n in written.items() if n} and sum(read.values()) > 0
 
 
 def _cpu_seconds(pid: int) -> float:
