@@ -235,7 +235,7 @@ class SimBridge(Node):
                 if next_tick - time.monotonic() < -0.1:
                     next_tick = time.monotonic()        # far behind: do not try to catch up
                 if self.mode == "realtime" and self._command is not None:
-                    if time.monotonic() - self._command_wall <= self.command_timeout:
+                    if self._controller_answering():
                         tau = self._torques(self._command)
                     else:
                         self.watchdog_trips += 1
@@ -296,7 +296,8 @@ class SimBridge(Node):
         return response
 
     def _controller_answering(self) -> bool:
-        """Whether the arm is driven by a controller's commands (not the safe hold)."""
+        """Whether the arm is driven by a controller's commands (not the safe hold): in
+        realtime, whether the newest command is at most command_timeout s (wall) old."""
         if self._command is None:
             return False
         return self.mode == "lockstep" or time.monotonic() - self._command_wall <= self.command_timeout

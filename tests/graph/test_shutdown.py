@@ -11,6 +11,8 @@ from pathlib import Path
 import pytest
 from rosbags.highlevel import AnyReader
 
+from benchmarks.bench_graph import cpu_seconds
+
 from .conftest import NodeProcess, call
 
 pytestmark = pytest.mark.graph
@@ -64,12 +66,6 @@ def test_every_node_stops_within_2_s_without_a_traceback(tmp_path, rclpy_node, s
     assert read == {t: n for t, n in written.items() if n} and sum(read.values()) > 0
 
 
-def _cpu_seconds(pid: int) -> float:
-    import os
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
 def test_an_idle_dmp_server_stays_idle_under_load(start_node, rclpy_node, tmp_path):
     """With the simulator stepping (states and /clock at 1 kHz) and two CPU hogs, a DMP
     server that executes nothing takes one state message per step and nothing else:
@@ -85,9 +81,9 @@ def test_an_idle_dmp_server_stays_idle_under_load(start_node, rclpy_node, tmp_pa
         server = start_node(["bash", str(ROOT / "scripts" / "dmp_server.sh")], "server", cwd=tmp_path)
         assert call(rclpy_node, ListTasks, "/dmp_server/list_tasks", ListTasks.Request(), wait=60).success
         time.sleep(1.0)
-        before, wall = _cpu_seconds(server.proc.pid), time.monotonic()
+        before, wall = cpu_seconds(server.proc.pid), time.monotonic()
         time.sleep(4.0)
-        share = (_cpu_seconds(server.proc.pid) - before) / (time.monotonic() - wall)
+        share = (cpu_seconds(server.proc.pid) - before) / (time.monotonic() - wall)
     finally:
         for h in hogs:
             h.kill()
