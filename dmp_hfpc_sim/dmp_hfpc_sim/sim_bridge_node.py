@@ -22,8 +22,10 @@ Modes (parameter `mode`):
   (gravity + damping) at real time.  A
   command that has not come after `lockstep_timeout` s (wall) is a watchdog
   fault: logged, and the step taken with the safe hold.
-- realtime: step at `rate` Hz of wall time with the latest command; a command
-  older than `command_timeout` s trips the watchdog into the safe hold.
+- realtime: step at `rate` Hz of wall time with the newest command (the
+  subscription keeps only that one); a command that arrived more than
+  `command_timeout` s (wall) ago, or answers a state more than `command_timeout`
+  s (sim) old, trips the watchdog into the safe hold.
 """
 from __future__ import annotations
 
@@ -108,7 +110,10 @@ class SimBridge(Node):
         self.pub_rtf = self.create_publisher(Float64, "/sim/real_time_factor", qos)
         self.pub_timing = self.create_publisher(Float64MultiArray, "/sim/timing", qos)
         self.command_topic = "/hybrid_controller/effort_command"
-        self.create_subscription(JointEffortCommand, self.command_topic, self._on_command, qos, raw=True)
+        # Lockstep takes every command in order; realtime only the newest: a backlog of
+        # old ones would drive the arm with torques for where it was.
+        command_qos = qos if self.mode == "lockstep" else QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+        self.create_subscription(JointEffortCommand, self.command_topic, self._on_command, command_qos, raw=True)
         self.create_service(ResetScene, "/sim/reset_scene", guarded(self, self._on_reset))
         self.create_service(RunDemonstration, "/sim/run_demonstration", guarded(self, self._on_demo))
         self.create_service(Trigger, "/ft_sensor/tare", guarded(self, self._on_tare))
@@ -147,6 +152,8 @@ class SimBridge(Node):
     # -- the loop ---------------------------------------------------------------------------------
 
     def _publish(self, state) -> int:
+        """Publish the step's topics; a topic with no subscriber is skipped (DDS would
+        deliver it to nobody, and a publish costs 10-40 us at 1 kHz)."""
         clock, arm, js, w, wf, pose, c = self._msgs
         stamp = stamp_from_seconds(state.time)
         position, velocity, effort = state.positions.tolist(), state.velocities.tolist(), state.efforts.tolist()
@@ -154,35 +161,46 @@ class SimBridge(Node):
         arm.position, arm.velocity, arm.effort = position, velocity, effort
         set_wrench(arm.wrench, state.wrench)
         self.pub_arm.publish(arm)
-        clock.clock = stamp
-        self.pub_clock.publish(clock)
+        if self.pub_clock.get_subscription_count():
+            clock.clock = stamp
+            self.pub_clock.publish(clock)
         # The wrench goes out before the joint state, for a node that pairs the two
         # (dmp_hfpc_ros.pairing): it then rarely waits for the reading.
-        w.header.stamp = stamp
-        w.wrench = arm.wrench
-        self.pub_wrench.publish(w)
-        js.header.stamp = stamp
-        js.position, js.velocity, js.effort = position, velocity, effort
-        self.pub_joints.publish(js)
+        if self.pub_wrench.get_subscription_count():
+            w.header.stamp = stamp
+            w.wrench = arm.wrench
+            self.pub_wrench.publish(w)
+        if self.pub_joints.get_subscription_count():
+            js.header.stamp = stamp
+            js.position, js.velocity, js.effort = position, velocity, effort
+            self.pub_joints.publish(js)
         self._steps += 1
         if self._steps % self.monitor_decimation:
             return stamp_ns(stamp)
-        wf.header.stamp = stamp
-        set_wrench(wf.wrench, state.wrench_filtered)
-        self.pub_filtered.publish(wf)
-        pose.header.stamp = stamp
-        pp, po = pose.pose.position, pose.pose.orientation
-        pp.x, pp.y, pp.z = (float(x) for x in state.tool_position)
-        po.w, po.x, po.y, po.z = (float(x) for x in state.tool_orientation)
-        self.pub_pose.publish(pose)
-        c.header.stamp = stamp
-        set_wrench(c.wrench, state.contact_force)
-        self.pub_contact.publish(c)
+        if self.pub_filtered.get_subscription_count():
+            wf.header.stamp = stamp
+            set_wrench(wf.wrench, state.wrench_filtered)
+            self.pub_filtered.publish(wf)
+        if self.pub_pose.get_subscription_count():
+            pose.header.stamp = stamp
+            pp, po = pose.pose.position, pose.pose.orientation
+            pp.x, pp.y, pp.z = (float(x) for x in state.tool_position)
+            po.w, po.x, po.y, po.z = (float(x) for x in state.tool_orientation)
+            self.pub_pose.publish(pose)
+        if self.pub_contact.get_subscription_count():
+            c.header.stamp = stamp
+            set_wrench(c.wrench, state.contact_force)
+            self.pub_contact.publish(c)
         return stamp_ns(stamp)
 
-    def run(self, executor) -> None:
+    def run(self, executor, each=None) -> None:
         """The simulation loop, on the calling thread; callbacks (commands, services)
-        run inside executor.spin_once between steps, so no locking is needed."""
+        run inside executor.spin_once between steps, so no locking is needed; `each`
+        (if given) is called after every spin."""
+        def spin(timeout: float) -> None:
+            executor.spin_once(timeout_sec=timeout)
+            if each is not None:
+                each()
         wall0, sim0 = time.monotonic(), 0.0
         next_tick = time.monotonic()
         periods: list[float] = []
@@ -198,7 +216,8 @@ class SimBridge(Node):
                     self._command = None            # a controller that comes (back) is awaited afresh
                 if controlled != was:
                     self.get_logger().info(f"{self.command_topic} has " + (
-                        "a publisher: stepping in lockstep with it" if controlled else
+                        ("a publisher: stepping in lockstep with it" if self.mode == "lockstep" else
+                         "a publisher: stepping at real time with its newest command") if controlled else
                         "no publisher: holding the arm at real time"))
             state = self.session.state()
             step_ns = self._publish(state)
@@ -212,7 +231,7 @@ class SimBridge(Node):
                     left = deadline - time.monotonic()
                     if left <= 0:
                         break
-                    executor.spin_once(timeout_sec=min(left, STOP_POLL))
+                    spin(min(left, STOP_POLL))
                 if not running():
                     break
                 tau = self._torques(self._command) if self._answers(step_ns) else None
@@ -231,7 +250,7 @@ class SimBridge(Node):
                     left = next_tick - time.monotonic()
                     if left <= 0:
                         break
-                    executor.spin_once(timeout_sec=left)
+                    spin(left)
                 if next_tick - time.monotonic() < -0.1:
                     next_tick = time.monotonic()        # far behind: do not try to catch up
                 if self.mode == "realtime" and self._command is not None:
@@ -297,10 +316,14 @@ class SimBridge(Node):
 
     def _controller_answering(self) -> bool:
         """Whether the arm is driven by a controller's commands (not the safe hold): in
-        realtime, whether the newest command is at most command_timeout s (wall) old."""
+        realtime, whether the newest command came at most command_timeout s (wall) ago
+        and answers a state at most command_timeout s (sim) old."""
         if self._command is None:
             return False
-        return self.mode == "lockstep" or time.monotonic() - self._command_wall <= self.command_timeout
+        if self.mode == "lockstep":
+            return True
+        state_age = self.session.world.time - stamp_ns(self._command.state_stamp) * 1e-9
+        return time.monotonic() - self._command_wall <= self.command_timeout and state_age <= self.command_timeout
 
     def _on_demo(self, request: RunDemonstration.Request, response: RunDemonstration.Response):
         try:
@@ -339,18 +362,28 @@ class SimBridge(Node):
 
 
 
-def main(args: list[str] | None = None) -> None:
-    init(args)
-    node = SimBridge()
-    executor = EventsExecutor()
+def serve(node: SimBridge, executor=None, each=None, on_exit=None, hosted=()) -> None:
+    """Run the simulation loop until SIGINT/SIGTERM, then clean up.  The executor may
+    hold other nodes of this process (`hosted`, destroyed after `on_exit`): their
+    callbacks then run between the steps, on this thread; `each` runs after every
+    spin (e.g. the hybrid controller's sync watchdog)."""
+    executor = executor or EventsExecutor()
     executor.add_node(node)
     pauses = GcPauses()
     try:
-        node.run(executor)
+        node.run(executor, each)
     finally:
         node.get_logger().info(pauses.summary())
-        node.destroy_node()
+        if on_exit is not None:
+            on_exit()
+        for other in (*hosted, node):
+            other.destroy_node()
         rclpy.try_shutdown()
+
+
+def main(args: list[str] | None = None) -> None:
+    init(args)
+    serve(SimBridge())
 
 
 if __name__ == "__main__":
