@@ -4,15 +4,18 @@
 # frame and with the world frame, print the comparison and write a report.
 # Output folder: the first argument, or demo_output/<timestamp>.  No process is left
 # running.  --realtime runs the graph in realtime mode (1 kHz of wall clock, as a real
-# arm's driver would) instead of lockstep.
+# arm's driver would) instead of lockstep; --separate runs each node in its own
+# process (default: the 1 kHz loop's three nodes composed in one, scripts/graph.sh).
 set -uo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 MODE=lockstep
+TOPOLOGY=()
 ARGS=()
 for arg in "$@"; do
     case "$arg" in
         --realtime) MODE=realtime ;;
-        -*) echo "usage: demo.sh [--realtime] [OUTPUT_DIR]" >&2; exit 2 ;;
+        --separate) TOPOLOGY=(--separate) ;;
+        -*) echo "usage: demo.sh [--realtime] [--separate] [OUTPUT_DIR]" >&2; exit 2 ;;
         *) ARGS+=("$arg") ;;
     esac
 done
@@ -25,8 +28,8 @@ mkdir -p "$OUT"
 OUT="$(cd "$OUT" && pwd)"
 cd "$OUT" || exit 1
 export DMP_HFPC_GRAPH_LOGS="$OUT/graph_logs"
-echo "demo.sh: the graph in $MODE mode; output in $OUT"
-"$ROOT/scripts/graph.sh" -p surface:=sandpaper -p start_pose:=slide -p mode:="$MODE" &
+echo "demo.sh: the graph in $MODE mode${TOPOLOGY[*]:+, one process per node}; output in $OUT"
+"$ROOT/scripts/graph.sh" "${TOPOLOGY[@]+"${TOPOLOGY[@]}"}" -p surface:=sandpaper -p start_pose:=slide -p mode:="$MODE" &
 GRAPH=$!
 python "$ROOT/scripts/demo_pipeline.py" "$OUT"
 status=$?

@@ -292,9 +292,9 @@ class DmpServices(Node):
         return path
 
 
-def main(args: list[str] | None = None) -> None:
-    init(args)
-    server = DmpServer()
+def start_services(server: DmpServer):
+    """Serve the server's services on their own thread (a multi-threaded executor);
+    returns the function that stops them (it ends a running execute first)."""
     services = DmpServices(server)
     service_executor = MultiThreadedExecutor(num_threads=3)
     service_executor.add_node(services)
@@ -312,7 +312,13 @@ def main(args: list[str] | None = None) -> None:
         thread.join(timeout=1.0)
         service_executor.shutdown(timeout_sec=1.0)     # lets a running execute answer
         services.destroy_node()
-    spin_events(server, on_exit=stop_services)
+    return stop_services
+
+
+def main(args: list[str] | None = None) -> None:
+    init(args)
+    server = DmpServer()
+    spin_events(server, on_exit=start_services(server))
 
 
 if __name__ == "__main__":
