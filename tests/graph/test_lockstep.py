@@ -1,5 +1,6 @@
-"""Lockstep makes the ROS graph the experiment: the four nodes, in separate processes,
-compute exactly what the in-process loop computes, whatever the CPU's load.
+"""Lockstep makes the ROS graph the experiment: the nodes, in separate processes or
+the 1 kHz loop's three composed in one (scripts/loop.sh), compute exactly what the
+in-process loop computes, whatever the CPU's load.
 
 A task is learned in process (a slide on sandpaper) and executed three times by the
 graph, each time from the same reset, starting at the same sim time after it
@@ -37,13 +38,17 @@ def task():
     return learn_task("slide", rec.demonstration(), evaluate=False)
 
 
-@pytest.fixture(scope="module")
-def graph(tmp_path_factory, task):
+# The processes of each topology, with their extra arguments.
+TOPOLOGIES = {"separate": (("sim", SIM), ("controller", ()), ("dmp_server", ())), "composed": (("loop", SIM),)}
+
+
+@pytest.fixture(scope="module", params=list(TOPOLOGIES))
+def graph(request, tmp_path_factory, task):
     from dmp_hfpc.task import save_task
-    work = tmp_path_factory.mktemp("lockstep")
+    work = tmp_path_factory.mktemp(f"lockstep_{request.param}")
     save_task(task, work / "tasks" / "slide.json")
     nodes = {name: NodeProcess(["bash", str(ROOT / "scripts" / f"{name}.sh"), *extra], work / f"{name}.log", work)
-             for name, extra in (("sim", SIM), ("controller", ()), ("dmp_server", ()))}
+             for name, extra in TOPOLOGIES[request.param]}
     yield work, nodes
     for n in nodes.values():
         n.stop()

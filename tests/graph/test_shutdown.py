@@ -1,4 +1,5 @@
-"""The nodes' lives: SIGINT or SIGTERM stops every node of the graph within 2 s,
+"""The nodes' lives: SIGINT or SIGTERM stops every process of the graph (one per node,
+or the composed loop and the recorder) within 2 s,
 cleanly (exit code 0, no traceback in any log, the open recording a readable bag),
 and an idle DMP server stays idle on a loaded machine."""
 from __future__ import annotations
@@ -18,15 +19,16 @@ from .conftest import NodeProcess, call
 pytestmark = pytest.mark.graph
 
 ROOT = Path(__file__).resolve().parents[2]
-NODES = ("sim", "controller", "dmp_server", "recorder")
+PROCESSES = {"separate": ("sim", "controller", "dmp_server", "recorder"), "composed": ("loop", "recorder")}
 
 
+@pytest.mark.parametrize("topology", list(PROCESSES))
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
-def test_every_node_stops_within_2_s_without_a_traceback(tmp_path, rclpy_node, sig):
+def test_every_node_stops_within_2_s_without_a_traceback(tmp_path, rclpy_node, sig, topology):
     from dmp_hfpc_msgs.msg import ControllerState
     from dmp_hfpc_msgs.srv import SetControlMode, StartRecording
     nodes = {name: NodeProcess(["bash", str(ROOT / "scripts" / f"{name}.sh")], tmp_path / f"{name}.log", cwd=tmp_path)
-             for name in NODES}
+             for name in PROCESSES[topology]}
     try:
         # The loop busy: the arm held in lockstep, a recording open.
         end = time.monotonic() + 60
