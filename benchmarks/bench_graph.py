@@ -14,6 +14,7 @@ rate given, and the in-process loop on the same task for comparison.
 
 usage (repository root, after source scripts/env.sh):
     python -m benchmarks.bench_graph [--mode lockstep|realtime] [--rates 250 1000] [--hold 10]
+                                     [--topology separate composed]
 """
 from __future__ import annotations
 
@@ -30,6 +31,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 NODES = ("sim", "controller", "dmp_server", "recorder")
+# The processes of each topology: one per node, or the 1 kHz loop's three nodes in
+# one (scripts/loop.sh, dmp_hfpc_bringup) and the recorder.
+PROCESSES = {"separate": NODES, "composed": ("loop", "recorder")}
 CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
 
 
@@ -40,15 +44,18 @@ def cpu_seconds(pid: int) -> float:
 
 
 @contextmanager
-def graph(work: Path, mode: str, setpoint_rate: float | None = None, surface: str = "sandpaper"):
-    """Start the four node scripts in work/; yield {node: pid}; SIGTERM them after."""
+def graph(work: Path, mode: str, setpoint_rate: float | None = None, surface: str = "sandpaper",
+          topology: str = "separate"):
+    """Start the graph's processes (PROCESSES[topology]) in work/; yield {process: pid};
+    SIGTERM them after."""
     extra = {"sim": ["-p", f"surface:={surface}", "-p", f"mode:={mode}"],
              "controller": ["-p", f"sync_setpoints:={'true' if mode == 'lockstep' else 'false'}"],
              "dmp_server": ["-p", f"setpoint_rate:={setpoint_rate}"] if setpoint_rate else [], "recorder": []}
+    extra["loop"] = extra["sim"] + extra["controller"] + extra["dmp_server"]
     procs = {name: subprocess.Popen(["bash", str(ROOT / "scripts" / f"{name}.sh"), *extra[name]], cwd=work,
                                     stdout=(work / f"{name}.log").open("w"), stderr=subprocess.STDOUT,
                                     start_new_session=True)
-             for name in NODES}
+             for name in PROCESSES[topology]}
     try:
         yield {name: p.pid for name, p in procs.items()}
     finally:
@@ -81,13 +88,14 @@ class Probe:
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
         self._rclpy = rclpy
+        self._stop = threading.Event()
         self.thread = threading.Thread(target=self._spin, daemon=True)
         self.thread.start()
 
     def _spin(self) -> None:
         from rclpy.executors import ExternalShutdownException
         try:
-            while self._rclpy.ok():
+            while self._rclpy.ok() and not self._stop.is_set():
                 self.executor.spin_once(timeout_sec=0.05)
         except ExternalShutdownException:
             pass
@@ -119,11 +127,16 @@ class Probe:
                     "cpu": {n: cpu_seconds(p) for n, p in pids.items()}}
 
     def close(self) -> None:
+        """Stop the spinning thread before the node goes (a node destroyed under a spin
+        ended the process in std::terminate)."""
+        self._stop.set()
+        self.thread.join(timeout=2.0)
+        self.executor.shutdown()
         self.node.destroy_node()
 
 
-def gc_report(work: Path) -> None:
-    for name in NODES:
+def gc_report(work: Path, names) -> None:
+    for name in names:
         for line in (work / f"{name}.log").read_text().splitlines():
             if "garbage collector" in line:
                 print(f"   {name}: {line.split(']: ', 1)[-1]}")
@@ -133,9 +146,10 @@ def report(title: str, probe: Probe, a: dict, b: dict, sim_seconds: float | None
     sim = sim_seconds if sim_seconds is not None else b["sim"] - a["sim"]
     wall = b["wall"] - a["wall"]
     print(f"\n== {title}: {sim:.2f} s of sim time in {wall:.2f} s of wall, real-time factor {sim / wall:.2f}x")
+    names = list(a["cpu"])
     print("   CPU per simulated ms:  " + "  ".join(
-        f"{n} {(b['cpu'][n] - a['cpu'][n]) / (sim * 1e3) * 1e6:.0f} us" for n in NODES)
-          + f"  (total {sum(b['cpu'][n] - a['cpu'][n] for n in NODES) / (sim * 1e3) * 1e6:.0f} us)")
+        f"{n} {(b['cpu'][n] - a['cpu'][n]) / (sim * 1e3) * 1e6:.0f} us" for n in names)
+          + f"  (total {sum(b['cpu'][n] - a['cpu'][n] for n in names) / (sim * 1e3) * 1e6:.0f} us)")
     with probe.lock:
         c = np.array(probe.compute[a["ticks"]:b["ticks"]]) * 1e6
         timing = probe.timing[a["timing"]:b["timing"]]
@@ -150,7 +164,7 @@ def report(title: str, probe: Probe, a: dict, b: dict, sim_seconds: float | None
               f"{missed:.0f} per 10,000 over 1.5 ms")
 
 
-def hold(mode: str, seconds: float) -> None:
+def hold(mode: str, seconds: float, topology: str) -> None:
     import rclpy
 
     from dmp_hfpc_msgs.msg import ControllerState
@@ -160,22 +174,22 @@ def hold(mode: str, seconds: float) -> None:
     rclpy.init()
     probe = Probe()
     try:
-        with graph(work, mode) as pids:
+        with graph(work, mode, topology=topology) as pids:
             probe.call(SetControlMode, "/hybrid_controller/set_mode",
                        SetControlMode.Request(mode=ControllerState.MODE_HOLD))
             time.sleep(3.0)
             a = probe.mark(pids)
             time.sleep(seconds)
             b = probe.mark(pids)
-        report(f"{mode}, hold mode, four nodes", probe, a, b)
-        gc_report(work)
+        report(f"{mode}, {topology}, hold mode", probe, a, b)
+        gc_report(work, pids)
         print(f"   (node logs in {work})")
     finally:
         probe.close()
         rclpy.shutdown()
 
 
-def execution(mode: str, rates: list[float]) -> None:
+def execution(mode: str, rates: list[float], topology: str) -> None:
     import rclpy
 
     from dmp_hfpc.demonstrator import DemoScript
@@ -199,7 +213,7 @@ def execution(mode: str, rates: list[float]) -> None:
         for rate in rates:
             work = Path(tempfile.mkdtemp(prefix="bench_graph_exec_"))
             save_task(task, work / "tasks" / "slide.json")
-            with graph(work, mode, rate) as pids:
+            with graph(work, mode, rate, topology=topology) as pids:
                 while not probe.call(SetControlMode, "/hybrid_controller/set_mode",
                                      SetControlMode.Request(mode=ControllerState.MODE_HOLD)).success:
                     time.sleep(0.2)
@@ -207,9 +221,9 @@ def execution(mode: str, rates: list[float]) -> None:
                 a = probe.mark(pids)
                 r = probe.call(ExecuteTask, "/dmp_server/execute", ExecuteTask.Request(task_name="slide"))
                 b = probe.mark(pids)
-            report(f"{mode}, execution at {rate:.0f} Hz setpoints ({r.message}; force error RMS along C z "
+            report(f"{mode}, {topology}, execution at {rate:.0f} Hz setpoints ({r.message}; force error RMS along C z "
                    f"{r.metrics.force_error_rms:.3f} N)", probe, a, b, r.metrics.duration + SETTLE_TIME)
-            gc_report(work)
+            gc_report(work, pids)
             start = time.perf_counter()
             outcome = execute_task(SimSession(cfg, SensorNoise(seed=0)), task,
                                    Condition("ours").extensions(runner.params),
@@ -229,7 +243,10 @@ if __name__ == "__main__":
     parser.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
     parser.add_argument("--rates", type=float, nargs="*", default=[250.0], help="setpoint rates (Hz)")
     parser.add_argument("--hold", type=float, default=12.0, help="s of wall time measured in hold mode (0: skip)")
+    parser.add_argument("--topology", choices=tuple(PROCESSES), nargs="*", default=list(PROCESSES),
+                        help="one process per node, or the loop's three nodes in one")
     args = parser.parse_args()
-    if args.hold > 0:
-        hold(args.mode, args.hold)
-    execution(args.mode, args.rates)
+    for topology in args.topology:
+        if args.hold > 0:
+            hold(args.mode, args.hold, topology)
+        execution(args.mode, args.rates, topology)
