@@ -154,6 +154,7 @@ class BaxterArm:
             pin.Frame("tool", joint, hand.placement * pin.SE3(np.eye(3), np.array([0, 0, tool.tip_offset])),
                       pin.FrameType.OP_FRAME))
         self.data = self.model.createData()
+        self._lower = np.tril_indices(self.model.nq, -1)      # Pinocchio fills the upper triangles
         self.effort_limit = self.model.effortLimit.copy()
         self.lower, self.upper = self.model.lowerPositionLimit.copy(), self.model.upperPositionLimit.copy()
 
@@ -194,13 +195,17 @@ class BaxterArm:
         return a.vector
 
     def mass_matrix(self) -> np.ndarray:
-        M = self.data.M
-        return np.triu(M) + np.triu(M, 1).T
+        return self._symmetric(self.data.M)
 
     def mass_matrix_inverse(self) -> np.ndarray:
         """M^-1 (7, 7) by Pinocchio's ABA-based algorithm, after update()."""
-        Minv = self.data.Minv
-        return np.triu(Minv) + np.triu(Minv, 1).T
+        return self._symmetric(self.data.Minv)
+
+    def _symmetric(self, upper: np.ndarray) -> np.ndarray:
+        """The symmetric matrix whose upper triangle `upper` holds (a copy)."""
+        out = upper.copy()
+        out[self._lower] = out.T[self._lower]
+        return out
 
     def gravity(self) -> np.ndarray:
         """(7,) generalised gravity g(q) (N m) after update()."""
