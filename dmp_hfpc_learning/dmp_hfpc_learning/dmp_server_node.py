@@ -17,7 +17,10 @@ other requests are answered.
 """
 from __future__ import annotations
 
+import multiprocessing
+import os
 import threading
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
@@ -31,7 +34,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from dmp_hfpc.demonstration import load_bag
 from dmp_hfpc.dmp import DMPParameters
-from dmp_hfpc.execution import metrics
+from dmp_hfpc.execution import command_from_setpoint, metrics
 from dmp_hfpc.robot import ARM_JOINTS, BaxterArm
 from dmp_hfpc.task import TaskFormatError, learn_task, load_task, save_task
 from dmp_hfpc.task_executor import EXTENSION_PARAMETERS, Extensions, configured_extensions
@@ -42,6 +45,16 @@ from dmp_hfpc_ros.conversions import PHASE_TYPE_CODES, decode, fill_command, sta
 from dmp_hfpc_ros.pairing import STATE_INPUTS, StatePairing, subscribe_state_input
 from dmp_hfpc_ros.service_guard import guarded
 from dmp_hfpc_ros.spinning import STOP_POLL, init, running, spin_events
+
+
+def learn_from_bag(bag_path: str, name: str, params: DMPParameters, wrench_topic: str):
+    """Segment the bag's demonstration and learn the task (dmp_hfpc.task.Task).  Run in
+    a child process: learning takes seconds of CPU, which in the composed loop's process
+    would hold the GIL that the 1 kHz loop needs; at a lower priority, so that on a
+    2-core machine the loop's process keeps its core."""
+    os.nice(10)
+    demo = load_bag(bag_path, wrench_topic=wrench_topic, arm=BaxterArm())
+    return learn_task(name, demo, params, metadata={"source": bag_path})
 
 
 def phase_infos(task) -> list[PhaseInfo]:
@@ -68,7 +81,10 @@ class Run:
 class DmpServer(Node):
     """The 1 kHz half: ticks the active run and publishes its setpoints."""
 
-    def __init__(self) -> None:
+    def __init__(self, local: bool = False) -> None:
+        """local: composed with the simulator and the controller (dmp_hfpc_bringup.loop),
+        which hand it each state (`tick_state`) and the controller's mode
+        (`controller_mode`) in process; its setpoints then also go to `setpoint_sink`."""
         super().__init__("dmp_server")
         self.declare_parameter("task_dir", "tasks")
         self.declare_parameter("log_dir", "logs")
@@ -82,12 +98,15 @@ class DmpServer(Node):
         self.declare_parameter("halting_dimensions", ["z"])
         self.task_dir = Path(str(self.get_parameter("task_dir").value))
         self.log_dir = Path(str(self.get_parameter("log_dir").value))
-        self.arm = BaxterArm()                    # for learning: the bag's joint states -> tool poses
         qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         self.pub = self.create_publisher(HybridCommand, "/hybrid_controller/command", qos)
-        subscribe_state_input(self, str(self.get_parameter("state_input").value),
-                              str(self.get_parameter("wrench_topic").value), qos, self._on_reading, self._on_state)
-        self.create_subscription(ControllerState, "/hybrid_controller/state", self._on_controller, qos, raw=True)
+        if not local:
+            subscribe_state_input(self, str(self.get_parameter("state_input").value),
+                                  str(self.get_parameter("wrench_topic").value), qos, self._on_reading,
+                                  self._on_state)
+            self.create_subscription(ControllerState, "/hybrid_controller/state", self._on_controller, qos, raw=True)
+        # In process (local): called with (HybridCommandSet, t s, next setpoint's t s or None).
+        self.setpoint_sink = None
         self.mode_client = self.create_client(SetControlMode, "/hybrid_controller/set_mode")
         self.lock = threading.Lock()
         self.run: Run | None = None
@@ -123,12 +142,17 @@ class DmpServer(Node):
 
     def _on_controller(self, data: bytes) -> None:
         msg = decode(data, ControllerState)
+        self.controller_mode(msg.mode, msg.safety_reason)
+
+    def controller_mode(self, mode: int, safety_reason: str) -> None:
+        """The controller's mode (ControllerState.MODE_*): a safety stop, or leaving
+        hybrid mode once in it, ends the run."""
         run = self.run
         if run is None or run.task_run.finished:
             return
-        if msg.mode == ControllerState.MODE_SAFETY_STOP:
-            self._finish(run, "safety_stop", f"controller safety stop: {msg.safety_reason}")
-        elif msg.mode == ControllerState.MODE_HYBRID:
+        if mode == ControllerState.MODE_SAFETY_STOP:
+            self._finish(run, "safety_stop", f"controller safety stop: {safety_reason}")
+        elif mode == ControllerState.MODE_HYBRID:
             run.hybrid_seen = True
         elif run.hybrid_seen:
             self._finish(run, "error", "the controller left hybrid mode during the run (set_mode?): run aborted")
@@ -144,23 +168,34 @@ class DmpServer(Node):
             self.latest_time = stamp * 1e-9
             run = self.run
             if reading is not None and run is not None and not run.task_run.finished and self.latest_time >= run.start:
-                self._tick(run, stamp, msg, reading)
+                if self._index is None or len(self._index) != len(msg.name):
+                    try:
+                        self._index = [list(msg.name).index(n) for n in ARM_JOINTS]
+                    except ValueError:
+                        self._finish(run, "error", "joint states lack the right-arm joints")
+                        return
+                self._tick(run, stamp, np.array(msg.position)[self._index], reading)
 
-    def _tick(self, run: Run, stamp: int, msg, reading: np.ndarray) -> None:
-        """One tick of the run for the decoded joint state msg and its reading."""
-        if self._index is None or len(self._index) != len(msg.name):
-            try:
-                self._index = [list(msg.name).index(n) for n in ARM_JOINTS]
-            except ValueError:
-                self._finish(run, "error", "joint states lack the right-arm joints")
-                return
+    def tick_state(self, t_ns: int, q: np.ndarray, reading: np.ndarray) -> None:
+        """In process (local): the state stamped t_ns (ns), joints q (7,) in ARM_JOINTS
+        order, raw F/T reading (6,), sensor axes."""
+        self.latest_time = t_ns * 1e-9
+        run = self.run
+        if run is not None and not run.task_run.finished and self.latest_time >= run.start:
+            self._tick(run, t_ns, q, reading)
+
+    def _tick(self, run: Run, stamp: int, q: np.ndarray, reading: np.ndarray) -> None:
+        """One tick of the run for the state stamped `stamp` (ns)."""
         task_run = run.task_run
-        sp = task_run.tick(self.latest_time, np.array(msg.position)[self._index], reading)
+        sp = task_run.tick(self.latest_time, q, reading)
         if sp is not None:
             nxt = task_run.next_time
-            fill_command(self._msg, stamp_from_ns(stamp), sp)
-            self._msg.next_stamp = stamp_from_seconds(nxt) if nxt is not None else stamp_from_seconds(0.0)
-            self.pub.publish(self._msg)
+            if self.setpoint_sink is not None:
+                self.setpoint_sink(command_from_setpoint(sp), self.latest_time, nxt)
+            if self.pub.get_subscription_count():
+                fill_command(self._msg, stamp_from_ns(stamp), sp)
+                self._msg.next_stamp = stamp_from_seconds(nxt) if nxt is not None else stamp_from_seconds(0.0)
+                self.pub.publish(self._msg)
         if task_run.finished:
             run.done.set()
 
@@ -194,9 +229,10 @@ class DmpServices(Node):
         s = self.server
         try:
             path = self._task_path(request.task_name)
-            demo = load_bag(request.bag_path, wrench_topic=str(s.param("wrench_topic")), arm=s.arm)
             params = DMPParameters(alpha_z=float(s.param("alpha_z")), n_basis=int(s.param("n_basis")))
-            task = learn_task(request.task_name, demo, params, metadata={"source": request.bag_path})
+            with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
+                task = pool.submit(learn_from_bag, request.bag_path, request.task_name, params,
+                                   str(s.param("wrench_topic"))).result()
             save_task(task, path)
         except (ValueError, OSError) as exc:       # BagError and TaskFormatError are ValueErrors
             response.success, response.message = False, f"learn failed: {exc}"
