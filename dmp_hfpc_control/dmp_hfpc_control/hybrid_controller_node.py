@@ -28,9 +28,9 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-from dmp_hfpc.control import GAIN_NAMES, SETPOINT_EVALUATIONS, HybridGains
+from dmp_hfpc.control import GAIN_NAMES, SETPOINT_EVALUATIONS, HybridCommandSet, HybridGains
 from dmp_hfpc.robot import ARM_JOINTS, BaxterArm
-from dmp_hfpc.supervisor import HOLD, HYBRID, SETTABLE_MODES, ControlSupervisor
+from dmp_hfpc.supervisor import HOLD, HYBRID, SETTABLE_MODES, ControlSupervisor, TickResult
 from dmp_hfpc_msgs.msg import ControllerState, HybridCommand, JointEffortCommand
 from dmp_hfpc_msgs.srv import SetControlMode
 from dmp_hfpc_ros.conversions import command_from_msg, decode, set_wrench, stamp_from_ns, stamp_ns
@@ -43,7 +43,10 @@ _ZERO6 = np.zeros(6)
 
 
 class HybridControllerNode(Node):
-    def __init__(self) -> None:
+    def __init__(self, local: bool = False) -> None:
+        """local: the node is composed with the simulator and the DMP server
+        (dmp_hfpc_bringup.loop), which hand it states (`answer_state`) and setpoints
+        (`set_setpoint`) in process; it then takes neither from topics."""
         super().__init__("hybrid_controller")
         defaults = HybridGains()
         for name in GAIN_NAMES:
@@ -77,10 +80,11 @@ class HybridControllerNode(Node):
         # Lockstep answers every state; realtime only the newest (a backlog of old states
         # would answer the arm with torques for where it was).
         state_qos = qos if self.sync else QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
-        subscribe_state_input(self, str(self.get_parameter("state_input").value),
-                              str(self.get_parameter("wrench_topic").value), state_qos, self._on_reading,
-                              self._on_state)
-        self.create_subscription(HybridCommand, "/hybrid_controller/command", self._on_command, qos, raw=True)
+        if not local:
+            subscribe_state_input(self, str(self.get_parameter("state_input").value),
+                                  str(self.get_parameter("wrench_topic").value), state_qos, self._on_reading,
+                                  self._on_state)
+            self.create_subscription(HybridCommand, "/hybrid_controller/command", self._on_command, qos, raw=True)
         self.create_service(SetControlMode, "/hybrid_controller/set_mode", guarded(self, self._on_set_mode))
         # On the steady clock: with use_sim_time a sim-time timer would stop with the simulator.
         self.create_timer(0.1, self._check_state_age, clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -93,21 +97,23 @@ class HybridControllerNode(Node):
         self._last_q = None
         self._stale_logged = False
         self._ticks = 0
-        self.compute_times: list[float] = []
         self.sync_timeout = float(self.get_parameter("sync_timeout").value)
-        self.faults = 0
         self._pairing = StatePairing()
         self._waiting_since = None              # wall time the first waiting state came in
         self.get_logger().info(f"hybrid controller up, mode {initial}, Kf {gains.kf[2]}, KI {gains.ki[2]}, "
                                f"setpoints {evaluation}, " + ("in sync with the simulator's steps" if self.sync
                                                               else "answering at once"))
 
-    def _on_reading(self, stamp: int, reading: np.ndarray) -> None:
-        if np.all(np.isfinite(reading)):          # a NaN reading is dropped, the last good one kept
+    def _keep_finite(self, reading: np.ndarray) -> np.ndarray:
+        """The reading, or the last finite one if it holds a NaN or inf (logged)."""
+        if np.all(np.isfinite(reading)):
             self._reading = reading
         else:
             self.get_logger().error("non-finite F/T reading ignored", throttle_duration_sec=1.0)
-        self._pairing.add_reading(stamp, self._reading)
+        return self._reading
+
+    def _on_reading(self, stamp: int, reading: np.ndarray) -> None:
+        self._pairing.add_reading(stamp, self._keep_finite(reading))
         self._answer_ready()
 
     def _on_command(self, data: bytes) -> None:
@@ -120,6 +126,10 @@ class HybridControllerNode(Node):
         next_ns = stamp_ns(msg.next_stamp)
         self.supervisor.set_command(cmd, stamp_ns(msg.header.stamp) * 1e-9, next_ns * 1e-9 if next_ns else None)
         self._answer_ready()
+
+    def set_setpoint(self, command: HybridCommandSet, t: float, next_time: float | None) -> None:
+        """In process (local): the setpoint stamped t (s), the next one due at next_time."""
+        self.supervisor.set_command(command, t, next_time)
 
     def _on_state(self, stamp: int, msg) -> None:
         if not self.sync:
@@ -146,7 +156,6 @@ class HybridControllerNode(Node):
         if self._waiting_since is None or time.monotonic() - self._waiting_since <= self.sync_timeout:
             return
         stamp, msg, reading = self._pairing.take_oldest(self._reading)
-        self.faults += 1
         missing = ("its setpoint (is the DMP server running?)" if self.supervisor.setpoint_due(stamp * 1e-9)
                    else "its F/T reading")
         self.get_logger().error(f"watchdog fault: the state at t = {stamp * 1e-9:.3f} s waited "
@@ -173,25 +182,30 @@ class HybridControllerNode(Node):
         arrays = self._joint_arrays(msg)
         if arrays is None:
             return
-        q, dq = arrays
+        self._tick(stamp_ns(msg.header.stamp), *arrays, reading, start)
+
+    def answer_state(self, t_ns: int, q: np.ndarray, dq: np.ndarray, reading: np.ndarray) -> TickResult:
+        """In process (local): the torques for the state stamped t_ns (ns) with joints q,
+        dq (7,) in ARM_JOINTS order and the raw F/T reading (6,), sensor axes."""
+        return self._tick(t_ns, q, dq, self._keep_finite(reading), time.perf_counter())
+
+    def _tick(self, t_ns: int, q: np.ndarray, dq: np.ndarray, reading: np.ndarray, start: float) -> TickResult:
         self._last_state_wall, self._last_q, self._stale_logged = time.monotonic(), q, False
         self.arm.place(q)
         wrench = self.arm.contact_wrench(reading)
-        t_ns = stamp_ns(msg.header.stamp)
         result = self.supervisor.tick(t_ns * 1e-9, q, dq, wrench)
         stamp = stamp_from_ns(t_ns)
-        e = self._effort
-        e.header.stamp = stamp
-        e.state_stamp = stamp
-        e.effort = result.tau.tolist()
         elapsed = time.perf_counter() - start        # the compute: state in, law, torques out
-        self.pub_effort.publish(e)
-        self.compute_times.append(elapsed)
-        if len(self.compute_times) > 20000:
-            del self.compute_times[:10000]
+        if self.pub_effort.get_subscription_count():
+            e = self._effort
+            e.header.stamp = stamp
+            e.state_stamp = stamp
+            e.effort = result.tau.tolist()
+            self.pub_effort.publish(e)
         self._ticks += 1
-        if self._ticks % self.decimation == 0:
+        if self._ticks % self.decimation == 0 and self.pub_state.get_subscription_count():
             self.pub_state.publish(self._state_msg(stamp, result, wrench, elapsed))
+        return result
 
     def _state_msg(self, stamp, result, wrench: np.ndarray, elapsed: float) -> ControllerState:
         """The preallocated ControllerState, filled in place (every field, every time)."""
