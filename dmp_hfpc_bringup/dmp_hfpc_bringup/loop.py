@@ -1,16 +1,23 @@
 """The 1 kHz loop in one process: the simulator bridge, the hybrid controller and
 the DMP server, three nodes composed on one executor (ROS 2's manual composition).
 
-Each node keeps its name, parameters, topics and services, so the graph a user
-sees is the one the separate processes make; only the transport differs.  Between
-nodes of one process, Fast DDS hands a message to the subscriber in the
-publisher's call (intra-process delivery), and the simulator's loop runs the
-controller's and the server's callbacks on its own thread between two steps.
-Measured on a 2-core machine (benchmarks/bench_graph.py): a message between two
-processes costs about 110 us of CPU to publish and 110 us to take, two thread
-wake-ups in the receiving process; within this process it costs 10-25 us and
-wakes nothing.  ros2_control makes the same choice: its hardware interface and
-its controllers share one process and one loop.
+Each node keeps its name, parameters, services and monitoring topics; the 1 kHz
+path between them is no topic but a call, as ros2_control's controller manager
+reads its hardware interface, updates its controllers and writes the commands in
+one loop: for each state the simulator's loop calls `answer`, which ticks the
+server's run (its setpoint goes straight to the controller's supervisor), then
+the controller, then tells the server the controller's mode, and steps the
+physics with the torques.  That is the order the in-process runner
+(dmp_hfpc.simulation.execute_task) keeps, and lockstep's topics give.  The 1 kHz
+topics (/arm_state, /joint_states, the wrench, the effort command, the setpoints)
+are still published, for any subscriber outside (a recorder, a monitor), and
+only then.  Measured on a 2-core machine (benchmarks/bench_graph.py): a message
+between two processes costs about 110 us of CPU to publish and 110 us to take
+(two thread wake-ups), one between two nodes of a process 10-25 us and one
+executor spin of 40-100 us; the loop's three messages per step cost more than
+the control law.  Consequences: the composed controller takes its setpoints from
+the composed server only, and services and timers run between steps (every
+LOCAL_SPIN_EVERY steps in lockstep, while waiting for the next tick in realtime).
 
 Parameters: pass each node's parameters file (`--params-file`, keyed by node
 name).  A `-p name:=value` on the command line goes to every node here that
@@ -23,7 +30,10 @@ writes bags to disk and takes its topics only while it records.
 """
 from __future__ import annotations
 
+import numpy as np
 from rclpy.experimental import EventsExecutor
+
+from dmp_hfpc.simulation import SimState
 
 from dmp_hfpc_control.hybrid_controller_node import HybridControllerNode
 from dmp_hfpc_learning.dmp_server_node import DmpServer, start_services
@@ -33,9 +43,17 @@ from dmp_hfpc_sim.sim_bridge_node import SimBridge, serve
 
 def main(args: list[str] | None = None) -> None:
     init(args)
-    sim = SimBridge()
-    controller = HybridControllerNode()
-    server = DmpServer()
+    controller = HybridControllerNode(local=True)
+    server = DmpServer(local=True)
+    server.setpoint_sink = controller.set_setpoint
+
+    def answer(t_ns: int, state: SimState) -> np.ndarray:
+        server.tick_state(t_ns, state.positions, state.wrench)
+        result = controller.answer_state(t_ns, state.positions, state.velocities, state.wrench)
+        server.controller_mode(result.mode, result.safety_reason)
+        return result.tau
+
+    sim = SimBridge(local_answer=answer)
     executor = EventsExecutor()
     executor.add_node(controller)
     executor.add_node(server)

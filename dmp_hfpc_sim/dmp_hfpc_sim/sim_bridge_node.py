@@ -55,13 +55,20 @@ from dmp_hfpc_ros.service_guard import guarded
 from dmp_hfpc_ros.spinning import STOP_POLL, GcPauses, init, running
 
 MODES = ("lockstep", "realtime")
+# Composed (a local controller answers in process), lockstep: the executor is spun
+# once every this many steps, for services and timers (a spin costs ~100 us here).
+LOCAL_SPIN_EVERY = 10
 TIMING_WINDOW = 10_000      # steps per /sim/timing report
 PUBLISH_DEPTH = 1000        # messages of history per published topic (1 s at 1 kHz)
 
 
 class SimBridge(Node):
-    def __init__(self) -> None:
+    def __init__(self, local_answer=None) -> None:
+        """local_answer: composed with the controller (dmp_hfpc_bringup.loop), a callable
+        (step stamp ns, SimState) -> torques (7,) that answers each state in process;
+        the effort topic is then not taken."""
         super().__init__("sim_bridge")
+        self.local_answer = local_answer
         p = self.declare_parameter
         p("mode", "lockstep")
         p("rate", 1000.0)
@@ -113,7 +120,8 @@ class SimBridge(Node):
         # Lockstep takes every command in order; realtime only the newest: a backlog of
         # old ones would drive the arm with torques for where it was.
         command_qos = qos if self.mode == "lockstep" else QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
-        self.create_subscription(JointEffortCommand, self.command_topic, self._on_command, command_qos, raw=True)
+        if local_answer is None:
+            self.create_subscription(JointEffortCommand, self.command_topic, self._on_command, command_qos, raw=True)
         self.create_service(ResetScene, "/sim/reset_scene", guarded(self, self._on_reset))
         self.create_service(RunDemonstration, "/sim/run_demonstration", guarded(self, self._on_demo))
         self.create_service(Trigger, "/ft_sensor/tare", guarded(self, self._on_tare))
@@ -157,10 +165,11 @@ class SimBridge(Node):
         clock, arm, js, w, wf, pose, c = self._msgs
         stamp = stamp_from_seconds(state.time)
         position, velocity, effort = state.positions.tolist(), state.velocities.tolist(), state.efforts.tolist()
-        arm.header.stamp = stamp
-        arm.position, arm.velocity, arm.effort = position, velocity, effort
         set_wrench(arm.wrench, state.wrench)
-        self.pub_arm.publish(arm)
+        if self.pub_arm.get_subscription_count():
+            arm.header.stamp = stamp
+            arm.position, arm.velocity, arm.effort = position, velocity, effort
+            self.pub_arm.publish(arm)
         if self.pub_clock.get_subscription_count():
             clock.clock = stamp
             self.pub_clock.publish(clock)
@@ -201,6 +210,17 @@ class SimBridge(Node):
             executor.spin_once(timeout_sec=timeout)
             if each is not None:
                 each()
+
+        def wait_for_tick() -> None:
+            nonlocal next_tick
+            next_tick += self.dt
+            while True:
+                left = next_tick - time.monotonic()
+                if left <= 0:
+                    break
+                spin(left)
+            if next_tick - time.monotonic() < -0.1:
+                next_tick = time.monotonic()        # far behind: do not try to catch up
         wall0, sim0 = time.monotonic(), 0.0
         next_tick = time.monotonic()
         periods: list[float] = []
@@ -209,7 +229,7 @@ class SimBridge(Node):
         controlled = False
         while running():
             now = time.monotonic()
-            if now - graph_checked > 0.2:               # a graph query is too slow for every step
+            if self.local_answer is None and now - graph_checked > 0.2:   # a graph query is too slow for every step
                 was, controlled = controlled, self.count_publishers(self.command_topic) > 0
                 graph_checked = now
                 if not controlled:
@@ -223,9 +243,17 @@ class SimBridge(Node):
             step_ns = self._publish(state)
             epoch = self._epoch
             tau = None
+            if self.local_answer is not None:
+                # Composed: the controller answers this state now, in process; lockstep
+                # then steps at once, realtime at the next tick of wall time.
+                tau = self.local_answer(step_ns, state)
+                if self.mode == "realtime":
+                    wait_for_tick()
+                elif self._steps % LOCAL_SPIN_EVERY == 0:
+                    spin(0.0)
             # Lockstep waits once the controller has answered a state: until then its
             # subscription may not have matched, and the state would never reach it.
-            if self.mode == "lockstep" and controlled and self._command is not None:
+            elif self.mode == "lockstep" and controlled and self._command is not None:
                 deadline = time.monotonic() + self.lockstep_timeout
                 while not self._answers(step_ns) and running():
                     left = deadline - time.monotonic()
@@ -245,14 +273,7 @@ class SimBridge(Node):
                             f"({self.watchdog_trips} faults so far)")
             else:
                 # realtime, or lockstep with nobody controlling: 1 kHz of wall time.
-                next_tick += self.dt
-                while True:
-                    left = next_tick - time.monotonic()
-                    if left <= 0:
-                        break
-                    spin(left)
-                if next_tick - time.monotonic() < -0.1:
-                    next_tick = time.monotonic()        # far behind: do not try to catch up
+                wait_for_tick()
                 if self.mode == "realtime" and self._command is not None:
                     if self._controller_answering():
                         tau = self._torques(self._command)
@@ -318,6 +339,8 @@ class SimBridge(Node):
         """Whether the arm is driven by a controller's commands (not the safe hold): in
         realtime, whether the newest command came at most command_timeout s (wall) ago
         and answers a state at most command_timeout s (sim) old."""
+        if self.local_answer is not None:
+            return True
         if self._command is None:
             return False
         if self.mode == "lockstep":
