@@ -1,0 +1,108 @@
+"""Realtime, end to end: the composed loop (scripts/loop.sh, mode:=realtime) and the
+recorder record a slide on sandpaper, learn it and execute it at 1 kHz of wall time.
+The execution finishes; its force error RMS along C z is within 1.5x of the same
+task's lockstep run (the in-process loop: test_lockstep shows the two are one), and
+fewer than 3 % of the simulator's steps miss 1.5 ms.  The bounds are loose because
+CI machines are shared; benchmarks/bench_graph.py --mode realtime gives the figures."""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from .conftest import NodeProcess, call
+
+pytestmark = pytest.mark.graph
+
+ROOT = __import__("pathlib").Path(__file__).resolve().parents[2]
+LATE_PER_10K = 300             # 3 % of the pipeline's steps over 1.5 ms
+
+
+@pytest.fixture(scope="module")
+def graph(tmp_path_factory):
+    work = tmp_path_factory.mktemp("realtime")
+    loop = NodeProcess(["bash", str(ROOT / "scripts" / "loop.sh"), "-p", "mode:=realtime", "-p",
+                        "sync_setpoints:=false", "-p", "surface:=sandpaper", "-p", "start_pose:=slide"],
+                       work / "loop.log", work)
+    recorder = NodeProcess(["bash", str(ROOT / "scripts" / "recorder.sh")], work / "recorder.log", work)
+    yield work, {"loop": loop, "recorder": recorder}
+    for n in (loop, recorder):
+        n.stop()
+
+
+def _sim_time(node, state: dict, until: float, wall_limit: float = 120.0) -> None:
+    import rclpy
+    end = time.monotonic() + wall_limit
+    while state.get("t", 0.0) < until:
+        rclpy.spin_once(node, timeout_sec=0.05)
+        assert time.monotonic() < end, f"sim time stopped at {state.get('t')} s, short of {until} s"
+
+
+@pytest.mark.timeout(600)
+def test_the_realtime_pipeline_records_learns_and_executes(graph, rclpy_node):
+    from std_msgs.msg import Float64MultiArray
+    from std_srvs.srv import Trigger
+
+    from dmp_hfpc.experiments.runner import Condition, Runner
+    from dmp_hfpc.ft_sensor import SensorNoise
+    from dmp_hfpc.simulation import SimSession, execute_task
+    from dmp_hfpc.task import load_task
+    from dmp_hfpc.world import SceneConfig
+    from dmp_hfpc_msgs.msg import ControllerState
+    from dmp_hfpc_msgs.srv import (ExecuteTask, LearnTask, ResetScene, RunDemonstration, SetControlMode,
+                                   StartRecording, StopRecording)
+    work, nodes = graph
+    node = rclpy_node
+    state, timing = {}, []
+    node.create_subscription(ControllerState, "/hybrid_controller/state",
+                             lambda m: state.__setitem__("t", m.header.stamp.sec + m.header.stamp.nanosec * 1e-9), 10)
+    node.create_subscription(Float64MultiArray, "/sim/timing", lambda m: timing.append(list(m.data)), 10)
+
+    assert call(node, ResetScene, "/sim/reset_scene", ResetScene.Request(start_pose="slide"), wait=60).success
+    assert call(node, SetControlMode, "/hybrid_controller/set_mode",
+                SetControlMode.Request(mode=ControllerState.MODE_GRAVITY_COMPENSATION), wait=60).success
+    _sim_time(node, state, 0.0)
+    _sim_time(node, state, state["t"] + 0.5)
+    assert call(node, Trigger, "/ft_sensor/tare", Trigger.Request()).success
+    bag = work / "bags" / "slide"
+    assert call(node, StartRecording, "/recorder/start", StartRecording.Request(bag_path=str(bag)), wait=60).success
+    demo = call(node, RunDemonstration, "/sim/run_demonstration", RunDemonstration.Request(task="slide"))
+    assert demo.success, demo.message
+    _sim_time(node, state, demo.start.sec + demo.start.nanosec * 1e-9 + demo.duration + 0.3)
+    assert call(node, StopRecording, "/recorder/stop", StopRecording.Request()).success
+    learned = call(node, LearnTask, "/dmp_server/learn", LearnTask.Request(bag_path=str(bag), task_name="slide"),
+                   timeout=120)
+    assert learned.success, learned.message
+    assert call(node, SetControlMode, "/hybrid_controller/set_mode",
+                SetControlMode.Request(mode=ControllerState.MODE_GRAVITY_COMPENSATION)).success
+    reset = call(node, ResetScene, "/sim/reset_scene", ResetScene.Request(start_pose="slide"))
+    assert reset.success, reset.message
+    assert call(node, SetControlMode, "/hybrid_controller/set_mode",
+                SetControlMode.Request(mode=ControllerState.MODE_HOLD)).success
+    r = call(node, ExecuteTask, "/dmp_server/execute", ExecuteTask.Request(task_name="slide"), timeout=300)
+    assert r.success, r.message                       # finished: no safety stop
+    _sim_time(node, state, state["t"] + 10.0)         # the window after the run is reported too
+    for name, n in nodes.items():
+        assert n.alive(), f"{name} died:\n{n.output()[-3000:]}"
+
+    # The same learned task in lockstep (in process), from the same start pose.
+    runner = Runner()
+    sim = runner.sim
+    session = SimSession(SceneConfig(surface="sandpaper"),
+                         SensorNoise(float(sim["noise_force"]), float(sim["noise_torque"]), np.zeros(6), int(sim["seed"])))
+    task = load_task(work / "tasks" / "slide.json")
+    outcome = execute_task(session, task, Condition("ours").extensions(runner.params), "learned", gains=runner.gains,
+                           start_joints=session.start_configuration("slide"), setpoint_rate=runner.setpoint_rate,
+                           evaluation=runner.evaluation, command_timeout=runner.command_timeout)
+    assert outcome.status == "done", outcome.message
+    from dmp_hfpc.execution import metrics
+    lockstep_rms = metrics(outcome.recorder)["force_error_rms"]
+    assert r.metrics.force_error_rms <= 1.5 * lockstep_rms, (r.metrics.force_error_rms, lockstep_rms)
+
+    late = [w[3] for w in timing]          # every 10,000 steps: recording, learning, executing
+    print(f"realtime: force error RMS along C z {r.metrics.force_error_rms:.3f} N (lockstep {lockstep_rms:.3f} N); "
+          f"steps over 1.5 ms per 10,000, per window: {late}; phases {[p.type for p in learned.phases]} "
+          f"{[round(p.end_time - p.start_time, 2) for p in learned.phases]} s")
+    assert len(late) >= 2, f"only {len(late)} /sim/timing window(s) reported"
+    assert np.mean(late) < LATE_PER_10K, f"steps over 1.5 ms per 10,000, per window: {late}"
