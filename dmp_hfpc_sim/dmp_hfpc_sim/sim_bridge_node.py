@@ -10,7 +10,8 @@ and, for monitoring, every `monitor_decimation` steps: /ft_sensor/wrench_filtere
   frame base, ground truth) and /sim/contact_wrench (geometry_msgs/WrenchStamped,
   frame base, ground truth force on the scene);
 once a second /sim/real_time_factor (std_msgs/Float64), and every 10,000 steps
-/sim/timing (the step period's statistics).
+/sim/timing (the step period's statistics).  A topic that nobody subscribes is
+not published.
 Subscribes /hybrid_controller/effort_command (dmp_hfpc_msgs/JointEffortCommand).
 Services: /sim/reset_scene (ResetScene), /sim/run_demonstration (RunDemonstration),
   /ft_sensor/tare (std_srvs/Trigger).
@@ -26,6 +27,9 @@ Modes (parameter `mode`):
   subscription keeps only that one); a command that arrived more than
   `command_timeout` s (wall) ago, or answers a state more than `command_timeout`
   s (sim) old, trips the watchdog into the safe hold.
+Composed with the controller (a `local_answer`, dmp_hfpc_bringup.loop), each
+state is answered by a call in process and the effort topic is not taken:
+lockstep then steps at once, realtime at the next tick of wall time.
 """
 from __future__ import annotations
 
