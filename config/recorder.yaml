@@ -16,3 +16,6 @@ recorder:
     queue_depth: 1000
     # How often to look for topics that were not advertised yet (s).
     discovery_period: 0.1
+    # start waits up to this long (s, wall) for every recorded topic's publishers to
+    # match the new subscriptions: what is published before that is never received.
+    match_timeout: 2.0

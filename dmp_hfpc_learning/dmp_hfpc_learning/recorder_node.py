@@ -13,6 +13,7 @@ the process exits.
 """
 from __future__ import annotations
 
+import time
 from datetime import datetime
 from pathlib import Path
 
@@ -40,6 +41,7 @@ class Recorder(Node):
         self.declare_parameter("output_dir", "bags")
         self.declare_parameter("queue_depth", 1000)
         self.declare_parameter("discovery_period", 0.1)
+        self.declare_parameter("match_timeout", 2.0)
         self._depth = int(self.get_parameter("queue_depth").value)
         self._typestore = make_typestore()
         self._bag: BagWriter | None = None
@@ -82,14 +84,32 @@ class Recorder(Node):
         if sim_time:
             self._clock_sub = self.create_subscription(Clock, "/clock", self._on_clock, 10)
         self._discover()
+        unmatched = self._wait_for_matches(float(self.get_parameter("match_timeout").value))
         pending = [t for t in topics if t not in self._recorded]
         response.success = True
         response.bag_path = str(path)
         response.message = f"recording {len(topics)} topic(s) into {path}, " + (
             "log times from /clock" if sim_time else "log times from the wall clock (no /clock)") + (
-            f"; waiting for {', '.join(pending)} to appear" if pending else "")
+            f"; waiting for {', '.join(pending)} to appear" if pending else "") + (
+            f"; not yet matched by every publisher: {', '.join(unmatched)}" if unmatched else "")
         self.get_logger().info(response.message)
         return response
+
+    def _wait_for_matches(self, timeout: float) -> list[str]:
+        """Wait until each recording subscription (and /clock's) has matched every
+        publisher the graph knows on its topic, at most timeout s (wall); returns the
+        topics still unmatched.  A message published before its subscription matched
+        never reaches it: without the wait, a demonstration started as soon as start
+        answered lost its first second under load."""
+        subs = {t: sub for t, sub in self._recorded.items() if sub is not None}
+        if self._clock_sub is not None:
+            subs["/clock"] = self._clock_sub
+        end = time.monotonic() + timeout
+        while True:
+            unmatched = [t for t, sub in subs.items() if sub.get_publisher_count() < self.count_publishers(t)]
+            if not unmatched or time.monotonic() > end:
+                return unmatched
+            time.sleep(0.01)
 
     def _on_stop(self, request: StopRecording.Request, response: StopRecording.Response):
         if self._bag is None:
