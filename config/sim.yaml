@@ -31,3 +31,5 @@ sim_bridge:
     # /sim/contact_wrench) every this many steps; the loop needs only /joint_states
     # and /ft_sensor/wrench, which go every step.
     monitor_decimation: 10
+    # Steps per /sim/timing report (the step period's p50, p99, max and late steps).
+    timing_window: 10000

@@ -9,8 +9,8 @@ and, for monitoring, every `monitor_decimation` steps: /ft_sensor/wrench_filtere
   (the paper's 1.5 Hz low-pass of the reading), /sim/tool_pose (geometry_msgs/PoseStamped,
   frame base, ground truth) and /sim/contact_wrench (geometry_msgs/WrenchStamped,
   frame base, ground truth force on the scene);
-once a second /sim/real_time_factor (std_msgs/Float64), and every 10,000 steps
-/sim/timing (the step period's statistics).  A topic that nobody subscribes is
+once a second /sim/real_time_factor (std_msgs/Float64), and every `timing_window`
+steps /sim/timing (the step period's statistics).  A topic that nobody subscribes is
 not published.
 Subscribes /hybrid_controller/effort_command (dmp_hfpc_msgs/JointEffortCommand).
 Services: /sim/reset_scene (ResetScene), /sim/run_demonstration (RunDemonstration),
@@ -62,7 +62,6 @@ MODES = ("lockstep", "realtime")
 # Composed (a local controller answers in process), lockstep: the executor is spun
 # once every this many steps, for services and timers (a spin costs ~100 us here).
 LOCAL_SPIN_EVERY = 10
-TIMING_WINDOW = 10_000      # steps per /sim/timing report
 PUBLISH_DEPTH = 1000        # messages of history per published topic (1 s at 1 kHz)
 
 
@@ -89,6 +88,7 @@ class SimBridge(Node):
         p("lockstep_timeout", 5.0)
         p("safe_hold_damping", 2.0)
         p("monitor_decimation", 10)
+        p("timing_window", 10_000)
         self.mode = self._param("mode")
         if self.mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {self.mode!r}")
@@ -106,6 +106,9 @@ class SimBridge(Node):
         self.monitor_decimation = int(self._param("monitor_decimation"))
         if self.monitor_decimation < 1:
             raise ValueError(f"monitor_decimation must be at least 1, got {self.monitor_decimation}")
+        self.timing_window = int(self._param("timing_window"))
+        if self.timing_window < 100:
+            raise ValueError(f"timing_window must be at least 100 steps, got {self.timing_window}")
         self._steps = 0
 
         # Reliable delivery only holds within the writer's history: 1 s of it lets a
@@ -289,7 +292,7 @@ class SimBridge(Node):
             now = time.monotonic()
             periods.append(now - last_step)
             last_step = now
-            if len(periods) >= TIMING_WINDOW:
+            if len(periods) >= self.timing_window:
                 self._report_timing(periods)
                 periods = []
             if now - wall0 >= 1.0:
@@ -299,7 +302,7 @@ class SimBridge(Node):
 
     def _report_timing(self, periods: list[float]) -> None:
         """Publish [p50, p99, max] of the step period (s, wall) and the missed deadlines
-        (periods over 1.5 dt) per 10,000 steps, over the last TIMING_WINDOW steps."""
+        (periods over 1.5 dt) per 10,000 steps, over the last timing_window steps."""
         p = np.array(periods)
         missed = float(np.sum(p > 1.5 * self.dt)) * 10_000 / len(p)
         stats = [float(np.percentile(p, 50)), float(np.percentile(p, 99)), float(p.max()), missed]

@@ -2,8 +2,9 @@
 recorder record a slide on sandpaper, learn it and execute it at 1 kHz of wall time.
 The execution finishes; its force error RMS along C z is within 1.5x of the same
 task's lockstep run (the in-process loop: test_lockstep shows the two are one), and
-fewer than 3 % of the simulator's steps miss 1.5 ms.  The bounds are loose because
-CI machines are shared; benchmarks/bench_graph.py --mode realtime gives the figures."""
+fewer than 3 % of the simulator's steps during the execution miss 1.5 ms (its
+/sim/timing every 1,000 steps).  The bounds are loose because CI machines are
+shared; benchmarks/bench_graph.py --mode realtime gives the figures."""
 from __future__ import annotations
 
 import time
@@ -16,14 +17,16 @@ from .conftest import NodeProcess, call
 pytestmark = pytest.mark.graph
 
 ROOT = __import__("pathlib").Path(__file__).resolve().parents[2]
-LATE_PER_10K = 300             # 3 % of the pipeline's steps over 1.5 ms
+LATE_PER_10K = 300             # 3 % of the execution's steps over 1.5 ms
+TIMING_WINDOW = 1000           # steps per /sim/timing report
 
 
 @pytest.fixture(scope="module")
 def graph(tmp_path_factory):
     work = tmp_path_factory.mktemp("realtime")
     loop = NodeProcess(["bash", str(ROOT / "scripts" / "loop.sh"), "-p", "mode:=realtime", "-p",
-                        "sync_setpoints:=false", "-p", "surface:=sandpaper", "-p", "start_pose:=slide"],
+                        "sync_setpoints:=false", "-p", "surface:=sandpaper", "-p", "start_pose:=slide",
+                        "-p", f"timing_window:={TIMING_WINDOW}"],
                        work / "loop.log", work)
     recorder = NodeProcess(["bash", str(ROOT / "scripts" / "recorder.sh")], work / "recorder.log", work)
     yield work, {"loop": loop, "recorder": recorder}
@@ -80,9 +83,10 @@ def test_the_realtime_pipeline_records_learns_and_executes(graph, rclpy_node):
     assert reset.success, reset.message
     assert call(node, SetControlMode, "/hybrid_controller/set_mode",
                 SetControlMode.Request(mode=ControllerState.MODE_HOLD)).success
+    windows = len(timing)
     r = call(node, ExecuteTask, "/dmp_server/execute", ExecuteTask.Request(task_name="slide"), timeout=300)
+    during = timing[windows:]                         # the windows reported while it ran
     assert r.success, r.message                       # finished: no safety stop
-    _sim_time(node, state, state["t"] + 10.0)         # the window after the run is reported too
     for name, n in nodes.items():
         assert n.alive(), f"{name} died:\n{n.output()[-3000:]}"
 
@@ -100,9 +104,10 @@ def test_the_realtime_pipeline_records_learns_and_executes(graph, rclpy_node):
     lockstep_rms = metrics(outcome.recorder)["force_error_rms"]
     assert r.metrics.force_error_rms <= 1.5 * lockstep_rms, (r.metrics.force_error_rms, lockstep_rms)
 
-    late = [w[3] for w in timing]          # every 10,000 steps: recording, learning, executing
+    late = [w[3] for w in during]
+    before = [w[3] for w in timing[:windows]]
     print(f"realtime: force error RMS along C z {r.metrics.force_error_rms:.3f} N (lockstep {lockstep_rms:.3f} N); "
-          f"steps over 1.5 ms per 10,000, per window: {late}; phases {[p.type for p in learned.phases]} "
-          f"{[round(p.end_time - p.start_time, 2) for p in learned.phases]} s")
-    assert len(late) >= 2, f"only {len(late)} /sim/timing window(s) reported"
+          f"steps over 1.5 ms per 10,000, per 1,000-step window, executing: {late}, recording and learning: "
+          f"{before}; phases {[round(p.end_time - p.start_time, 2) for p in learned.phases]} s")
+    assert len(late) >= 5, f"only {len(late)} /sim/timing window(s) reported during a 10 s execution"
     assert np.mean(late) < LATE_PER_10K, f"steps over 1.5 ms per 10,000, per window: {late}"
