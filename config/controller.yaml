@@ -52,3 +52,8 @@ hybrid_controller:
     # A state that waited this long (s, wall) for its reading or setpoint is a
     # watchdog fault: logged, and the arm held.
     sync_timeout: 2.0
+    # The process's CPU affinity and priority (dmp_hfpc_ros/scheduling.py), when the
+    # controller runs in its own process (graph.sh --separate); the defaults leave them.
+    # cpu_affinity: [0]
+    nice: 0
+    realtime_priority: 0

@@ -33,3 +33,8 @@ sim_bridge:
     monitor_decimation: 10
     # Steps per /sim/timing report (the step period's p50, p99, max and late steps).
     timing_window: 10000
+    # The process's CPU affinity and priority (dmp_hfpc_ros/scheduling.py); the
+    # defaults leave them.  A negative nice or a realtime_priority needs CAP_SYS_NICE.
+    # cpu_affinity: [1]
+    nice: 0
+    realtime_priority: 0

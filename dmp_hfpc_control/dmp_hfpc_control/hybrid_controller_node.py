@@ -35,6 +35,7 @@ from dmp_hfpc_msgs.msg import ControllerState, HybridCommand, JointEffortCommand
 from dmp_hfpc_msgs.srv import SetControlMode
 from dmp_hfpc_ros.conversions import command_from_msg, decode, set_wrench, stamp_from_ns, stamp_ns
 from dmp_hfpc_ros.pairing import STATE_INPUTS, StatePairing, subscribe_state_input
+from dmp_hfpc_ros.scheduling import apply_scheduling, declare_scheduling
 from dmp_hfpc_ros.service_guard import guarded
 from dmp_hfpc_ros.spinning import init, spin_events
 
@@ -61,6 +62,8 @@ class HybridControllerNode(Node):
         self.declare_parameter("sync_setpoints", True)
         self.declare_parameter("sync_timeout", 2.0)
         self.declare_parameter("setpoint_evaluation", "extrapolate")
+        if not local:                  # composed, the process is the simulator's to schedule
+            declare_scheduling(self)
         gains = HybridGains.from_parameters({n: self.get_parameter(n).value for n in GAIN_NAMES})
         initial = str(self.get_parameter("initial_mode").value)
         if initial not in SETTABLE_MODES:
@@ -100,6 +103,8 @@ class HybridControllerNode(Node):
         self.sync_timeout = float(self.get_parameter("sync_timeout").value)
         self._pairing = StatePairing()
         self._waiting_since = None              # wall time the first waiting state came in
+        if not local and (scheduled := apply_scheduling(self)):
+            self.get_logger().info(f"process scheduling: {scheduled}")
         self.get_logger().info(f"hybrid controller up, mode {initial}, Kf {gains.kf[2]}, KI {gains.ki[2]}, "
                                f"setpoints {evaluation}, " + ("in sync with the simulator's steps" if self.sync
                                                               else "answering at once"))

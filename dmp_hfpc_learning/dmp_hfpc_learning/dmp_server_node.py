@@ -47,11 +47,14 @@ from dmp_hfpc_ros.service_guard import guarded
 from dmp_hfpc_ros.spinning import STOP_POLL, init, running, spin_events
 
 
-def learn_from_bag(bag_path: str, name: str, params: DMPParameters, wrench_topic: str):
+def learn_from_bag(bag_path: str, name: str, params: DMPParameters, wrench_topic: str, cpus: set[int]):
     """Segment the bag's demonstration and learn the task (dmp_hfpc.task.Task).  Run in
     a child process: learning takes seconds of CPU, which in the composed loop's process
-    would hold the GIL that the 1 kHz loop needs; at a lower priority, so that on a
-    2-core machine the loop's process keeps its core."""
+    would hold the GIL that the 1 kHz loop needs.  The child leaves the loop's
+    scheduling (dmp_hfpc_ros.scheduling), which it inherits: the normal scheduler, the
+    CPUs the server started with, and a lower priority, so that the loop keeps its core."""
+    os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    os.sched_setaffinity(0, cpus)
     os.nice(10)
     demo = load_bag(bag_path, wrench_topic=wrench_topic, arm=BaxterArm())
     return learn_task(name, demo, params, metadata={"source": bag_path})
@@ -96,6 +99,7 @@ class DmpServer(Node):
                             ("pi_ies_beta", 0.001), ("n_basis", 50), ("alpha_z", 25.0)):
             self.declare_parameter(name, value)
         self.declare_parameter("halting_dimensions", ["z"])
+        self.cpus = os.sched_getaffinity(0)      # before a composed loop pins the process
         self.task_dir = Path(str(self.get_parameter("task_dir").value))
         self.log_dir = Path(str(self.get_parameter("log_dir").value))
         qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
@@ -232,7 +236,7 @@ class DmpServices(Node):
             params = DMPParameters(alpha_z=float(s.param("alpha_z")), n_basis=int(s.param("n_basis")))
             with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
                 task = pool.submit(learn_from_bag, request.bag_path, request.task_name, params,
-                                   str(s.param("wrench_topic"))).result()
+                                   str(s.param("wrench_topic")), s.cpus).result()
             save_task(task, path)
         except (ValueError, OSError) as exc:       # BagError and TaskFormatError are ValueErrors
             response.success, response.message = False, f"learn failed: {exc}"

@@ -55,6 +55,7 @@ from dmp_hfpc_msgs.msg import ArmState, JointEffortCommand
 from dmp_hfpc_msgs.srv import ResetScene, RunDemonstration
 from dmp_hfpc_ros.conversions import decode, efforts_in_order, set_wrench, stamp_from_seconds, stamp_ns
 from dmp_hfpc_ros.pairing import ARM_STATE_TOPIC
+from dmp_hfpc_ros.scheduling import apply_scheduling, declare_scheduling
 from dmp_hfpc_ros.service_guard import guarded
 from dmp_hfpc_ros.spinning import STOP_POLL, GcPauses, init, running
 
@@ -89,6 +90,7 @@ class SimBridge(Node):
         p("safe_hold_damping", 2.0)
         p("monitor_decimation", 10)
         p("timing_window", 10_000)
+        declare_scheduling(self)
         self.mode = self._param("mode")
         if self.mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {self.mode!r}")
@@ -139,6 +141,8 @@ class SimBridge(Node):
         self.watchdog_trips = 0
         self._epoch = 0             # bumped by every service that replaces the world's state
         self._msgs = self._preallocate()
+        if scheduled := apply_scheduling(self):
+            self.get_logger().info(f"process scheduling: {scheduled}")
         self.get_logger().info(f"simulating {cfg.scene} ({cfg.surface}, table {cfg.table_height} m) in "
                                f"{self.mode} mode at {self.rate:.0f} Hz")
 

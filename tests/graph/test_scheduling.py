@@ -1,0 +1,56 @@
+"""The 1 kHz process's CPU affinity and niceness by parameter (dmp_hfpc_ros.scheduling):
+applied to the process as asked, and a CPU the machine lacks refused at start."""
+from __future__ import annotations
+
+import os
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.graph
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _descendant(pid: int, marker: str) -> int | None:
+    """The process below pid whose command line holds marker."""
+    todo = [pid]
+    while todo:
+        p = todo.pop()
+        try:
+            if marker in Path(f"/proc/{p}/cmdline").read_bytes().decode(errors="replace"):
+                return p
+        except FileNotFoundError:
+            continue
+        out = subprocess.run(["pgrep", "-P", str(p)], capture_output=True, text=True).stdout.split()
+        todo += [int(c) for c in out]
+    return None
+
+
+def test_the_loop_runs_on_the_cpus_and_at_the_niceness_asked(start_node, tmp_path):
+    cpu = max(os.sched_getaffinity(0))
+    node = start_node(["bash", str(ROOT / "scripts" / "loop.sh"), "-p", f"cpu_affinity:=[{cpu}]", "-p", "nice:=5"],
+                      "loop", cwd=tmp_path)
+    end = time.monotonic() + 60
+    while "process scheduling" not in node.output():
+        assert node.alive(), node.output()
+        assert time.monotonic() < end, node.output()
+        time.sleep(0.2)
+    assert f"process scheduling: CPUs [{cpu}], nice +5" in node.output()
+    pid = _descendant(node.proc.pid, "dmp_hfpc_bringup")
+    assert pid is not None
+    status = Path(f"/proc/{pid}/status").read_text()
+    assert f"Cpus_allowed_list:\t{cpu}\n" in status
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    assert int(fields[16]) == 5                         # the niceness
+
+
+def test_a_cpu_the_machine_lacks_is_refused_at_start(start_node, tmp_path):
+    missing = max(os.sched_getaffinity(0)) + 64
+    node = start_node(["bash", str(ROOT / "scripts" / "sim.sh"), "-p", f"cpu_affinity:=[{missing}]"], "sim",
+                      cwd=tmp_path)
+    node.proc.wait(timeout=60)
+    assert node.proc.returncode != 0
+    assert f"cpu_affinity [{missing}]: this machine's CPUs are" in node.output()
