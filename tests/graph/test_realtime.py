@@ -1,10 +1,12 @@
 """Realtime, end to end: the composed loop (scripts/loop.sh, mode:=realtime) and the
 recorder record a slide on sandpaper, learn it and execute it at 1 kHz of wall time.
 The execution finishes; its force error RMS along C z is within 1.5x of the same
-task's lockstep run (the in-process loop: test_lockstep shows the two are one), and
-fewer than 3 % of the simulator's steps during the execution miss 1.5 ms (its
-/sim/timing every 1,000 steps).  The bounds are loose because CI machines are
-shared; benchmarks/bench_graph.py --mode realtime gives the figures."""
+task's lockstep run (the in-process loop: test_lockstep shows the two are one).
+The share of the execution's steps that miss 1.5 ms (the simulator's /sim/timing,
+every 1,000 steps) is printed (`-s`), not asserted: it measures the host as much as
+the code (1.1-1.3 % on a quiet machine, 13-20 % on the same machine when its
+in-process loop ran 1.4x slower), and performance targets live in the benchmark
+(benchmarks/bench_graph.py --mode realtime)."""
 from __future__ import annotations
 
 import time
@@ -17,7 +19,6 @@ from .conftest import NodeProcess, call
 pytestmark = pytest.mark.graph
 
 ROOT = __import__("pathlib").Path(__file__).resolve().parents[2]
-LATE_PER_10K = 300             # 3 % of the execution's steps over 1.5 ms
 TIMING_WINDOW = 1000           # steps per /sim/timing report
 
 
@@ -110,4 +111,3 @@ def test_the_realtime_pipeline_records_learns_and_executes(graph, rclpy_node):
           f"steps over 1.5 ms per 10,000, per 1,000-step window, executing: {late}, recording and learning: "
           f"{before}; phases {[round(p.end_time - p.start_time, 2) for p in learned.phases]} s")
     assert len(late) >= 5, f"only {len(late)} /sim/timing window(s) reported during a 10 s execution"
-    assert np.mean(late) < LATE_PER_10K, f"steps over 1.5 ms per 10,000, per window: {late}"
