@@ -57,7 +57,7 @@ def main(args: list[str] | None = None) -> None:
     executor = EventsExecutor()
     executor.add_node(controller)
     executor.add_node(server)
-    serve(sim, executor, each=controller.flush, on_exit=start_services(server), hosted=(server, controller))
+    serve(sim, executor, on_exit=start_services(server), hosted=(server, controller))
 
 
 if __name__ == "__main__":

@@ -128,8 +128,8 @@ class SimBridge(Node):
         self.command_topic = "/hybrid_controller/effort_command"
         # Lockstep takes every command in order; realtime only the newest: a backlog of
         # old ones would drive the arm with torques for where it was.
-        command_qos = qos if self.mode == "lockstep" else QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
         if local_answer is None:
+            command_qos = qos if self.mode == "lockstep" else QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
             self.create_subscription(JointEffortCommand, self.command_topic, self._on_command, command_qos, raw=True)
         self.create_service(ResetScene, "/sim/reset_scene", guarded(self, self._on_reset))
         self.create_service(RunDemonstration, "/sim/run_demonstration", guarded(self, self._on_demo))
@@ -213,14 +213,11 @@ class SimBridge(Node):
             self.pub_contact.publish(c)
         return stamp_ns(stamp)
 
-    def run(self, executor, each=None) -> None:
+    def run(self, executor) -> None:
         """The simulation loop, on the calling thread; callbacks (commands, services)
-        run inside executor.spin_once between steps, so no locking is needed; `each`
-        (if given) is called after every spin."""
+        run inside executor.spin_once between steps, so no locking is needed."""
         def spin(timeout: float) -> None:
             executor.spin_once(timeout_sec=timeout)
-            if each is not None:
-                each()
 
         def wait_for_tick() -> None:
             nonlocal next_tick
@@ -396,16 +393,15 @@ class SimBridge(Node):
 
 
 
-def serve(node: SimBridge, executor=None, each=None, on_exit=None, hosted=()) -> None:
+def serve(node: SimBridge, executor=None, on_exit=None, hosted=()) -> None:
     """Run the simulation loop until SIGINT/SIGTERM, then clean up.  The executor may
     hold other nodes of this process (`hosted`, destroyed after `on_exit`): their
-    callbacks then run between the steps, on this thread; `each` runs after every
-    spin (e.g. the hybrid controller's sync watchdog)."""
+    callbacks then run between the steps, on this thread."""
     executor = executor or EventsExecutor()
     executor.add_node(node)
     pauses = GcPauses()
     try:
-        node.run(executor, each)
+        node.run(executor)
     finally:
         node.get_logger().info(pauses.summary())
         if on_exit is not None:
