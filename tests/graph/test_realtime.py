@@ -20,6 +20,7 @@ pytestmark = pytest.mark.graph
 
 ROOT = __import__("pathlib").Path(__file__).resolve().parents[2]
 TIMING_WINDOW = 1000           # steps per /sim/timing report
+HOLD = 2.0                     # s of sim time from the reset to the run's start, in the graph and in process
 
 
 @pytest.fixture(scope="module")
@@ -85,7 +86,9 @@ def test_the_realtime_pipeline_records_learns_and_executes(graph, rclpy_node):
     assert call(node, SetControlMode, "/hybrid_controller/set_mode",
                 SetControlMode.Request(mode=ControllerState.MODE_HOLD)).success
     windows = len(timing)
-    r = call(node, ExecuteTask, "/dmp_server/execute", ExecuteTask.Request(task_name="slide"), timeout=300)
+    start = reset.stamp.sec + reset.stamp.nanosec * 1e-9 + HOLD     # both runs start HOLD s after their reset
+    r = call(node, ExecuteTask, "/dmp_server/execute", ExecuteTask.Request(task_name="slide", start_time=start),
+             timeout=300)
     during = timing[windows:]                         # the windows reported while it ran
     assert r.success, r.message                       # finished: no safety stop
     for name, n in nodes.items():
@@ -99,7 +102,7 @@ def test_the_realtime_pipeline_records_learns_and_executes(graph, rclpy_node):
     task = load_task(work / "tasks" / "slide.json")
     outcome = execute_task(session, task, Condition("ours").extensions(runner.params), "learned", gains=runner.gains,
                            start_joints=session.start_configuration("slide"), setpoint_rate=runner.setpoint_rate,
-                           evaluation=runner.evaluation, command_timeout=runner.command_timeout)
+                           evaluation=runner.evaluation, command_timeout=runner.command_timeout, hold_time=HOLD)
     assert outcome.status == "done", outcome.message
     from dmp_hfpc.execution import metrics
     lockstep_rms = metrics(outcome.recorder)["force_error_rms"]
