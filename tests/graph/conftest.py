@@ -79,15 +79,21 @@ def call(node, srv_type, name: str, request, wait: float = 20.0, timeout: float 
     import rclpy
     clients = node.__dict__.setdefault("_test_clients", {})       # they go with the node
     client = clients.get((srv_type, name))
-    if client is None:
+    first = client is None
+    if first:
         client = clients[(srv_type, name)] = node.create_client(srv_type, name)
     assert client.wait_for_service(timeout_sec=wait), f"service {name} did not appear"
-    future = client.call_async(request)
-    rclpy.spin_until_future_complete(node, future, timeout_sec=timeout)
-    if not future.done():
+    for _ in range(2):
+        future = client.call_async(request)
+        rclpy.spin_until_future_complete(node, future, timeout_sec=timeout)
+        if future.done():
+            return future.result()
         client.remove_pending_request(future)
-    assert future.done(), f"service {name} did not answer within {timeout} s"
-    return future.result()
+        # A new client's first response can still be lost to the match race above (the
+        # server logs "failed to send response"); that one request is sent once more.
+        if not first:
+            break
+    pytest.fail(f"service {name} did not answer within {timeout} s")
 
 
 def ros2(*args: str, timeout: float = 60.0, **kw) -> subprocess.CompletedProcess:
