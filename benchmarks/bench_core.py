@@ -11,6 +11,7 @@ import numpy as np
 
 from dmp_hfpc.cdmp import QuaternionDMP, angle_between
 from dmp_hfpc.control import HybridCommandSet, HybridController
+from dmp_hfpc.control_kernel import CompiledHybridController, compile_kernel
 from dmp_hfpc.constraint_frame import force_demo
 from dmp_hfpc.dmp import DMP, DMPParameters, fit_weights
 from dmp_hfpc.robot import BaxterArm
@@ -78,21 +79,29 @@ def main() -> None:
 
     arm = BaxterArm()
     q = np.array([0.5, -0.2, 0.0, 1.9, 0.0, 0.9, 0.0])
-    ctl = HybridController(arm, posture=q)
     arm.update(q, np.zeros(7))
     cmd = HybridCommandSet(pose=arm.tool_pose().copy(), selection=np.array([1, 1, 0, 1, 1, 1.0]),
                            wrench=np.array([0, 0, -2.0, 0, 0, 0]))
-    ticks = []
-    rng = np.random.default_rng(0)
-    for _ in range(5000):
-        dq = rng.normal(0, 0.05, 7)
-        w = np.array([0, 0, -2.0 + rng.normal(0, 0.1), 0, 0, 0])
-        t0 = time.perf_counter()
-        ctl.compute(q, dq, cmd, w)
-        ticks.append(time.perf_counter() - t0)
-    ticks = np.array(ticks[100:]) * 1e6
-    print(f"control-law tick (dynamics included): median {np.median(ticks):.1f} us, "
-          f"p99 {np.percentile(ticks, 99):.1f} us (target median <= 100 us)")
+    print(f"compiled control law: loaded in {compile_kernel():.2f} s (compiled by scripts/setup.sh)")
+    for law in (HybridController, CompiledHybridController):
+        ctl = law(arm, posture=q)
+        for paced in (False, True):
+            ticks = []
+            rng = np.random.default_rng(0)
+            due = time.monotonic()
+            for _ in range(3000):
+                if paced:                         # as the 1 kHz loop runs it: caches go cold between
+                    due += 1e-3
+                    time.sleep(max(0.0, due - time.monotonic()))
+                dq = rng.normal(0, 0.05, 7)
+                w = np.array([0, 0, -2.0 + rng.normal(0, 0.1), 0, 0, 0])
+                t0 = time.perf_counter()
+                ctl.compute(q, dq, cmd, w, age=2e-3)
+                ticks.append(time.perf_counter() - t0)
+            ticks = np.array(ticks[100:]) * 1e6
+            print(f"control-law tick, {law.__name__}, {'paced at 1 kHz' if paced else 'back to back'} "
+                  f"(dynamics and the setpoint's evaluation included): median {np.median(ticks):.1f} us, "
+                  f"p99 {np.percentile(ticks, 99):.1f} us (target median <= 100 us)")
     task_step_benchmark()
 
 

@@ -17,7 +17,8 @@ from dmp_hfpc.robot import BaxterArm
 # The loop's parts as simulation.execute_task calls them, timed in place (no copy of the loop).
 PARTS = {"state": (simulation.SimSession, "state"), "run (DMP server's share)": (task_run.TaskRun, "tick"),
          "wrench": (BaxterArm, "contact_wrench"), "kinematics (place)": (BaxterArm, "place"),
-         "supervisor + control law": (supervisor.ControlSupervisor, "tick"), "physics": (simulation.SimSession, "step")}
+         "supervisor: update, wrench, law": (supervisor.ControlSupervisor, "tick_sensed"),
+         "physics": (simulation.SimSession, "step")}
 
 
 def tick_breakdown(runner: Runner) -> tuple[dict[str, float], int]:

@@ -100,6 +100,9 @@ else
   log "Python packages up to date"
 fi
 
+STEP="compile the control law (numba, cached beside its source)"
+"$VPY" -m dmp_hfpc.control_kernel || fail "dmp_hfpc.control_kernel did not compile"
+
 STEP="repair the wheels' build prefix"
 "$VPY" "$ROOT/scripts/repair_ros_prefix.py" --prefix "$VENV" >/dev/null \
   || fail "scripts/repair_ros_prefix.py failed"

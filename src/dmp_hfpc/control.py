@@ -32,11 +32,13 @@ URDF effort limits.
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
+from scipy.linalg.lapack import dposv
 
 from .robot import BaxterArm
 
@@ -112,7 +114,8 @@ def pose_error(x_d: pin.SE3, x: pin.SE3) -> np.ndarray:
 
 @dataclass
 class HybridCommandSet:
-    """One setpoint: desired pose/twist/accel (base), frame, S, desired wrench (base)."""
+    """One setpoint: desired pose/twist/accel (base), frame, S, desired wrench (base).
+    Not to be changed once the law has used it: what it derives from it is cached."""
 
     pose: pin.SE3
     twist: np.ndarray = field(default_factory=lambda: np.zeros(6))
@@ -121,6 +124,17 @@ class HybridCommandSet:
     selection: np.ndarray = field(default_factory=lambda: np.ones(6))
     wrench: np.ndarray = field(default_factory=lambda: np.zeros(6))
     ies_beta: float | None = None                                    # None = gains' value
+    _operators: tuple | None = field(default=None, init=False, repr=False, compare=False)
+
+    def operators(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(base_R6_C = blockdiag(base_R_C, base_R_C), Omega(S), Omega(I - S)), each (6, 6),
+        computed on first use: frame and selection are not to be changed after."""
+        if self._operators is None:
+            base_R6_C = np.zeros((6, 6))
+            base_R6_C[:3, :3] = base_R6_C[3:, 3:] = self.frame
+            Om = omega(self.selection, self.frame)
+            self._operators = (base_R6_C, Om, _EYE6 - Om)    # omega(1 - S) = I - omega(S)
+        return self._operators
 
 
 SETPOINT_EVALUATIONS = ("hold", "extrapolate")
@@ -137,7 +151,9 @@ def command_at(cmd: HybridCommandSet, dt: float, evaluation: str = "extrapolate"
     twist = cmd.twist + cmd.accel * dt
     step = cmd.twist * dt + cmd.accel * (0.5 * dt * dt)
     pose = pin.SE3(pin.exp3(step[3:]) @ cmd.pose.rotation, cmd.pose.translation + step[:3])
-    return HybridCommandSet(pose, twist, cmd.accel, cmd.frame, cmd.selection, cmd.wrench, cmd.ies_beta)
+    out = HybridCommandSet(pose, twist, cmd.accel, cmd.frame, cmd.selection, cmd.wrench, cmd.ies_beta)
+    out._operators = cmd.operators()          # same frame and selection: computed once per setpoint
+    return out
 
 
 @dataclass
@@ -147,10 +163,17 @@ class ControlOutput:
     force_error: np.ndarray     # (6,) F_d - F in base axes
     saturated: bool
     safety_stop: bool
+    tool_twist: np.ndarray      # (6,) measured J dq, base axes (m/s, rad/s)
+    setpoint_position: np.ndarray   # (3,) the setpoint's position at this tick (m, base)
+    controlled_error: np.ndarray    # (3,) Omega_lin (p_d - p): the position error on the position axes (m)
 
 
 class HybridController:
-    """eq. 1-4 on a BaxterArm; keeps the windowed force integral between ticks."""
+    """eq. 1-4 on a BaxterArm; keeps the windowed force integral between ticks.
+
+    The reference: written for reading, in numpy.  The hosts run
+    control_kernel.CompiledHybridController, the same law in one compiled call,
+    pinned to this one by tests/unit/test_control_kernel.py."""
 
     def __init__(self, arm: BaxterArm, gains: HybridGains = HybridGains(), dt: float = 1e-3,
                  posture: np.ndarray | None = None):
@@ -190,49 +213,55 @@ class HybridController:
         self._integral += sample
         return self._integral
 
-    def operational_space(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(J, M^-1, Lambda, J#) at the last update()."""
-        J = self.arm.jacobian()
-        Minv = self.arm.mass_matrix_inverse()
-        Lambda = np.linalg.inv(J @ Minv @ J.T + SINGULAR_DAMPING * np.eye(6))
-        return J, Minv, Lambda, Minv @ J.T @ Lambda
-
     def compute(self, q: np.ndarray, dq: np.ndarray, cmd: HybridCommandSet,
-                wrench: np.ndarray, update: bool = True) -> ControlOutput:
-        """Torques (7,) for state (q, dq), setpoint cmd and sensed wrench (6,) in base.
-        update=False when the caller has just run arm.update(q, dq) itself."""
+                wrench: np.ndarray, update: bool = True, age: float = 0.0) -> ControlOutput:
+        """Torques (7,) for state (q, dq), setpoint cmd evaluated age s after its stamp
+        (command_at, "extrapolate"; 0: as it is) and sensed wrench (6,) in base.
+        update=False when the caller has just run arm.update(q, dq) itself.
+
+        Eq. 1-4 gathered under one J^T, so that Lambda is never formed (one Cholesky
+        solve of Lambda^-1 = J M^-1 J^T) and neither is the 7 x 7 projector:
+        [I - (J# J)^T] tau_0 = tau_0 - J^T Lambda J M^-1 tau_0, as J# = M^-1 J^T Lambda
+        with M and Lambda symmetric.  So
+          tau = J^T [Lambda (Omega a + Omega~ Kv (xd_d - xd) - J M^-1 tau_0)
+                     + Omega~ (Kf (F_d - F) + KI integral)] + tau_0 + C dq + g,
+        a = Kp (x_d - x) + Kd (xd_d - xd) + xdd_d - dJ dq, Omega~ = Omega(I - S)."""
         g = self.gains
         arm = self.arm
         if update:
             arm.update(q, dq)
-        J, Minv, Lambda, Jsharp = self.operational_space()
-        x = arm.tool_pose()
-        xd = J @ dq
-        err = pose_error(cmd.pose, x)
-        Om = omega(cmd.selection, cmd.frame)
-        Om_f = _EYE6 - Om                               # = omega(1 - S): R (I - S) R^T = I - R S R^T
-        accel = g.kp * err + g.kd * (cmd.twist - xd) + cmd.accel - arm.jdot_qdot()
-        tau_x = J.T @ (Lambda @ (Om @ accel))
+        cmd = command_at(cmd, age)
+        J = arm.jacobian()
+        J_Minv = J @ arm.mass_matrix_inverse()
+        Lambda_inv = J_Minv @ J.T
+        Lambda_inv.flat[::7] += SINGULAR_DAMPING
+        err = pose_error(cmd.pose, arm.tool_pose())
+        tool_twist = J @ dq
+        twist_error = cmd.twist - tool_twist
+        base_R6_C, Om, Om_f = cmd.operators()
+        accel = g.kp * err + g.kd * twist_error + cmd.accel - arm.jdot_qdot()
         force_error = cmd.wrench - wrench
-        R = cmd.frame.T                                 # base -> C, for force and torque
-        to_C = lambda w: np.concatenate([R @ w[:3], R @ w[3:]])
         beta = g.ies_beta if cmd.ies_beta is None else cmd.ies_beta
-        integral_C = self.integrate(to_C(force_error), to_C(cmd.wrench), beta, 1.0 - cmd.selection)
-        integral = np.concatenate([cmd.frame @ integral_C[:3], cmd.frame @ integral_C[3:]])
-        tau_f = J.T @ (Om_f @ (g.kf * force_error + g.ki * integral)
-                       + Lambda @ (Om_f @ (g.force_damping * (cmd.twist - xd))))
+        integral = base_R6_C @ self.integrate(force_error @ base_R6_C, cmd.wrench @ base_R6_C, beta,
+                                              1.0 - cmd.selection)
         tau_0 = g.null_kp * (self.posture - q) - g.null_kd * dq
-        null = np.eye(arm.nq) - J.T @ Jsharp.T
+        _, through_lambda, info = dposv(Lambda_inv, Om @ accel + Om_f @ (g.force_damping * twist_error)
+                                        - J_Minv @ tau_0)
+        if info != 0:
+            raise ValueError(f"J M^-1 J^T is not positive definite (LAPACK dposv info {info}): "
+                             f"non-finite state? q = {q}")
         # The joint damping (0.7 N m s/rad) is left uncompensated: it is the plant's
         # own damping, which the force loop (the paper's Kf, KI) relies on; compensating
         # it on the position axes drove the sandpaper slide into the force limit.
-        tau = tau_f + tau_x + null @ tau_0 + arm.coriolis_gravity_torque(q)
+        tau = (J.T @ (through_lambda + Om_f @ (g.kf * force_error + g.ki * integral))
+               + tau_0 + arm.coriolis_gravity_torque(q))
         limit = arm.effort_limit
-        saturated = bool(np.any(np.abs(tau) > limit))
+        clipped = np.minimum(np.maximum(tau, -limit), limit)
         # The stop looks at |F| averaged over force_limit_window: the first millisecond
         # of an impact on the stiff simulated table reads c v (~45 N at 9 cm/s, the
         # contact damper) and would trip it however gently the contact then goes on.
-        self._force_history.append(float(np.linalg.norm(wrench[:3])))
+        self._force_history.append(math.hypot(*wrench[:3]))
         self.mean_contact_force = sum(self._force_history) / self._force_history.maxlen
         stop = self.mean_contact_force > g.force_limit
-        return ControlOutput(np.clip(tau, -limit, limit), err, force_error, saturated, stop)
+        return ControlOutput(clipped, err, force_error, bool((clipped != tau).any()), stop, tool_twist,
+                             cmd.pose.translation.copy(), Om[:3, :3] @ err[:3])

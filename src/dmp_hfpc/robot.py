@@ -154,6 +154,7 @@ class BaxterArm:
             pin.Frame("tool", joint, hand.placement * pin.SE3(np.eye(3), np.array([0, 0, tool.tip_offset])),
                       pin.FrameType.OP_FRAME))
         self.data = self.model.createData()
+        self._q = pin.neutral(self.model)                       # update()'s
         self._lower = np.tril_indices(self.model.nq, -1)      # Pinocchio fills the upper triangles
         self.effort_limit = self.model.effortLimit.copy()
         self.lower, self.upper = self.model.lowerPositionLimit.copy(), self.model.upperPositionLimit.copy()
@@ -163,12 +164,12 @@ class BaxterArm:
         return self.model.nq
 
     def update(self, q: np.ndarray, dq: np.ndarray) -> None:
-        """Kinematics, Jacobians, mass matrix, its inverse and gravity for (q, dq) (7,) rad, rad/s."""
+        """Kinematics, frames, Jacobians, mass matrix and C dq + g for (q, dq) (7,) rad, rad/s:
+        what the control law reads each tick.  M^-1 and g alone are computed when asked for."""
         m, d = self.model, self.data
         pin.computeAllTerms(m, d, q, dq)
-        pin.computeMinverse(m, d, q)
         pin.updateFramePlacements(m, d)
-        pin.computeGeneralizedGravity(m, d, q)
+        self._q = q
 
     def place(self, q: np.ndarray) -> None:
         """Frame placements only, for q (7,) rad: what tool_pose and contact_wrench need."""
@@ -198,7 +199,8 @@ class BaxterArm:
         return self._symmetric(self.data.M)
 
     def mass_matrix_inverse(self) -> np.ndarray:
-        """M^-1 (7, 7) by Pinocchio's ABA-based algorithm, after update()."""
+        """M^-1 (7, 7) by Pinocchio's ABA-based algorithm, at update()'s q."""
+        pin.computeMinverse(self.model, self.data, self._q)
         return self._symmetric(self.data.Minv)
 
     def _symmetric(self, upper: np.ndarray) -> np.ndarray:
@@ -206,10 +208,6 @@ class BaxterArm:
         out = upper.copy()
         out[self._lower] = out.T[self._lower]
         return out
-
-    def gravity(self) -> np.ndarray:
-        """(7,) generalised gravity g(q) (N m) after update()."""
-        return self.data.g.copy()
 
     def spring_torque(self, q: np.ndarray) -> np.ndarray:
         """(7,) passive torque of the shoulder spring at q (N m)."""
@@ -220,8 +218,8 @@ class BaxterArm:
         return tau
 
     def holding_torque(self, q: np.ndarray) -> np.ndarray:
-        """(7,) motor torque that holds the arm still at q: g(q) minus the spring, after update()."""
-        return self.data.g - self.spring_torque(q)
+        """(7,) motor torque that holds the arm still at q: g(q) minus the spring."""
+        return pin.computeGeneralizedGravity(self.model, self.data, q) - self.spring_torque(q)
 
     def coriolis_gravity_torque(self, q: np.ndarray) -> np.ndarray:
         """(7,) N m: C(q, dq) dq + g(q) less the spring, after update(q, dq)."""
