@@ -43,6 +43,20 @@ hybrid_controller:
     # The force loop's feedback: the raw wrench.  The 1.5 Hz-filtered wrench lags ~0.1 s,
     # which with KI = 70 drives the force loop into oscillation (see dmp_hfpc.simulation.execute_task).
     wrench_topic: /ft_sensor/wrench
+    # The motion envelope (dmp_hfpc/envelope.py), checked every tick in hybrid mode; a
+    # violation is a safety stop that holds the measured pose and ends the run:
+    # the setpoint's distance from the tool along the position-controlled axes (m),
+    max_position_error: 0.05
+    # how far the setpoint may move in one tick (m),
+    max_setpoint_step: 0.005
+    # the tool's linear speed (m/s),
+    max_tool_speed: 0.5
+    # and each setpoint's feedforward: linear speed (m/s) and acceleration (m/s^2),
+    # angular speed (rad/s) and acceleration (rad/s^2).
+    max_setpoint_speed: 0.6
+    max_setpoint_acceleration: 20.0
+    max_setpoint_angular_speed: 2.0
+    max_setpoint_angular_acceleration: 50.0
     # Mode at start: gravity_compensation, hold or hybrid.
     initial_mode: gravity_compensation
     # Lockstep (true): answer each state once the F/T reading of the same step and, on
@@ -57,3 +71,4 @@ hybrid_controller:
     # cpu_affinity: [0]
     nice: 0
     realtime_priority: 0
+    cpu_dma_latency: -1

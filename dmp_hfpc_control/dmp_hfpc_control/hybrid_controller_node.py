@@ -8,7 +8,8 @@ Subscribes /hybrid_controller/command (dmp_hfpc_msgs/HybridCommand).  Publishes
 answered) and /hybrid_controller/state (ControllerState, every
 `state_decimation` ticks).  Service /hybrid_controller/set_mode (SetControlMode).
 
-The law, the modes, the setpoint's evaluation between setpoints and the setpoint
+The law, the modes, the setpoint's evaluation between setpoints, the motion envelope
+(`max_position_error`, `max_setpoint_step`, `max_tool_speed`) and the setpoint
 watchdog are dmp_hfpc.supervisor's; this node converts messages and times things.
 With `sync_setpoints` (lockstep), a state is answered once the F/T reading of the
 same step and, on a setpoint tick (the last setpoint's next_stamp), the setpoint
@@ -29,11 +30,13 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from dmp_hfpc.control import GAIN_NAMES, SETPOINT_EVALUATIONS, HybridCommandSet, HybridGains
+from dmp_hfpc.envelope import ENVELOPE_NAMES, MotionEnvelope
 from dmp_hfpc.robot import ARM_JOINTS, BaxterArm
 from dmp_hfpc.supervisor import HOLD, HYBRID, SETTABLE_MODES, ControlSupervisor, TickResult
 from dmp_hfpc_msgs.msg import ControllerState, HybridCommand, JointEffortCommand
 from dmp_hfpc_msgs.srv import SetControlMode
 from dmp_hfpc_ros.conversions import command_from_msg, decode, set_wrench, stamp_from_ns, stamp_ns
+from dmp_hfpc_ros.liveliness import announcing
 from dmp_hfpc_ros.pairing import STATE_INPUTS, StatePairing, subscribe_state_input
 from dmp_hfpc_ros.scheduling import apply_scheduling, declare_scheduling
 from dmp_hfpc_ros.service_guard import guarded
@@ -53,6 +56,8 @@ class HybridControllerNode(Node):
         for name in GAIN_NAMES:
             value = getattr(defaults, name)
             self.declare_parameter(name, value.tolist() if isinstance(value, np.ndarray) else float(value))
+        for name in ENVELOPE_NAMES:
+            self.declare_parameter(name, float(getattr(MotionEnvelope(), name)))
         self.declare_parameter("command_timeout", 0.05)
         self.declare_parameter("state_timeout", 0.5)
         self.declare_parameter("state_decimation", 5)
@@ -72,13 +77,16 @@ class HybridControllerNode(Node):
         if evaluation not in SETPOINT_EVALUATIONS:
             raise ValueError(f"setpoint_evaluation must be one of {SETPOINT_EVALUATIONS}, got {evaluation!r}")
         self.arm = BaxterArm()
+        envelope = MotionEnvelope.from_parameters({n: self.get_parameter(n).value for n in ENVELOPE_NAMES})
         self.supervisor = ControlSupervisor(self.arm, gains, command_timeout=float(
-            self.get_parameter("command_timeout").value), mode=SETTABLE_MODES[initial], evaluation=evaluation)
+            self.get_parameter("command_timeout").value), mode=SETTABLE_MODES[initial], evaluation=evaluation,
+            envelope=envelope)
         self.state_timeout = float(self.get_parameter("state_timeout").value)
         self.decimation = max(1, int(self.get_parameter("state_decimation").value))
         qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         self.pub_effort = self.create_publisher(JointEffortCommand, "/hybrid_controller/effort_command", qos)
-        self.pub_state = self.create_publisher(ControllerState, "/hybrid_controller/state", qos)
+        # With a liveliness lease: the DMP server and execute clients learn that this node left.
+        self.pub_state = self.create_publisher(ControllerState, "/hybrid_controller/state", announcing(qos))
         self.sync = bool(self.get_parameter("sync_setpoints").value)
         # Lockstep answers every state; realtime only the newest (a backlog of old states
         # would answer the arm with torques for where it was).
@@ -100,6 +108,7 @@ class HybridControllerNode(Node):
         self._last_q = None
         self._stale_logged = False
         self._ticks = 0
+        self._bad_commands = 0                  # HybridCommands refused (logged: the first, then a count)
         self.sync_timeout = float(self.get_parameter("sync_timeout").value)
         self._pairing = StatePairing()
         self._waiting_since = None              # wall time the first waiting state came in
@@ -126,7 +135,13 @@ class HybridControllerNode(Node):
         try:
             cmd = command_from_msg(msg)
         except ValueError as exc:
-            self.get_logger().error(f"bad HybridCommand ignored: {exc}", throttle_duration_sec=1.0)
+            self._bad_commands += 1
+            if self._bad_commands == 1:
+                self.get_logger().error(f"bad HybridCommand ignored: {exc} (the first; the arm keeps the "
+                                        "last valid setpoint, or holds once it is command_timeout old)")
+            else:
+                self.get_logger().error(f"bad HybridCommand ignored: {exc} ({self._bad_commands} so far)",
+                                        throttle_duration_sec=1.0)
             return
         next_ns = stamp_ns(msg.next_stamp)
         self.supervisor.set_command(cmd, stamp_ns(msg.header.stamp) * 1e-9, next_ns * 1e-9 if next_ns else None)
@@ -196,9 +211,7 @@ class HybridControllerNode(Node):
 
     def _tick(self, t_ns: int, q: np.ndarray, dq: np.ndarray, reading: np.ndarray, start: float) -> TickResult:
         self._last_state_wall, self._last_q, self._stale_logged = time.monotonic(), q, False
-        self.arm.place(q)
-        wrench = self.arm.contact_wrench(reading)
-        result = self.supervisor.tick(t_ns * 1e-9, q, dq, wrench)
+        result = self.supervisor.tick_sensed(t_ns * 1e-9, q, dq, reading)
         stamp = stamp_from_ns(t_ns)
         elapsed = time.perf_counter() - start        # the compute: state in, law, torques out
         if self.pub_effort.get_subscription_count():
@@ -209,12 +222,13 @@ class HybridControllerNode(Node):
             self.pub_effort.publish(e)
         self._ticks += 1
         if self._ticks % self.decimation == 0 and self.pub_state.get_subscription_count():
-            self.pub_state.publish(self._state_msg(stamp, result, wrench, elapsed))
+            self.pub_state.publish(self._state_msg(stamp, result, elapsed))
         return result
 
-    def _state_msg(self, stamp, result, wrench: np.ndarray, elapsed: float) -> ControllerState:
+    def _state_msg(self, stamp, result: TickResult, elapsed: float) -> ControllerState:
         """The preallocated ControllerState, filled in place (every field, every time)."""
         s = self._state
+        wrench = result.wrench
         s.header.stamp = stamp
         s.state_stamp = stamp
         p, o = s.tool_pose.position, s.tool_pose.orientation
@@ -259,7 +273,6 @@ class HybridControllerNode(Node):
         if age > self.state_timeout:
             self._stale_logged = True
             self.get_logger().error(f"no joint state for {age:.2f} s: sending gravity compensation only")
-            self.arm.update(self._last_q, np.zeros(7))
             self._effort.effort = self.arm.holding_torque(self._last_q).tolist()
             self.pub_effort.publish(self._effort)
 

@@ -67,19 +67,25 @@ def set_wrench(wrench, values) -> None:
         t.x, t.y, t.z = float(values[3]), float(values[4]), float(values[5])
 
 
+UNIT_TOLERANCE = 0.01      # |q| of a commanded rotation may differ from 1 by this much (float32 and rounding)
+
+
 def _quaternion(q) -> tuple[float, float, float, float]:
-    """(w, x, y, z) of a geometry_msgs/Quaternion; a zero or non-finite one is a ValueError."""
+    """(w, x, y, z) of a geometry_msgs/Quaternion; ValueError for a non-finite one or one
+    that is not a unit quaternion (zero, or scaled: a sender's bug, not a rotation)."""
     values = (q.w, q.x, q.y, q.z)
     norm = math.sqrt(sum(v * v for v in values))
-    if not math.isfinite(norm) or norm < 1e-6:
-        raise ValueError(f"quaternion (x, y, z, w) = ({q.x}, {q.y}, {q.z}, {q.w}) is not a rotation")
+    if not math.isfinite(norm) or abs(norm - 1.0) > UNIT_TOLERANCE:
+        raise ValueError(f"quaternion (x, y, z, w) = ({q.x}, {q.y}, {q.z}, {q.w}) is not a rotation "
+                         f"(norm {norm:.3g}, a unit quaternion's is 1)")
     return values
 
 
 def command_from_msg(msg: HybridCommand) -> HybridCommandSet:
     """The control law's setpoint from a HybridCommand (base frame), through the core's
     conversion (execution.command_from_values); ValueError for NaN or inf anywhere, a
-    quaternion that is not a rotation, or a selection that is not six values."""
+    quaternion that is not a rotation, a selection that is not six values in [0, 1], or
+    an IES beta outside [0, 1]."""
     p, t, a = msg.pose.position, msg.twist, msg.accel
     selection = np.array(msg.selection, dtype=float)
     if selection.shape != (6,):
@@ -91,9 +97,12 @@ def command_from_msg(msg: HybridCommand) -> HybridCommandSet:
     values = np.concatenate([position, twist, accel, wrench, selection, [msg.ies_beta]])
     if not np.all(np.isfinite(values)):
         raise ValueError("NaN or inf in the command")
+    if np.any((selection < 0.0) | (selection > 1.0)):
+        raise ValueError(f"selection {selection.tolist()} outside [0, 1] (1 = position, 0 = force control)")
+    if not 0.0 <= msg.ies_beta <= 1.0:
+        raise ValueError(f"ies_beta {msg.ies_beta} outside [0, 1] (1 = IES off)")
     return command_from_values(position, _quaternion(msg.pose.orientation), twist, accel,
-                               _quaternion(msg.constraint_frame), np.clip(selection, 0.0, 1.0), wrench,
-                               float(msg.ies_beta))
+                               _quaternion(msg.constraint_frame), selection, wrench, float(msg.ies_beta))
 
 
 def fill_command(msg: HybridCommand, stamp: Time, sp: Setpoint) -> HybridCommand:

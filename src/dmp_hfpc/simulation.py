@@ -16,7 +16,8 @@ from .cdmp import matrix_from_quat
 from .control import HybridGains
 from .demonstration import Demonstration, from_robot_samples
 from .demonstrator import TOOL_DOWN, DemoScript, Demonstrator
-from .execution import ExecutionRecorder, command_from_setpoint
+from .envelope import MotionEnvelope
+from .execution import ExecutionRecorder
 from .ft_sensor import LOWPASS_CUTOFF, LowPass, SensorNoise
 from .robot import BaxterArm
 from .task import Task
@@ -241,7 +242,7 @@ class SimSession:
 @dataclass
 class RunOutcome:
     recorder: ExecutionRecorder
-    status: str              # "done" | "timeout" | "safety_stop" | "error"
+    status: str              # one of task_run.FINISHED
     message: str
 
 
@@ -251,7 +252,8 @@ def execute_task(session: SimSession, task: Task, extensions: Extensions | None 
                  filtered: bool = False, start_offset: np.ndarray | None = None,
                  start_joints: np.ndarray | None = None, setpoint_rate: float = SETPOINT_RATE,
                  evaluation: str = "extrapolate", command_timeout: float = COMMAND_TIMEOUT,
-                 hold_time: float = 0.0, tare: bool = False) -> RunOutcome:
+                 hold_time: float = 0.0, tare: bool = False,
+                 envelope: MotionEnvelope = MotionEnvelope()) -> RunOutcome:
     """Run a task on the simulator in process, as the ROS graph runs it: reset to the
     demonstrated start pose (plus goal_offset and start_offset (3,) m, base) or to
     start_joints (7,) rad, hold it for hold_time s (the controller in hold; with
@@ -277,7 +279,7 @@ def execute_task(session: SimSession, task: Task, extensions: Extensions | None 
         q0 = np.asarray(start_joints, dtype=float)
     session.reset(joint_positions=q0)
     supervisor = ControlSupervisor(arm, gains or HybridGains(), DT, command_timeout, mode=HOLD,
-                                   evaluation=evaluation)
+                                   evaluation=evaluation, envelope=envelope)
 
     def tick(on_state=None) -> None:
         st = session.state()
@@ -285,8 +287,7 @@ def execute_task(session: SimSession, task: Task, extensions: Extensions | None 
         reading = st.wrench_filtered if filtered else st.wrench
         if on_state is not None:
             on_state(t, st, reading)
-        arm.place(st.positions)
-        result = supervisor.tick(t, st.positions, st.velocities, arm.contact_wrench(reading))
+        result = supervisor.tick_sensed(t, st.positions, st.velocities, reading)
         if result.mode == SAFETY_STOP:
             run.stop("safety_stop", f"controller safety stop: {result.safety_reason}")
         session.step(result.tau)
@@ -302,7 +303,7 @@ def execute_task(session: SimSession, task: Task, extensions: Extensions | None 
         if t >= switch:
             sp = run.tick(t, st.positions, reading)
             if sp is not None:
-                supervisor.set_command(command_from_setpoint(sp), t, run.next_time)
+                supervisor.set_command(run.command, t, run.next_time)
 
     while not run.finished:
         tick(step_run)

@@ -15,6 +15,10 @@ is due (`setpoint_due` tells a host when to wait for it).  A mode can be set to
 take effect at a given time of the state's clock, so that a host switches at the
 same tick however late its request arrives.
 
+Motion envelope (envelope.MotionEnvelope): in HYBRID each tick's setpoint and the
+measured tool are checked against its limits; a violation stops as the force limit does
+(SAFETY_STOP, with the reason, holding the pose of that tick).
+
 Watchdog: in HYBRID a setpoint older than `command_timeout` (s of the state's
 clock) switches to holding the current pose (reported as command_stale) until
 a fresh setpoint arrives.  The held pose also becomes the null-space posture.  A joint jump of more than JOINT_JUMP between two
@@ -28,7 +32,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .control import SETPOINT_EVALUATIONS, ControlOutput, HybridCommandSet, HybridController, HybridGains, command_at
+from .control import SETPOINT_EVALUATIONS, ControlOutput, HybridCommandSet, HybridController, HybridGains
+from .control_kernel import CompiledHybridController
+from .envelope import MotionEnvelope
 from .robot import BaxterArm
 
 GRAVITY_COMPENSATION, HOLD, HYBRID, SAFETY_STOP = 0, 1, 2, 3
@@ -42,24 +48,30 @@ JOINT_JUMP = 0.05            # rad between two states (50 rad/s at 1 kHz): a tel
 
 @dataclass
 class TickResult:
-    tau: np.ndarray
-    output: ControlOutput | None
-    command: HybridCommandSet | None
+    tau: np.ndarray                     # (7,) N m
+    output: ControlOutput | None        # None in gravity compensation
+    command: HybridCommandSet | None    # the setpoint followed, as received (output has it at this tick)
     mode: int
     command_stale: bool
     safety_reason: str
+    wrench: np.ndarray | None = None    # (6,) the contact wrench, base (tick_sensed)
 
 
 class ControlSupervisor:
     def __init__(self, arm: BaxterArm, gains: HybridGains = HybridGains(), dt: float = 1e-3,
                  command_timeout: float = COMMAND_TIMEOUT, posture: np.ndarray | None = None,
-                 mode: int = GRAVITY_COMPENSATION, evaluation: str = "extrapolate"):
+                 mode: int = GRAVITY_COMPENSATION, evaluation: str = "extrapolate",
+                 envelope: MotionEnvelope = MotionEnvelope(), reference_law: bool = False):
+        """reference_law: run control.HybridController (numpy) instead of its compiled twin."""
         if evaluation not in SETPOINT_EVALUATIONS:
             raise ValueError(f"setpoint evaluation must be one of {SETPOINT_EVALUATIONS}, got {evaluation!r}")
         self.arm = arm
         self.evaluation = evaluation
-        self.controller = HybridController(arm, gains, dt, posture)
+        self.controller = (HybridController if reference_law else CompiledHybridController)(arm, gains, dt, posture)
         self.command_timeout = command_timeout
+        self.envelope = envelope
+        self._last_setpoint: np.ndarray | None = None   # the last HYBRID tick's setpoint position (m)
+        self._feedforward_violation = ""                # the envelope's verdict on the setpoint's twist, accel
         self.mode = mode
         self._hold: HybridCommandSet | None = None
         self._command: HybridCommandSet | None = None
@@ -93,6 +105,7 @@ class ControlSupervisor:
             self._hold = None
         self.mode = mode
         self.safety_reason = ""
+        self._last_setpoint = None
         self.controller.reset_integral()
         self.controller.reset_force_limit()
         self._stale_hold = None
@@ -104,6 +117,7 @@ class ControlSupervisor:
         """The setpoint stamped t (s); next_time: when the next one is due (None: none is)."""
         self._command, self._command_time = command, t
         self._next_setpoint = np.inf if next_time is None else next_time
+        self._feedforward_violation = self.envelope.feedforward_violation(command.twist, command.accel)
 
     def setpoint_due(self, t: float) -> bool:
         """Whether the tick at t (s) needs a setpoint not yet received: in HYBRID, the
@@ -115,14 +129,26 @@ class ControlSupervisor:
         return self.mode == HYBRID and (self._next_setpoint is None or t >= self._next_setpoint)
 
     def _pose_here(self) -> HybridCommandSet:
-        """Hold the current pose, with the current joints as the null-space posture."""
-        self.arm.update(self._q, np.zeros(self.arm.nq))
+        """Hold the current pose (the arm updated at this tick's joints), with the current
+        joints as the null-space posture."""
         self.controller.posture = self._q.copy()
         return HybridCommandSet(pose=self.arm.tool_pose().copy())
 
-    def tick(self, t: float, q: np.ndarray, dq: np.ndarray, wrench: np.ndarray) -> TickResult:
-        """Torques (7,) for the state at time t (s) with the sensed wrench (6,), base frame."""
-        if self._q is not None and np.max(np.abs(q - self._q)) > JOINT_JUMP:
+    def tick_sensed(self, t: float, q: np.ndarray, dq: np.ndarray, reading: np.ndarray) -> TickResult:
+        """tick for a tared F/T reading (6,) in sensor axes: the arm is updated once, for
+        the contact wrench (in the result) and the law alike."""
+        self.arm.update(q, dq)
+        wrench = self.arm.contact_wrench(reading)
+        result = self.tick(t, q, dq, wrench, updated=True)
+        result.wrench = wrench
+        return result
+
+    def tick(self, t: float, q: np.ndarray, dq: np.ndarray, wrench: np.ndarray, updated: bool = False) -> TickResult:
+        """Torques (7,) for the state at time t (s) with the sensed wrench (6,), base frame.
+        updated: the arm has been updated at (q, dq) for this tick already."""
+        if not updated:
+            self.arm.update(q, dq)
+        if self._q is not None and np.abs(q - self._q).max() > JOINT_JUMP:
             # No arm moves this far in one tick: the simulator was reset under us.  Hold
             # where the arm now is, not where it was (that pull flung it across the room).
             self._hold = None
@@ -133,32 +159,48 @@ class ControlSupervisor:
             mode, self._pending_mode = self._pending_mode[0], None
             self._switch(mode, t)
         stale = False
+        age = 0.0
         if self.mode == GRAVITY_COMPENSATION:
-            self.arm.update(q, dq)
             return TickResult(self.arm.holding_torque(q), None, None, self.mode, False, "")
         if self.mode == HYBRID:
             if self._command is None or t - self._command_time > self.command_timeout:
                 stale = True
+                self._last_setpoint = None
                 if self._stale_hold is None:
                     self._stale_hold = self._pose_here()
                     self.controller.reset_integral()
                 cmd = self._stale_hold
             else:
                 self._stale_hold = None
-                # In whole nanoseconds, as stamps hold them: the same at any absolute time.
-                age = round((t - self._command_time) * 1e9) * 1e-9
-                cmd = command_at(self._command, age, self.evaluation)
+                cmd = self._command
+                if self.evaluation == "extrapolate":
+                    # In whole nanoseconds, as stamps hold them: the same at any absolute time.
+                    age = round((t - self._command_time) * 1e9) * 1e-9
         else:
             if self._hold is None:
                 self._hold = self._pose_here()
             cmd = self._hold
-        out = self.controller.compute(q, dq, cmd, wrench)
-        if out.safety_stop and self.mode == HYBRID:
-            self.mode = SAFETY_STOP
-            gains = self.controller.gains
-            self.safety_reason = (f"contact force {self.controller.mean_contact_force:.1f} N (mean over "
-                                  f"{gains.force_limit_window * 1e3:.0f} ms) above the limit {gains.force_limit:.1f} N")
-            self._hold = self._pose_here()
-            self.controller.reset_integral()
-            out = self.controller.compute(q, dq, self._hold, wrench)
+        out = self.controller.compute(q, dq, cmd, wrench, update=False, age=age)
+        if self.mode == HYBRID:
+            reason = ""
+            if out.safety_stop:
+                gains = self.controller.gains
+                reason = (f"contact force {self.controller.mean_contact_force:.1f} N (mean over "
+                          f"{gains.force_limit_window * 1e3:.0f} ms) above the limit {gains.force_limit:.1f} N")
+            elif not stale:
+                reason = self._feedforward_violation or self._envelope_violation(out)
+            if reason:
+                self.mode = SAFETY_STOP
+                self.safety_reason = reason
+                self._hold = cmd = self._pose_here()
+                self.controller.reset_integral()
+                out = self.controller.compute(q, dq, self._hold, wrench, update=False)
         return TickResult(out.tau, out, cmd, self.mode, stale, self.safety_reason)
+
+    def _envelope_violation(self, out: ControlOutput) -> str:
+        """The motion envelope's verdict on this tick's setpoint and measured tool ('' if within)."""
+        position = out.setpoint_position
+        step = 0.0 if self._last_setpoint is None else float(np.linalg.norm(position - self._last_setpoint))
+        self._last_setpoint = position
+        return self.envelope.violation(float(np.linalg.norm(out.controlled_error)), step,
+                                       float(np.linalg.norm(out.tool_twist[:3])))

@@ -37,6 +37,7 @@ from __future__ import annotations
 import datetime
 import json
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -220,6 +221,18 @@ def task_to_dict(task: Task) -> dict:
                     "frame": _primitive_dict(ph.frame), "force": _primitive_dict(ph.force)}
                    for ph in task.phases],
     }
+
+
+# A task's name in the library: its file's stem, a name on any file system and no path.
+TASK_NAME = re.compile(r"[A-Za-z0-9_-]{1,64}")
+
+
+def task_file(task_dir: str | Path, name: str) -> Path:
+    """The library file of the task `name`: task_dir/<name>.json.  ValueError unless the
+    name is 1-64 letters, digits, '_' or '-' (no spaces, separators or control characters)."""
+    if not isinstance(name, str) or TASK_NAME.fullmatch(name) is None:
+        raise ValueError(f"bad task name {name!r}: use 1-64 letters, digits, '_' or '-'")
+    return Path(task_dir) / f"{name}.json"
 
 
 def save_task(task: Task, path: str | Path) -> Path:

@@ -178,6 +178,31 @@ class _QuatState:
         self.q = qintegrate1(self.q, self.omega[0], self.omega[1], self.omega[2], dt)
 
 
+# How far a run may stretch the demonstrated durations (TaskExecutor's tau_scale): at
+# half of them it moves at twice the demonstrated speeds and four times the
+# accelerations, at four times it takes four times as long (the run's time limit scales
+# with it).  The paper's high-table experiment varies tau 2-6 s around a ~3 s approach
+# (0.65-1.95 here).  Outside, a run is refused: at 0.02 a slide took 0.17 s and hit the
+# table at 20 N; at 3e5 it never ended.
+TAU_SCALE_RANGE = (0.5, 4.0)
+
+
+def tau_scale_for(task: Task, tau: float) -> float:
+    """The tau_scale that makes the task's first phase last tau (s); 0 keeps the
+    demonstrated durations (1.0).  ValueError for NaN, a negative tau or one outside
+    TAU_SCALE_RANGE, naming the durations allowed."""
+    if tau == 0:
+        return 1.0
+    first = task.phases[0].tau
+    scale = tau / first
+    if not (math.isfinite(scale) and TAU_SCALE_RANGE[0] <= scale <= TAU_SCALE_RANGE[1]):
+        low, high = (first * x for x in TAU_SCALE_RANGE)
+        raise ValueError(f"tau {tau} s refused: the first phase was demonstrated in {first:.2f} s, and a run "
+                         f"may take {TAU_SCALE_RANGE[0]:g}-{TAU_SCALE_RANGE[1]:g} times that ({low:.2f}-{high:.2f} s; "
+                         "0 = as demonstrated)")
+    return scale
+
+
 class TaskExecutor:
     """Steps a Task online.  tau_scale stretches every phase's duration (paper's tau)."""
 
@@ -187,8 +212,9 @@ class TaskExecutor:
                  mu0: float | None = None):
         if frame_mode not in FRAME_MODES:
             raise ValueError(f"unknown frame mode {frame_mode!r}; known: {FRAME_MODES}")
-        if not (math.isfinite(tau_scale) and tau_scale > 0):
-            raise ValueError(f"tau_scale must be finite and positive, got {tau_scale}")
+        if not (math.isfinite(tau_scale) and TAU_SCALE_RANGE[0] <= tau_scale <= TAU_SCALE_RANGE[1]):
+            raise ValueError(f"tau_scale must be finite and in [{TAU_SCALE_RANGE[0]:g}, {TAU_SCALE_RANGE[1]:g}] "
+                             f"(the demonstrated durations' multiples a run may take), got {tau_scale}")
         if not (math.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be finite and positive, got {dt}")
         self.task, self.ext, self.frame_mode, self.dt, self.tau_scale = task, extensions, frame_mode, dt, tau_scale

@@ -24,6 +24,7 @@ are integers of nanoseconds, so a run computes the same at any absolute time.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -38,7 +39,9 @@ from .task_executor import FORCE_MODES, Extensions, Setpoint, TaskExecutor
 SETPOINT_RATE = 250.0           # Hz of sim time (see README, "The schedule"; config/dmp_server.yaml)
 SETTLE_TIME = 0.3               # s of holding the start pose before a run (mu_0 calibration)
 TIMEOUT_FACTOR = 3.0            # a run stops after this many times the task's duration (plus 1 s)
-FINISHED = ("done", "timeout", "safety_stop", "error")
+# How a run ends; "aborted": its host ended it (the controller left hybrid mode, a shutdown).
+FINISHED = ("done", "timeout", "safety_stop", "error", "aborted")
+SETPOINT_FIELDS = tuple(f.name for f in dataclasses.fields(Setpoint))
 
 
 def to_ns(t: float) -> int:
@@ -71,7 +74,12 @@ class TaskRun:
         self.settle_ns = to_ns(settle_time)
         self.arm = arm or BaxterArm()
         self._recorder = ExecutionRecorder()
-        self._pending: list[tuple] = []               # ticks logged but not yet computed (see recorder)
+        # Ticks logged but not yet computed (see recorder), one list per field, and each
+        # setpoint as a row of plain values (_row, made in _send): a tuple per tick, or a
+        # Setpoint and its command kept per setpoint, would be objects for the garbage
+        # collector to scan in the loop (a row of floats, strings and arrays it stops tracking).
+        self._pending: dict[str, list] = {k: [] for k in ("elapsed", "t_ns", "q", "reading", "row", "cmd_ns")}
+        self._row: tuple | None = None
         self.executor: TaskExecutor | None = None
         self.status, self.message = "settling", ""
         self.free_space: list[float] = []             # |F| (N) while settling
@@ -99,7 +107,8 @@ class TaskRun:
 
     def tick(self, t: float, q: np.ndarray, reading: np.ndarray) -> Setpoint | None:
         """One state: time t (s), joints q (7,) rad, F/T reading (6,) sensor axes.
-        Returns the setpoint to send now (stamped t), or None."""
+        Returns the setpoint to send now (stamped t), or None; `command` is then the
+        control law's form of it."""
         if self.finished:
             return None
         if not np.all(np.isfinite(reading)):
@@ -143,8 +152,9 @@ class TaskRun:
         """Log the tick (its kinematics are computed when the log is read: `recorder`)
         and end the run when the task is done or the time is up."""
         elapsed = (t_ns - self._run_ns) * 1e-9
-        self._pending.append((elapsed, t_ns, np.array(q, float), np.array(reading, float), self._sp, self._cmd,
-                              self._cmd_ns))
+        for key, value in (("elapsed", elapsed), ("t_ns", t_ns), ("q", np.array(q, float)),
+                           ("reading", np.array(reading, float)), ("row", self._row), ("cmd_ns", self._cmd_ns)):
+            self._pending[key].append(value)
         if self._sp.done:
             self.status = "done"
             self.message = f"finished {len(self.task.phases)} phase(s) in {elapsed:.2f} s"
@@ -160,14 +170,29 @@ class TaskRun:
         the controller evaluated it there.  Computed here, when read, so that the 1 kHz
         ticks between setpoints do no kinematics."""
         arm = self.arm
-        for elapsed, t_ns, q, reading, sp, cmd, cmd_ns in self._pending:
+        row = sp = cmd = None
+        for elapsed, t_ns, q, reading, this_row, cmd_ns in zip(*self._pending.values()):
+            if this_row is not row:
+                row = this_row
+                sp = Setpoint(*row[0])
+                cmd = HybridCommandSet(pin.SE3(row[1][1], row[1][0]), row[1][2], row[1][3])
             arm.place(q)
             tool = arm.tool_pose()
             desired = command_at(cmd, (t_ns - cmd_ns) * 1e-9, self.evaluation)
             self._recorder.add(elapsed, tool.translation, tool.rotation, arm.contact_wrench(reading), sp, desired.pose)
-        self._pending.clear()
+        for column in self._pending.values():
+            column.clear()
         return self._recorder
+
+    @property
+    def command(self) -> HybridCommandSet | None:
+        """The last setpoint `tick` returned, as the control law takes it (base frame)."""
+        return self._cmd
 
     def _send(self, sp: Setpoint, t_ns: int) -> Setpoint:
         self._sp, self._cmd, self._cmd_ns = sp, command_from_setpoint(sp), t_ns
+        pose = self._cmd.pose
+        # What the log needs: the setpoint's fields, and the command's pose, twist and accel.
+        self._row = (tuple(getattr(sp, name) for name in SETPOINT_FIELDS),
+                     (pose.translation.copy(), pose.rotation.copy(), self._cmd.twist, self._cmd.accel))
         return sp

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from dmp_hfpc.experiments.catalogue import EXPERIMENTS
-from dmp_hfpc.experiments.runner import Condition, Perturbation, Runner
+from dmp_hfpc.experiments.runner import Perturbation, Runner
 
 pytestmark = pytest.mark.experiment
 

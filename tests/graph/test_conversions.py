@@ -77,18 +77,17 @@ def _command(setpoint):
     (lambda m: m.selection.__setitem__(2, float("nan")), "NaN or inf"),
     (lambda m: setattr(m.wrench_desired.force, "z", float("nan")), "NaN or inf"),
     (lambda m: setattr(m, "ies_beta", float("nan")), "NaN or inf"),
+    (lambda m: setattr(m.pose.orientation, "w", 7.0), "not a rotation"),
+    (lambda m: m.selection.__setitem__(2, 1.5), r"outside \[0, 1\]"),
+    (lambda m: m.selection.__setitem__(0, -0.2), r"outside \[0, 1\]"),
+    (lambda m: setattr(m, "ies_beta", 1e9), r"ies_beta 1000000000.0 outside \[0, 1\]"),
+    (lambda m: setattr(m, "ies_beta", -0.5), r"ies_beta -0.5 outside \[0, 1\]"),
 ])
 def test_bad_commands_are_refused_with_the_reason(setpoints, spoil, match):
     msg = _command(setpoints[0])
     spoil(msg)
     with pytest.raises(ValueError, match=match):
         command_from_msg(msg)
-
-
-def test_selection_is_clipped_to_zero_one(setpoints):
-    msg = _command(setpoints[0])
-    msg.selection[0], msg.selection[2] = 1.5, -0.5
-    np.testing.assert_array_equal(command_from_msg(msg).selection[:3], [1.0, 1.0, 0.0])
 
 
 def test_efforts_are_reordered_by_name_and_refused_when_incomplete():

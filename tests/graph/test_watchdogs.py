@@ -176,20 +176,27 @@ def _command(stamp_ns: int, position, quaternion=(0.0, 0.0, 0.0, 1.0), selection
     return m
 
 
-def test_bad_commands_are_dropped_with_a_log_line_and_the_last_good_one_kept(start_node, sim, rclpy_node):
+def _hybrid_with_a_publisher(start_node, sim, rclpy_node):
+    """A controller in hybrid mode answering at once, the tool pose at Q and a command
+    publisher: (controller, base_T_tool, the tool's quaternion (x, y, z, w), publisher)."""
     import pinocchio as pin
-    from dmp_hfpc_msgs.msg import ControllerState, HybridCommand
+    from dmp_hfpc_msgs.msg import HybridCommand
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     ctl = _controller(start_node, "initial_mode:=hybrid", "sync_setpoints:=false", "command_timeout:=100.0")
     _wait_for_controller(sim)
     arm = BaxterArm()
     arm.update(Q, np.zeros(7))
-    here = arm.tool_pose()
+    here = arm.tool_pose().copy()
     q_tool = pin.Quaternion(here.rotation)
-    tool_xyzw = (q_tool.x, q_tool.y, q_tool.z, q_tool.w)
-    target = here.translation + np.array([0.0, 0.0, 0.01])
     pub = rclpy_node.create_publisher(HybridCommand, "/hybrid_controller/command",
                                       QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+    return ctl, here, (q_tool.x, q_tool.y, q_tool.z, q_tool.w), pub
+
+
+def test_bad_commands_are_dropped_with_a_log_line_and_the_last_good_one_kept(start_node, sim, rclpy_node):
+    from dmp_hfpc_msgs.msg import ControllerState
+    ctl, here, tool_xyzw, pub = _hybrid_with_a_publisher(start_node, sim, rclpy_node)
+    target = here.translation + np.array([0.0, 0.0, 0.01])
     try:
         pub.publish(_command(sim.k * 1_000_000, target, tool_xyzw))
 
@@ -200,7 +207,8 @@ def test_bad_commands_are_dropped_with_a_log_line_and_the_last_good_one_kept(sta
                        "the controller following the good command")
         for bad in (_command(sim.k * 1_000_000, target + 0.3, (0.0, 0.0, 0.0, 0.0)),
                     _command(sim.k * 1_000_000, target + 0.3, tool_xyzw, (1, 1, float("nan"), 1, 1, 1)),
-                    _command(sim.k * 1_000_000, target + [0, 0, float("nan")], tool_xyzw)):
+                    _command(sim.k * 1_000_000, target + [0, 0, float("nan")], tool_xyzw),
+                    _command(sim.k * 1_000_000, target + 0.3, tool_xyzw, (1, 1, 1.5, 1, 1, 1))):
             pub.publish(bad)
         sim.spin_until(lambda: ctl.output().count("bad HybridCommand ignored") >= 1, "a log line for the bad commands")
         for _ in range(30):
@@ -209,6 +217,30 @@ def test_bad_commands_are_dropped_with_a_log_line_and_the_last_good_one_kept(sta
             assert sim.states[stamp].mode == ControllerState.MODE_HYBRID and not sim.states[stamp].command_stale
             assert np.all(np.isfinite(sim.efforts[stamp]))
         assert "not a rotation" in ctl.output()
+        assert ctl.output().count("(the first;") == 1       # the first in full, then a count
+    finally:
+        rclpy_node.destroy_publisher(pub)
+    assert ctl.alive()
+
+
+def test_a_setpoint_a_metre_away_is_a_safety_stop_that_holds_the_measured_pose(start_node, sim, rclpy_node):
+    """The motion envelope in the node: a setpoint 1 m from the tool (before, the tool
+    moved 1.71 m and the force limit stopped it at 50 N) stops at once, holding where
+    the arm is, with the reason in ControllerState."""
+    from dmp_hfpc_msgs.msg import ControllerState
+    ctl, here, tool_xyzw, pub = _hybrid_with_a_publisher(start_node, sim, rclpy_node)
+    arm = BaxterArm()
+    try:
+        pub.publish(_command(sim.k * 1_000_000, here.translation + np.array([1.0, 0.0, 0.0]), tool_xyzw))
+        sim.spin_until(lambda: sim.states[sim.step()].mode == ControllerState.MODE_SAFETY_STOP,
+                       "the safety stop")
+        stamp = max(sim.states)
+        state = sim.states[stamp]
+        assert state.safety_stop and state.safety_reason.startswith("motion envelope: setpoint 1000.0 mm")
+        e = state.position_error
+        assert np.linalg.norm([e.x, e.y, e.z]) < 1e-9                  # holding the measured pose
+        arm.update(Q, np.zeros(7))
+        np.testing.assert_allclose(sim.efforts[stamp], arm.holding_torque(Q), atol=1e-6)
     finally:
         rclpy_node.destroy_publisher(pub)
     assert ctl.alive()
@@ -268,13 +300,19 @@ def _execute(start_node, sim, rclpy_node, task_dir, reading_at, *server_params, 
 
 @pytest.mark.parametrize("state_input", ["arm_state", "joint_states"])
 def test_a_run_aborts_on_a_nan_reading(start_node, sim, rclpy_node, task_dir, state_input):
-    start = None
+    from dmp_hfpc_msgs.msg import HybridCommand
+    setpoints = []
+    sub = rclpy_node.create_subscription(HybridCommand, "/hybrid_controller/command", setpoints.append, 1000)
 
     def reading(k):
-        nonlocal start
-        start = k if start is None else start
-        return np.full(6, np.nan) if k - start > 800 else np.zeros(6)      # NaN after the 0.3 s settle
-    response, server = _execute(start_node, sim, rclpy_node, task_dir, reading, state_input=state_input)
+        # NaN from the 10th setpoint on (40 ms into the run).  The played arm stays put
+        # while the setpoints move on, so later the motion envelope would stop the run
+        # first: counting from the request instead, a slow start under load let it (0.17 s in).
+        return np.full(6, np.nan) if len(setpoints) >= 10 else np.zeros(6)
+    try:
+        response, server = _execute(start_node, sim, rclpy_node, task_dir, reading, state_input=state_input)
+    finally:
+        rclpy_node.destroy_subscription(sub)
     assert not response.success
     assert "NaN or inf" in response.message and "aborted" in response.message, response.message
 

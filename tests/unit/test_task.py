@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -144,3 +145,11 @@ def test_file_states_format_and_version(task, tmp_path):
     d = json.loads(save_task(task, tmp_path / "x.json").read_text())
     assert d["format"] == FORMAT and d["version"] == VERSION
     assert len(d["phases"][0]["position"]["weights"]) == task.params.n_basis
+
+
+def test_a_task_name_is_a_plain_file_stem():
+    from dmp_hfpc.task import task_file
+    assert task_file("tasks", "slide_sandpaper-2") == Path("tasks") / "slide_sandpaper-2.json"
+    for bad in ("", "a b", "a\\b", "../x", "x/y", "tab\there", "new\nline", ".hidden", "x" * 65):
+        with pytest.raises(ValueError, match="bad task name"):
+            task_file("tasks", bad)

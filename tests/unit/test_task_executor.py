@@ -12,8 +12,8 @@ from dmp_hfpc.cdmp import QuaternionDMP, angle_between, matrix_from_quat, qdist,
 from dmp_hfpc.contact_dmp import EPSILON
 from dmp_hfpc.dmp import DMPParameters, DMPState
 from dmp_hfpc.task import learn_task
-from dmp_hfpc.task_executor import (FORCE_MODES, Extensions, TaskExecutor, _z_axis, configured_extensions,
-                                    force_mode)
+from dmp_hfpc.task_executor import (FORCE_MODES, TAU_SCALE_RANGE, Extensions, TaskExecutor, _z_axis,
+                                    configured_extensions, force_mode, tau_scale_for)
 
 from .demos import TABLE_Z, contact_demo, rotation
 
@@ -320,8 +320,9 @@ def test_an_executor_starts_where_it_is_told_and_validates_its_arguments(task):
     while not ex.step(np.zeros(3)).done:
         pass
     np.testing.assert_allclose(ex.y, task.phases[-1].position.goal, atol=1e-3)
-    for bad in (dict(dt=0.0), dict(dt=float("nan")), dict(tau_scale=float("inf"))):
-        with pytest.raises(ValueError, match="finite and positive"):
+    for bad, match in ((dict(dt=0.0), "finite and positive"), (dict(dt=float("nan")), "finite and positive"),
+                       (dict(tau_scale=float("inf")), "finite and in")):
+        with pytest.raises(ValueError, match=match):
             TaskExecutor(task, **bad)
 
 
@@ -448,3 +449,27 @@ def test_the_sliding_phase_follows_a_lower_surface(task):
     ex, log = run(task, "ours", surface=TABLE_Z - 0.03, max_time=60.0)
     sliding = [sp for sp in log if sp.phase_type == "in_contact"]
     assert sliding[-1].position[2] == pytest.approx(task.phases[1].position.goal[2] - 0.03, abs=2e-3)
+
+
+@pytest.mark.parametrize("tau, match", [
+    (float("nan"), "tau nan s refused"),
+    (-1.0, "tau -1.0 s refused"),
+    (0.05, "tau 0.05 s refused"),
+    (1e6, "tau 1000000.0 s refused"),
+])
+def test_a_tau_outside_the_allowed_multiples_of_the_demonstrated_duration_is_refused(task, tau, match):
+    with pytest.raises(ValueError, match=match) as err:
+        tau_scale_for(task, tau)
+    first = task.phases[0].tau
+    assert f"{first * TAU_SCALE_RANGE[0]:.2f}-{first * TAU_SCALE_RANGE[1]:.2f} s" in str(err.value)
+    with pytest.raises(ValueError, match="tau_scale must be finite and in"):
+        TaskExecutor(task, tau_scale=tau / first)
+
+
+def test_tau_zero_keeps_the_demonstrated_durations_and_the_range_ends_are_allowed(task):
+    first = task.phases[0].tau
+    assert tau_scale_for(task, 0.0) == 1.0
+    assert tau_scale_for(task, 2.0 * first) == pytest.approx(2.0)
+    for scale in TAU_SCALE_RANGE:
+        assert tau_scale_for(task, scale * first) == pytest.approx(scale)
+        TaskExecutor(task, tau_scale=scale)

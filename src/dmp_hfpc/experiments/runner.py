@@ -23,6 +23,7 @@ import yaml
 
 from ..control import GAIN_NAMES, SETPOINT_EVALUATIONS, HybridGains
 from ..demonstration import Demonstration
+from ..envelope import ENVELOPE_NAMES, MotionEnvelope
 from ..demonstrator import DemoScript
 from ..dmp import DMPParameters
 from ..execution import metrics
@@ -30,7 +31,7 @@ from ..ft_sensor import SensorNoise
 from ..robot import BaxterArm
 from ..simulation import SimSession, execute_task, record_demonstration
 from ..task import Task, learn_task
-from ..task_executor import EXTENSION_PARAMETERS, Extensions, configured_extensions
+from ..task_executor import EXTENSION_PARAMETERS, Extensions, configured_extensions, tau_scale_for
 from ..task_run import TIMEOUT_FACTOR
 from ..world import SceneConfig
 from .measures import trial_measures
@@ -143,6 +144,8 @@ class Runner:
         """setpoint_rate (Hz) and evaluation ("hold" | "extrapolate") override the config's."""
         self.gains = configured_gains(config_dir)
         controller = node_parameters("controller.yaml", "hybrid_controller", config_dir)
+        # The motion envelope as the controller node reads it.
+        self.envelope = MotionEnvelope.from_parameters({k: v for k, v in controller.items() if k in ENVELOPE_NAMES})
         server = node_parameters("dmp_server.yaml", "dmp_server", config_dir)
         self.sim = node_parameters("sim.yaml", "sim_bridge", config_dir)
         self.params = {k: server[k] for k in EXTENSION_PARAMETERS}
@@ -173,14 +176,14 @@ class Runner:
         noise = SensorNoise(float(sim["noise_force"]), float(sim["noise_torque"]), np.array(sim["bias"], float),
                             seed=perturbation.seed)
         session = SimSession(scene, noise=noise, cutoff=float(sim["filter_cutoff"]))
-        tau_scale = 1.0 if condition.tau is None else condition.tau / task.phases[0].tau
+        tau_scale = 1.0 if condition.tau is None else tau_scale_for(task, condition.tau)
         start = time.perf_counter()
         # The sensor is tared in free space before each run, as the graph's demo does.
         outcome = execute_task(session, task, condition.extensions(self.params), condition.frame_mode,
                                tau_scale, gains=self.gains, start_offset=np.array(perturbation.start_offset),
                                timeout_factor=condition.timeout_factor, setpoint_rate=self.setpoint_rate,
                                evaluation=self.evaluation, command_timeout=self.command_timeout,
-                               tare=bool(np.any(noise.bias)))
+                               tare=bool(np.any(noise.bias)), envelope=self.envelope)
         wall = time.perf_counter() - start
         log = outcome.recorder.arrays()
         m = metrics(outcome.recorder)

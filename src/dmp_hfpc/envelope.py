@@ -1,0 +1,90 @@
+"""The controller's motion envelope: what a hybrid setpoint and the measured tool must
+keep, checked at every tick in hybrid mode.  It is the last line of defence after the
+command's own checks (finite values, unit quaternions, S in [0, 1]), in the manner of
+libfranka's limit and discontinuity checks.
+
+- max_position_error (m): the position-controlled part of the setpoint's distance
+  from the measured tool, |Omega_lin (p_d - p)| (eq. 3's Omega(S), linear block).  The
+  force-controlled direction is left out, because there the setpoint may lead the tool
+  into the surface (the epsilon push) by design.
+- max_setpoint_step (m): how far the setpoint's position may move from one tick to the
+  next.
+- max_tool_speed (m/s): the tool's measured linear speed.
+- max_setpoint_speed (m/s), max_setpoint_acceleration (m/s^2),
+  max_setpoint_angular_speed (rad/s), max_setpoint_angular_acceleration (rad/s^2): the
+  setpoint's feedforward twist and acceleration, checked once per setpoint.  Eq. 2
+  passes the acceleration straight to the torques: a setpoint at the tool with a huge
+  acceleration is within every other limit, and its one tick of saturated torques threw
+  the tool past 0.6 m/s before the speed limit could see it.
+
+The defaults are a margin over what the paper's experiments reach here (every
+condition of dmp_hfpc.experiments, seed 0): a position-controlled error of at most
+15.5 mm (the slide, the high table), setpoint steps of at most 0.3 mm per tick, the tool
+at most 0.29 m/s (the high table's PI baseline, bouncing), setpoints at most 0.26 m/s,
+2.4 m/s^2, 0.39 rad/s and 6.3 rad/s^2 (the bowl), which the fastest tau allowed
+(task_executor.TAU_SCALE_RANGE, half the demonstrated time) doubles and quadruples.  A violation is a reason string; the supervisor then stops as for the force
+limit (SAFETY_STOP, holding the measured pose), and the DMP server ends the run with
+it.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class MotionEnvelope:
+    max_position_error: float = 0.05      # m
+    max_setpoint_step: float = 0.005      # m per tick (5 m/s at 1 kHz)
+    max_tool_speed: float = 0.5           # m/s
+    max_setpoint_speed: float = 0.6       # m/s
+    max_setpoint_acceleration: float = 20.0          # m/s^2
+    max_setpoint_angular_speed: float = 2.0          # rad/s
+    max_setpoint_angular_acceleration: float = 50.0  # rad/s^2
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"{f.name} must be a finite positive number, got {value!r}")
+
+    @classmethod
+    def from_parameters(cls, params: dict) -> "MotionEnvelope":
+        """The envelope from parameter names (config/controller.yaml) to values; missing
+        names keep their defaults, unknown ones and bad values are a ValueError."""
+        unknown = set(params) - set(ENVELOPE_NAMES)
+        if unknown:
+            raise ValueError(f"unknown envelope limit(s) {sorted(unknown)}; known: {list(ENVELOPE_NAMES)}")
+        return cls(**{k: float(v) for k, v in params.items()})
+
+    def violation(self, position_error: float, setpoint_step: float, tool_speed: float) -> str:
+        """'' when within the envelope, else which limit was passed, with the value: the
+        position-controlled error (m), the setpoint's step since the last tick (m), the
+        tool's linear speed (m/s)."""
+        if not position_error <= self.max_position_error:       # NaN fails too
+            return (f"motion envelope: setpoint {position_error * 1e3:.1f} mm from the tool along the "
+                    f"position-controlled axes (limit {self.max_position_error * 1e3:.1f} mm)")
+        if not setpoint_step <= self.max_setpoint_step:
+            return (f"motion envelope: setpoint moved {setpoint_step * 1e3:.1f} mm in one tick "
+                    f"(limit {self.max_setpoint_step * 1e3:.1f} mm)")
+        if not tool_speed <= self.max_tool_speed:
+            return f"motion envelope: tool at {tool_speed:.2f} m/s (limit {self.max_tool_speed:.2f} m/s)"
+        return ""
+
+    def feedforward_violation(self, twist, accel) -> str:
+        """'' when a setpoint's twist and acceleration (6,), base (m/s, rad/s; m/s^2,
+        rad/s^2), are within the envelope, else which limit was passed, with the value."""
+        for name, value, unit in (("speed", math.hypot(*twist[:3]), "m/s"),
+                                  ("acceleration", math.hypot(*accel[:3]), "m/s^2"),
+                                  ("angular_speed", math.hypot(*twist[3:]), "rad/s"),
+                                  ("angular_acceleration", math.hypot(*accel[3:]), "rad/s^2")):
+            limit = getattr(self, f"max_setpoint_{name}")
+            if not value <= limit:
+                return (f"motion envelope: setpoint {name.replace('_', ' ')} {value:.3g} {unit} "
+                        f"(limit {limit:g} {unit})")
+        return ""
+
+
+# The parameter names of the limits (config/controller.yaml), in field order.
+ENVELOPE_NAMES = tuple(f.name for f in dataclasses.fields(MotionEnvelope))

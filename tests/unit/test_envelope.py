@@ -1,0 +1,125 @@
+"""The motion envelope (envelope.py) and the supervisor's stop on a violation."""
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from dmp_hfpc.control import HybridCommandSet
+from dmp_hfpc.envelope import MotionEnvelope
+from dmp_hfpc.robot import BaxterArm
+from dmp_hfpc.supervisor import HYBRID, SAFETY_STOP, ControlSupervisor
+
+Q = np.array([0.5, -0.2, 0.0, 1.9, 0.0, 0.9, 0.0])
+ZERO = np.zeros(7)
+
+
+@pytest.fixture()
+def sup():
+    s = ControlSupervisor(BaxterArm(), posture=Q, mode=HYBRID)
+    return s
+
+
+def _here(arm, q=Q):
+    arm.update(q, ZERO)
+    return arm.tool_pose().copy()
+
+
+def _moved(pose: pin.SE3, offset) -> pin.SE3:
+    return pin.SE3(pose.rotation, pose.translation + np.asarray(offset, float))
+
+
+def test_limits_are_validated_and_named():
+    with pytest.raises(ValueError, match="max_tool_speed must be a finite positive"):
+        MotionEnvelope(max_tool_speed=float("nan"))
+    with pytest.raises(ValueError, match="max_position_error must be a finite positive"):
+        MotionEnvelope.from_parameters({"max_position_error": -1.0})
+    with pytest.raises(ValueError, match="unknown envelope limit"):
+        MotionEnvelope.from_parameters({"max_jerk": 1.0})
+    assert MotionEnvelope.from_parameters({"max_setpoint_step": 0.002}).max_setpoint_step == 0.002
+
+
+def test_each_limit_is_reported_with_its_value():
+    env = MotionEnvelope()
+    assert env.violation(0.049, 0.004, 0.49) == ""
+    assert env.violation(0.12, 0.0, 0.0) == ("motion envelope: setpoint 120.0 mm from the tool along the "
+                                             "position-controlled axes (limit 50.0 mm)")
+    assert "moved 6.0 mm in one tick (limit 5.0 mm)" in env.violation(0.0, 0.006, 0.0)
+    assert "tool at 0.80 m/s (limit 0.50 m/s)" in env.violation(0.0, 0.0, 0.8)
+    assert env.violation(float("nan"), 0.0, 0.0).startswith("motion envelope: setpoint nan mm")
+
+
+def test_a_setpoint_far_from_the_tool_stops_and_holds_the_measured_pose(sup):
+    here = _here(sup.arm)
+    sup.set_command(HybridCommandSet(pose=_moved(here, [0.0, 0.0, 0.01])), 0.0)
+    assert sup.tick(0.0, Q, ZERO, np.zeros(6)).mode == HYBRID           # 10 mm: inside
+    sup.set_command(HybridCommandSet(pose=_moved(here, [1.0, 0.0, 0.0])), 0.001)
+    stopped = sup.tick(0.001, Q, ZERO, np.zeros(6))
+    assert stopped.mode == SAFETY_STOP
+    assert stopped.safety_reason.startswith("motion envelope: setpoint 1000.0 mm from the tool")
+    # The hold: the measured pose, every axis position-controlled, only the holding torque.
+    np.testing.assert_allclose(stopped.command.pose.translation, here.translation, atol=1e-12)
+    np.testing.assert_allclose(stopped.tau, sup.arm.holding_torque(Q), atol=1e-9)
+
+
+def test_the_force_controlled_direction_is_outside_the_position_check(sup):
+    """With S_z = 0 the setpoint may lie far along C's z (the epsilon push into a surface);
+    the same offset on a position-controlled axis stops."""
+    here = _here(sup.arm)
+    S = np.array([1, 1, 0, 1, 1, 1.0])
+    sup.set_command(HybridCommandSet(pose=_moved(here, [0.0, 0.0, -0.2]), selection=S), 0.0)
+    assert sup.tick(0.0, Q, ZERO, np.zeros(6)).mode == HYBRID
+    sup.set_command(HybridCommandSet(pose=_moved(here, [0.2, 0.0, 0.0]), selection=S), 0.001)
+    assert sup.tick(0.001, Q, ZERO, np.zeros(6)).mode == SAFETY_STOP
+
+
+def test_a_setpoint_jump_between_ticks_stops(sup):
+    here = _here(sup.arm)
+    sup.set_command(HybridCommandSet(pose=_moved(here, [0.0, 0.0, 0.004])), 0.0)
+    assert sup.tick(0.0, Q, ZERO, np.zeros(6)).mode == HYBRID           # the first: no step to compare
+    sup.set_command(HybridCommandSet(pose=_moved(here, [0.0, 0.0, -0.004])), 0.001)
+    r = sup.tick(0.001, Q, ZERO, np.zeros(6))                           # 8 mm in one tick, 4 mm away
+    assert r.mode == SAFETY_STOP and "moved 8.0 mm in one tick" in r.safety_reason
+
+
+def test_a_tool_faster_than_the_limit_stops(sup):
+    here = _here(sup.arm)
+    sup.set_command(HybridCommandSet(pose=here), 0.0)
+    sup.arm.update(Q, ZERO)
+    J = sup.arm.jacobian()
+    dq = np.linalg.pinv(J) @ np.array([0.6, 0.0, 0.0, 0.0, 0.0, 0.0])   # 0.6 m/s along x
+    r = sup.tick(0.0, Q, dq, np.zeros(6))
+    assert r.mode == SAFETY_STOP and "tool at 0.60 m/s" in r.safety_reason
+
+
+def test_a_stale_setpoints_hold_is_not_checked_against_the_old_setpoint(sup):
+    """Past command_timeout the supervisor holds where the arm is; the envelope then has
+    no setpoint of the run's to compare, and a fresh one is compared with itself first."""
+    here = _here(sup.arm)
+    sup.set_command(HybridCommandSet(pose=_moved(here, [0.0, 0.0, 0.004])), 0.0)
+    assert sup.tick(0.0, Q, ZERO, np.zeros(6)).mode == HYBRID
+    stale = sup.tick(0.2, Q, ZERO, np.zeros(6))
+    assert stale.command_stale and stale.mode == HYBRID
+    sup.set_command(HybridCommandSet(pose=_moved(here, [0.0, 0.0, -0.004])), 0.2)
+    assert sup.tick(0.2, Q, ZERO, np.zeros(6)).mode == HYBRID
+
+
+def test_each_feedforward_limit_is_reported_with_its_value():
+    env = MotionEnvelope()
+    assert env.feedforward_violation(np.array([0.3, 0, 0, 0, 0, 0.5]), np.array([0, 5.0, 0, 10.0, 0, 0])) == ""
+    cases = [((0, 0.7, 0, 0, 0, 0), (0,) * 6, "setpoint speed 0.7 m/s (limit 0.6 m/s)"),
+             ((0,) * 6, (0, 0, 30.0, 0, 0, 0), "setpoint acceleration 30 m/s^2 (limit 20 m/s^2)"),
+             ((0, 0, 0, 3.0, 0, 0), (0,) * 6, "setpoint angular speed 3 rad/s (limit 2 rad/s)"),
+             ((0,) * 6, (0, 0, 0, 0, 0, -60.0), "setpoint angular acceleration 60 rad/s^2 (limit 50 rad/s^2)")]
+    for twist, accel, message in cases:
+        assert env.feedforward_violation(np.array(twist, float), np.array(accel, float)) == f"motion envelope: {message}"
+
+
+def test_a_setpoint_at_the_tool_with_a_huge_acceleration_stops_before_its_torques(sup):
+    """At the tool, still: within every other limit; before, its one tick of saturated
+    torques (eq. 2 passes the acceleration through) threw the tool past 0.6 m/s."""
+    here = _here(sup.arm)
+    sup.set_command(HybridCommandSet(pose=here, accel=np.array([0, 0, 1e9, 0, 0, 0])), 0.0)
+    r = sup.tick(0.0, Q, ZERO, np.zeros(6))
+    assert r.mode == SAFETY_STOP and r.safety_reason.startswith("motion envelope: setpoint acceleration 1e+09")
+    np.testing.assert_allclose(r.tau, sup.arm.holding_torque(Q), atol=1e-6)        # holding, at rest
