@@ -28,6 +28,7 @@ setup(
             "learn = dmp_hfpc_learning.clients:learn",
             "execute = dmp_hfpc_learning.clients:execute",
             "list_tasks = dmp_hfpc_learning.clients:list_tasks",
+            "reindex = dmp_hfpc_learning.clients:reindex",
         ],
     },
 )

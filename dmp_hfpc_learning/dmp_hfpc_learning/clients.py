@@ -8,6 +8,7 @@ from rclpy.utilities import remove_ros_args
 
 from geometry_msgs.msg import Vector3
 
+from dmp_hfpc_msgs.msg import ControllerState, HybridCommand
 from dmp_hfpc_msgs.srv import ExecuteTask, LearnTask, ListTasks, SegmentDemonstration, StartRecording, StopRecording
 from dmp_hfpc_ros.service_cli import run_client
 
@@ -56,17 +57,22 @@ def learn(argv: list[str] | None = None) -> None:
     parser = _parser("Learn a task from a demonstration bag.")
     parser.add_argument("--bag", required=True)
     parser.add_argument("--task", required=True)
+    parser.add_argument("--start-time", type=float, default=0.0,
+                        help="s of the bag's stamps to learn from (run_demonstration's start); 0 = the bag's start")
     parser.add_argument("--service", default="/dmp_server/learn")
     argv = sys.argv if argv is None else argv
     args = parser.parse_args(remove_ros_args(argv)[1:])
-    sys.exit(run_client(LearnTask, args.service, LearnTask.Request(bag_path=args.bag, task_name=args.task),
+    sys.exit(run_client(LearnTask, args.service, LearnTask.Request(bag_path=args.bag, task_name=args.task,
+                                                                   start_time=args.start_time),
                         timeout=args.timeout, wait=args.wait, args=argv))
 
 
 def execute(argv: list[str] | None = None) -> None:
     parser = _parser("Execute a learned task (answers when it has finished).")
     parser.add_argument("--task", required=True)
-    parser.add_argument("--tau", type=float, default=0.0, help="s of the first phase; 0 = as demonstrated")
+    parser.add_argument("--tau", type=float, default=0.0,
+                        help="s of the first phase; 0 = as demonstrated; 0.5-4x the demonstrated, "
+                             "else refused (dmp_hfpc.task_executor.TAU_SCALE_RANGE)")
     parser.add_argument("--frame", default="learned", choices=["learned", "world", "tool"])
     parser.add_argument("--force-mode", default="ours", help="ours | open_loop | pi | pi_ies | phase_halting")
     parser.add_argument("--halting", nargs="*", default=[], help="subset of x y z (default: configured)")
@@ -81,7 +87,11 @@ def execute(argv: list[str] | None = None) -> None:
                                   force_mode=args.force_mode, halting_dimensions=args.halting,
                                   goal_offset=Vector3(x=args.goal_offset[0], y=args.goal_offset[1],
                                                       z=args.goal_offset[2]), start_time=args.start_time)
-    sys.exit(run_client(ExecuteTask, args.service, request, timeout=args.timeout, wait=args.wait, args=argv))
+    # A run needs the server and the controller: either leaving ends the wait, named.
+    watch = {"/hybrid_controller/command": (HybridCommand, "the DMP server (dmp_server)"),
+             "/hybrid_controller/state": (ControllerState, "the hybrid controller (hybrid_controller)")}
+    sys.exit(run_client(ExecuteTask, args.service, request, timeout=args.timeout, wait=args.wait, args=argv,
+                        watch=watch))
 
 
 def list_tasks(argv: list[str] | None = None) -> None:
@@ -90,3 +100,22 @@ def list_tasks(argv: list[str] | None = None) -> None:
     argv = sys.argv if argv is None else argv
     args = parser.parse_args(remove_ros_args(argv)[1:])
     sys.exit(run_client(ListTasks, args.service, ListTasks.Request(), timeout=args.timeout, wait=args.wait, args=argv))
+
+
+def reindex(argv: list[str] | None = None) -> None:
+    """Rebuild a bag its recorder did not finish (as `ros2 bag reindex`); offline, no graph."""
+    from dmp_hfpc.bag import BagError, reindex as rebuild
+    parser = argparse.ArgumentParser(description="Rebuild the MCAP summary and metadata.yaml of a bag "
+                                                 "whose recorder was killed, from what is on disk.")
+    parser.add_argument("--bag", required=True, help="the bag directory")
+    argv = sys.argv if argv is None else argv
+    args = parser.parse_args(remove_ros_args(argv)[1:])
+    try:
+        result = rebuild(args.bag)
+    except BagError as exc:
+        print(f"reindex failed: {exc}", file=sys.stderr)
+        sys.exit(1)
+    span = ("" if result.first_ns is None else
+            f", {(result.last_ns - result.first_ns) * 1e-9:.3f} s of log time")
+    print(f"{args.bag}: {sum(result.counts.values())} messages{span}: {result.counts}"
+          + (f"; {result.note}" if result.note else ""))

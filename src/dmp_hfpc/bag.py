@@ -11,9 +11,16 @@ Definitions and RIHS01 type hashes come from rosbags' typestore: the standard
 Jazzy types are built in, and project types are registered from their .msg
 files (`register_msg_dir`).  The writer never deserialises: it stores the CDR
 bytes as received, so a 1 kHz recorder does no per-message parsing.
+
+Crash safety: the writer ends its chunk and flushes the file every `flush_period`
+(0.1 s of log time), so a recorder killed outright (SIGKILL, power) leaves at most
+that much in memory.  Such a bag has neither the MCAP summary nor metadata.yaml,
+which rosbag2 writes at the end too; `reindex` rebuilds both from the records on
+disk, as `ros2 bag reindex` does.
 """
 from __future__ import annotations
 
+import shutil
 import threading
 from dataclasses import dataclass, field
 from io import StringIO
@@ -22,9 +29,11 @@ from typing import Any, Iterator
 
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
+from mcap.records import Channel, Message, Schema
+from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
-from rosbags.rosbag2.metadata import dump_qos_v9
+from rosbags.rosbag2.metadata import dump_qos_v9, parse_qos
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 from ruamel.yaml import YAML
@@ -83,11 +92,14 @@ class BagWriter:
     """Write one rosbag2 MCAP bag of raw CDR messages.  Thread-safe `write`.
 
     Use as a context manager, or call `close()`: either leaves a complete bag.
+    flush_period (s of log time; None: chunks end by size only): how often what is
+    written reaches the file, hence the most a crash of the writer loses.
     """
 
     path: Path
     typestore: Typestore
     chunk_size: int = 1 << 20
+    flush_period: float | None = 0.1
     _topics: dict[str, _Topic] = field(default_factory=dict, init=False)
     _lock: threading.Lock = field(default_factory=threading.Lock, init=False)
 
@@ -103,6 +115,7 @@ class BagWriter:
         self._writer.start(profile="ros2", library="dmp_hfpc")
         self._schemas: dict[str, int] = {}
         self._t_min, self._t_max = None, None
+        self._flushed_ns: int | None = None        # log time of the last flush
         self.closed = False
 
     def add_topic(self, topic: str, msgtype: str, qos: list[Qos] | None = None) -> None:
@@ -138,6 +151,12 @@ class BagWriter:
             entry.count += 1
             self._t_min = log_time_ns if self._t_min is None else min(self._t_min, log_time_ns)
             self._t_max = log_time_ns if self._t_max is None else max(self._t_max, log_time_ns)
+            if self.flush_period is not None:
+                if self._flushed_ns is None:
+                    self._flushed_ns = log_time_ns
+                elif log_time_ns - self._flushed_ns >= self.flush_period * 1e9:
+                    self._writer.flush()               # ends the chunk, writes and flushes the file
+                    self._flushed_ns = log_time_ns
 
     @property
     def counts(self) -> dict[str, int]:
@@ -207,6 +226,24 @@ def find_mcap(bag: Path | str) -> Path:
     return files[0]
 
 
+MCAP_MAGIC = b"\x89MCAP0\r\n"        # opens and closes every finished MCAP file
+
+
+def _finished_mcap(bag: Path | str) -> Path:
+    """find_mcap, with BagError (`unfinished`) unless the file ends as a finished one does."""
+    path = find_mcap(bag)
+    try:
+        with path.open("rb") as stream:
+            size = stream.seek(0, 2)
+            stream.seek(max(0, size - len(MCAP_MAGIC)))
+            tail = stream.read()
+    except OSError as exc:
+        raise BagError(f"bag {path} is unreadable: {exc}") from exc
+    if size > len(MCAP_MAGIC) and tail != MCAP_MAGIC:
+        raise BagError(unfinished(path))
+    return path
+
+
 @dataclass
 class BagMessage:
     topic: str
@@ -221,13 +258,13 @@ def read_messages(bag: Path | str, typestore: Typestore,
 
     Raises BagError for a missing, truncated or otherwise unreadable bag.
     """
-    path = find_mcap(bag)
+    path = _finished_mcap(bag)
     try:
         with path.open("rb") as stream:
             reader = make_reader(stream)
             summary = reader.get_summary()
             if summary is None:
-                raise BagError(f"bag {path} has no summary section (was it finished?)")
+                raise BagError(unfinished(path))
             for schema, channel, message in reader.iter_messages(topics=topics, log_time_order=True):
                 if schema is None:
                     raise BagError(f"channel {channel.topic} of {path} has no schema")
@@ -256,13 +293,97 @@ def get_types_from_msg_bundle(msgtype: str, text: str) -> dict[str, Any]:
 
 def topic_counts(bag: Path | str) -> dict[str, int]:
     """Messages per topic, from the MCAP summary statistics."""
-    path = find_mcap(bag)
+    path = _finished_mcap(bag)
     try:
         with path.open("rb") as stream:
             summary = make_reader(stream).get_summary()
     except (McapError, EOFError, OSError, ValueError) as exc:
         raise BagError(f"bag {path} is unreadable: {type(exc).__name__}: {exc}") from exc
     if summary is None or summary.statistics is None:
-        raise BagError(f"bag {path} has no statistics (was it finished?)")
+        raise BagError(unfinished(path))
     counts = summary.statistics.channel_message_counts
     return {ch.topic: counts.get(cid, 0) for cid, ch in summary.channels.items()}
+
+
+def unfinished(path: Path) -> str:
+    """The error for a bag whose writer never finished it."""
+    bag = path.parent if path.suffix == ".mcap" else path
+    return (f"bag {path} was not finished (was its recorder killed?): rebuild it with "
+            f"`ros2 run dmp_hfpc_learning reindex --bag {bag}`")
+
+
+@dataclass
+class Reindexed:
+    counts: dict[str, int]         # messages per topic in the rebuilt bag
+    first_ns: int | None           # log time of the first and last recovered message
+    last_ns: int | None
+    note: str                      # where the records ended ('' if the file was whole)
+
+
+def reindex(bag: Path | str) -> Reindexed:
+    """Rebuild a bag that its writer did not finish: read the .mcap's records in order
+    up to the first incomplete one (a killed writer can leave half a record), write
+    them to a finished .mcap with its summary and metadata.yaml, and keep the original
+    beside it as `<file>.unfinished`.  A bag that is complete is left as it is.
+    BagError if the directory holds no .mcap or nothing in it can be read."""
+    directory = Path(bag)
+    if not directory.is_dir():
+        raise BagError(f"bag {directory} is not a directory")
+    path = find_mcap(directory)
+    if (directory / "metadata.yaml").exists():
+        try:
+            counts = topic_counts(path)
+            return Reindexed(counts, None, None, "complete already: left as it is")
+        except BagError:
+            pass
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    messages: list[Message] = []
+    note = ""
+    size = path.stat().st_size
+    whole = 0                               # bytes up to the end of the last whole record
+    with path.open("rb") as stream:
+        try:
+            for record in StreamReader(stream, record_size_limit=1 << 30).records:
+                whole = stream.tell()
+                if isinstance(record, Schema):
+                    schemas[record.id] = record
+                elif isinstance(record, Channel):
+                    channels[record.id] = record
+                elif isinstance(record, Message):
+                    messages.append(record)
+        except Exception as exc:         # noqa: BLE001 - any defect ends the readable part
+            if whole < size:
+                note = f"the last {size - whole} of {size} bytes were not a whole record ({type(exc).__name__})"
+    if not channels:
+        raise BagError(f"bag {path} holds no readable channel: nothing to recover ({note or 'empty'})")
+    typestore = make_typestore()
+    scratch = directory / ".reindex"
+    if scratch.exists():
+        shutil.rmtree(scratch)
+    scratch.mkdir()
+    try:
+        writer = BagWriter(scratch / directory.name, typestore, flush_period=None)
+        topics = {}
+        for cid, channel in channels.items():
+            schema = schemas.get(channel.schema_id)
+            if schema is None:
+                continue                       # its messages cannot be decoded by anyone
+            if schema.name not in typestore.fielddefs:
+                typestore.register(get_types_from_msg_bundle(schema.name, schema.data.decode()))
+            qos = parse_qos(channel.metadata.get("offered_qos_profiles", "")) or [reliable_qos()]
+            writer.add_topic(channel.topic, schema.name, qos)
+            topics[cid] = channel.topic
+        kept = [m for m in messages if m.channel_id in topics]
+        for m in kept:
+            writer.write(topics[m.channel_id], m.log_time, m.data)
+        counts = writer.close()
+        original = path.with_name(path.name + ".unfinished")
+        if not original.exists():
+            path.replace(original)
+        writer.mcap_path.replace(path.with_name(writer.mcap_path.name))
+        (writer.path / "metadata.yaml").replace(directory / "metadata.yaml")
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+    times = [m.log_time for m in kept]
+    return Reindexed(counts, min(times) if times else None, max(times) if times else None, note)

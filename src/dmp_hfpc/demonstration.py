@@ -9,6 +9,7 @@ with the tool's weight removed and rotated into the base frame
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -71,10 +72,17 @@ def _ns(stamp) -> int:
 
 
 def load_bag(bag, joint_topic: str = "/joint_states", wrench_topic: str = "/ft_sensor/wrench",
-             arm: BaxterArm | None = None) -> Demonstration:
+             arm: BaxterArm | None = None, start_time: float = 0.0) -> Demonstration:
     """A Demonstration from a recorded bag: joint states and raw F/T readings paired
-    by header stamp.  BagError for unreadable bags, ValueError for missing topics,
-    joints or NaN (each message names the problem)."""
+    by header stamp, from the first stamp at or after start_time (s of the stamps'
+    clock; 0: the bag's start), which is then t = 0.  What a bag holds before the
+    demonstration (the arm at rest while the recorder started) would otherwise lengthen
+    the first phase by however long that took.  BagError for unreadable bags,
+    ValueError for missing topics, joints or NaN, or a start_time that is negative,
+    not finite or after the bag's end (each message names the problem)."""
+    if not (math.isfinite(start_time) and start_time >= 0.0):
+        raise ValueError(f"start_time must be finite and non-negative, got {start_time}")
+    start_ns = round(start_time * 1e9)
     joints: dict[int, np.ndarray] = {}
     wrenches: dict[int, np.ndarray] = {}
     for m in read_messages(bag, make_typestore(), [joint_topic, wrench_topic]):
@@ -93,6 +101,9 @@ def load_bag(bag, joint_topic: str = "/joint_states", wrench_topic: str = "/ft_s
         if not got:
             raise ValueError(f"bag {bag} has no messages on {topic}")
     stamps = sorted(set(joints) & set(wrenches))
+    if stamps and start_ns > stamps[-1]:
+        raise ValueError(f"bag {bag} ends at t = {stamps[-1] * 1e-9:.3f} s, before start_time {start_time:.3f} s")
+    stamps = [s for s in stamps if s >= start_ns]
     if len(stamps) < 10:
         raise ValueError(f"bag {bag}: only {len(stamps)} samples have both a joint state and a wrench "
                          "with the same stamp")

@@ -22,6 +22,22 @@ def _start_recorder(start_node, work, name):
                        "-r", f"__node:={name}"], name, cwd=work)
 
 
+def _recording_a_stream(start_node, rclpy_node, tmp_path, name, bag_name):
+    """A recorder `name` recording TOPICS into tmp_path/bag_name from a 1 kHz publisher
+    that runs on, once data reaches the file: (recorder, bag)."""
+    from dmp_hfpc_msgs.srv import StartRecording
+    recorder = _start_recorder(start_node, tmp_path, name)
+    bag = tmp_path / bag_name
+    assert call(rclpy_node, StartRecording, f"/{name}/start",
+                StartRecording.Request(bag_path=str(bag), topics=TOPICS)).success
+    start_node([sys.executable, str(HELPERS / "publish_burst.py"), "0", "1000", "--forever"], "pub")
+    deadline = time.monotonic() + 30
+    while (bag / f"{bag_name}_0.mcap").stat().st_size < 20_000:       # flushed chunks: data flows
+        assert time.monotonic() < deadline, "no data reached the recorder"
+        time.sleep(0.2)
+    return recorder, bag
+
+
 def test_records_every_message_at_1khz(start_node, rclpy_node, tmp_path):
     from dmp_hfpc_msgs.srv import StartRecording, StopRecording
     recorder = _start_recorder(start_node, tmp_path, "rec_lossless")
@@ -45,18 +61,7 @@ def test_records_every_message_at_1khz(start_node, rclpy_node, tmp_path):
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_signal_mid_recording_leaves_a_readable_bag(start_node, rclpy_node, tmp_path, sig):
-    from dmp_hfpc_msgs.srv import StartRecording
-    name = f"rec_sig{int(sig)}"
-    recorder = _start_recorder(start_node, tmp_path, name)
-    bag = tmp_path / "killed"
-    assert call(rclpy_node, StartRecording, f"/{name}/start",
-                StartRecording.Request(bag_path=str(bag), topics=TOPICS)).success
-    start_node([sys.executable, str(HELPERS / "publish_burst.py"), "0", "1000", "--forever"], "pub")
-    deadline = time.monotonic() + 30
-    # Wait until the bag holds at least one flushed chunk, i.e. data is flowing.
-    while (bag / "killed_0.mcap").stat().st_size < 20_000:
-        assert time.monotonic() < deadline, "no data reached the recorder"
-        time.sleep(0.2)
+    recorder, bag = _recording_a_stream(start_node, rclpy_node, tmp_path, f"rec_sig{int(sig)}", "killed")
     assert recorder.stop(sig) == 0, recorder.output()
     assert (bag / "metadata.yaml").is_file()
     counts = topic_counts(bag)
@@ -64,3 +69,25 @@ def test_signal_mid_recording_leaves_a_readable_bag(start_node, rclpy_node, tmp_
     with AnyReader([bag]) as reader:
         n = sum(1 for c, _, raw in reader.messages() if reader.deserialize(raw, c.msgtype) is not None)
     assert n == sum(counts.values())
+
+
+def test_sigkill_mid_recording_loses_under_0_2_s_and_reindex_rebuilds_the_bag(start_node, rclpy_node, tmp_path):
+    """kill -9 leaves no metadata.yaml and no MCAP summary (before: nothing could read
+    the bag, and at least the last 0.77 s were lost).  `reindex` rebuilds both; the
+    recovered messages reach to within 0.2 s of the kill (the writer flushes every 0.1 s)."""
+    import subprocess
+    recorder, bag = _recording_a_stream(start_node, rclpy_node, tmp_path, "rec_kill", "killed9")
+    time.sleep(1.0)
+    killed_ns = time.time_ns()                 # the recorder logs by the system clock here
+    recorder.stop(signal.SIGKILL)
+    assert not (bag / "metadata.yaml").exists()
+    done = subprocess.run(["ros2", "run", "dmp_hfpc_learning", "reindex", "--bag", str(bag)],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stdout + done.stderr
+    with AnyReader([bag]) as reader:
+        stamps = [t for c, t, raw in reader.messages() if c.topic == "/ft_sensor/wrench"]
+        forces = [reader.deserialize(raw, c.msgtype).wrench.force.z
+                  for c, _, raw in reader.messages() if c.topic == "/ft_sensor/wrench"]
+    assert len(stamps) > 1000
+    assert killed_ns - stamps[-1] < 0.2e9, f"the bag ends {(killed_ns - stamps[-1]) * 1e-9:.3f} s before the kill"
+    assert forces == [float(k) for k in range(len(forces))], "messages lost or reordered before the kill"

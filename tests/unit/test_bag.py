@@ -10,7 +10,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 
-from dmp_hfpc.bag import BagError, BagWriter, make_typestore, read_messages, topic_counts
+from dmp_hfpc.bag import BagError, BagWriter, make_typestore, read_messages, reindex, topic_counts
 
 MSG_DIR = Path(__file__).resolve().parents[2] / "dmp_hfpc_msgs" / "msg"
 
@@ -127,7 +127,7 @@ def test_truncated_bag_is_a_clear_error(bag, store):
     mcap = bag / "demo_0.mcap"
     data = mcap.read_bytes()
     mcap.write_bytes(data[: len(data) // 2])
-    with pytest.raises(BagError, match="unreadable|summary"):
+    with pytest.raises(BagError, match="unreadable|not finished"):
         list(read_messages(bag, store))
 
 
@@ -148,3 +148,59 @@ def test_unknown_topic_or_type_is_refused(tmp_path, store):
             writer.add_topic("/x", "nope_msgs/msg/Nothing")
         with pytest.raises(BagError, match="not added"):
             writer.write("/x", 0, b"")
+
+
+def _crashed_bag(tmp_path, store, seconds: float = 2.0, cut: int = 0):
+    """A bag as a SIGKILL leaves it: 1 kHz joint states and 500 Hz custom commands
+    written for `seconds` of log time, the writer never closed; the bytes on disk
+    (less `cut` of them: a record half written) copied aside."""
+    live = tmp_path / "live"
+    writer = BagWriter(live, store)
+    writer.add_topic("/joint_states", "sensor_msgs/msg/JointState")
+    writer.add_topic("/hybrid_controller/command", "dmp_hfpc_msgs/msg/HybridCommand")
+    n = int(seconds * 1000)
+    for k in range(n):
+        writer.write("/joint_states", 1_000_000 * k, _joint_state(store, k))
+        if k % 2 == 0:
+            writer.write("/hybrid_controller/command", 1_000_000 * k, _command(store, k))
+    crashed = tmp_path / "crashed"
+    crashed.mkdir()
+    data = (live / "live_0.mcap").read_bytes()
+    (crashed / "crashed_0.mcap").write_bytes(data[: len(data) - cut])
+    writer.close()
+    return crashed, (n - 1) * 1_000_000
+
+
+@pytest.mark.parametrize("cut", [0, 7], ids=["whole-records", "half-a-record"])
+def test_a_killed_writer_loses_under_flush_period_and_reindex_rebuilds_the_bag(tmp_path, store, cut):
+    bag, last_written_ns = _crashed_bag(tmp_path, store, cut=cut)
+    assert not (bag / "metadata.yaml").exists()
+    with pytest.raises(BagError, match="reindex --bag"):               # what learn and segment say
+        list(read_messages(bag, store))
+    result = reindex(bag)
+    # Flushed every 0.1 s of log time; a record cut short loses at most one more flush.
+    assert last_written_ns - result.last_ns <= (0.1 if cut == 0 else 0.2) * 1e9 + 1_000_000
+    assert result.first_ns == 0 and bool(result.note) == (cut > 0)
+    assert (bag / "crashed_0.mcap.unfinished").is_file()                 # the original, kept
+    with AnyReader([bag]) as reader:                                     # rosbags, from metadata.yaml
+        states = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages()
+                  if c.topic == "/joint_states"]
+        commands = [c for c in reader.connections if c.topic == "/hybrid_controller/command"]
+    assert [m.position[0] for m in states] == pytest.approx([0.1 * k for k in range(len(states))])
+    assert commands and commands[0].msgtype == "dmp_hfpc_msgs/msg/HybridCommand"
+    assert topic_counts(bag) == result.counts and result.counts["/joint_states"] == len(states)
+    assert [m.msg.position[0] for m in read_messages(bag, store, ["/joint_states"])][:3] == \
+        pytest.approx([0.0, 0.1, 0.2])
+    assert reindex(bag).note == "complete already: left as it is"
+
+
+def test_reindex_of_nothing_is_a_clear_error(tmp_path):
+    with pytest.raises(BagError, match="does not exist|not a directory"):
+        reindex(tmp_path / "nope")
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    with pytest.raises(BagError, match="no .mcap"):
+        reindex(empty)
+    (empty / "empty_0.mcap").write_bytes(b"not an mcap file")
+    with pytest.raises(BagError, match="nothing to recover"):
+        reindex(empty)
