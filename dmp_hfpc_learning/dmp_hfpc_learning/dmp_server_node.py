@@ -34,21 +34,25 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from dmp_hfpc.demonstration import load_bag
 from dmp_hfpc.dmp import DMPParameters
-from dmp_hfpc.execution import command_from_setpoint, metrics
+from dmp_hfpc.execution import metrics
 from dmp_hfpc.robot import ARM_JOINTS, BaxterArm
-from dmp_hfpc.task import TaskFormatError, learn_task, load_task, save_task
-from dmp_hfpc.task_executor import EXTENSION_PARAMETERS, Extensions, configured_extensions
+from dmp_hfpc.supervisor import MODE_NAMES
+from dmp_hfpc.task import learn_task, load_task, save_task, task_file
+from dmp_hfpc.task_executor import EXTENSION_PARAMETERS, Extensions, configured_extensions, tau_scale_for
 from dmp_hfpc.task_run import SETPOINT_RATE, TIMEOUT_FACTOR, TaskRun
 from dmp_hfpc_msgs.msg import ControllerState, ExecutionMetrics, HybridCommand, PhaseInfo
 from dmp_hfpc_msgs.srv import ExecuteTask, LearnTask, ListTasks, SetControlMode
-from dmp_hfpc_ros.conversions import PHASE_TYPE_CODES, decode, fill_command, stamp_from_ns, stamp_from_seconds
+from dmp_hfpc_ros.conversions import PHASE_TYPE_CODES, decode, fill_command, stamp_from_ns, stamp_from_seconds, stamp_ns
+from dmp_hfpc_ros.liveliness import LEASE, Watch, announcing
 from dmp_hfpc_ros.pairing import STATE_INPUTS, StatePairing, subscribe_state_input
 from dmp_hfpc_ros.service_guard import guarded
 from dmp_hfpc_ros.spinning import STOP_POLL, init, running, spin_events
 
 
-def learn_from_bag(bag_path: str, name: str, params: DMPParameters, wrench_topic: str, cpus: set[int]):
-    """Segment the bag's demonstration and learn the task (dmp_hfpc.task.Task).  Run in
+def learn_from_bag(bag_path: str, name: str, params: DMPParameters, wrench_topic: str, cpus: set[int],
+                   start_time: float = 0.0):
+    """Segment the bag's demonstration (from start_time, s of its stamps) and learn the
+    task (dmp_hfpc.task.Task).  Run in
     a child process: learning takes seconds of CPU, which in the composed loop's process
     would hold the GIL that the 1 kHz loop needs.  The child leaves the loop's
     scheduling (dmp_hfpc_ros.scheduling), which it inherits: the normal scheduler, the
@@ -56,8 +60,8 @@ def learn_from_bag(bag_path: str, name: str, params: DMPParameters, wrench_topic
     os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
     os.sched_setaffinity(0, cpus)
     os.nice(10)
-    demo = load_bag(bag_path, wrench_topic=wrench_topic, arm=BaxterArm())
-    return learn_task(name, demo, params, metadata={"source": bag_path})
+    demo = load_bag(bag_path, wrench_topic=wrench_topic, arm=BaxterArm(), start_time=start_time)
+    return learn_task(name, demo, params, metadata={"source": bag_path, "start_time": start_time})
 
 
 def phase_infos(task) -> list[PhaseInfo]:
@@ -79,6 +83,7 @@ class Run:
     done: threading.Event
     start: float = 0.0
     hybrid_seen: bool = False
+    first_tick: float | None = None   # s, sim: the stamp of the first state the run ticked
 
 
 class DmpServer(Node):
@@ -103,12 +108,17 @@ class DmpServer(Node):
         self.task_dir = Path(str(self.get_parameter("task_dir").value))
         self.log_dir = Path(str(self.get_parameter("log_dir").value))
         qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-        self.pub = self.create_publisher(HybridCommand, "/hybrid_controller/command", qos)
+        self._controller_watch: Watch | None = None       # composed: the controller lives and dies with us
+        # With a liveliness lease: execute clients learn that this node left.
+        self.pub = self.create_publisher(HybridCommand, "/hybrid_controller/command", announcing(qos))
         if not local:
             subscribe_state_input(self, str(self.get_parameter("state_input").value),
                                   str(self.get_parameter("wrench_topic").value), qos, self._on_reading,
                                   self._on_state)
-            self.create_subscription(ControllerState, "/hybrid_controller/state", self._on_controller, qos, raw=True)
+            # Its states, with the liveliness lease: a run learns that the controller left.
+            self._controller_watch = Watch(self._controller_left)
+            self.create_subscription(ControllerState, "/hybrid_controller/state", self._on_controller,
+                                     announcing(qos), raw=True, event_callbacks=self._controller_watch.event_callbacks)
         # In process (local): called with (HybridCommandSet, t s, next setpoint's t s or None).
         self.setpoint_sink = None
         self.mode_client = self.create_client(SetControlMode, "/hybrid_controller/set_mode")
@@ -125,9 +135,17 @@ class DmpServer(Node):
     def extensions(self, mode: str, halting: list[str]) -> Extensions:
         return configured_extensions(mode, {n: self.param(n) for n in EXTENSION_PARAMETERS}, halting)
 
+    def controller_gone(self) -> bool:
+        """The controller's liveliness lapsed and no controller came back: DDS still
+        lists its services for the participant's lease (~20 s), and a call to them
+        would wait out its timeout."""
+        return self._controller_watch is not None and self._controller_watch.lost
+
     def set_mode(self, mode: int, start_time: float = 0.0, wait: float = 5.0) -> tuple[bool, str]:
         """Ask the controller for a mode (from start_time, s of sim time); safe to call
         from the services thread."""
+        if self.controller_gone():
+            return False, f"the hybrid controller left the graph (no liveliness for {LEASE:.1f} s)"
         if not self.mode_client.wait_for_service(timeout_sec=wait):
             return False, "the hybrid controller's set_mode service is not available"
         done = threading.Event()
@@ -146,6 +164,11 @@ class DmpServer(Node):
 
     def _on_controller(self, data: bytes) -> None:
         msg = decode(data, ControllerState)
+        run = self.run
+        # Under load the queue can hold states from before this run (an earlier run in
+        # hybrid mode, then a reset's gravity compensation), which would abort it.
+        if run is not None and (run.first_tick is None or stamp_ns(msg.state_stamp) * 1e-9 < run.first_tick):
+            return
         self.controller_mode(msg.mode, msg.safety_reason)
 
     def controller_mode(self, mode: int, safety_reason: str) -> None:
@@ -159,7 +182,14 @@ class DmpServer(Node):
         elif mode == ControllerState.MODE_HYBRID:
             run.hybrid_seen = True
         elif run.hybrid_seen:
-            self._finish(run, "error", "the controller left hybrid mode during the run (set_mode?): run aborted")
+            self._finish(run, "aborted", f"aborted: the controller left hybrid mode for "
+                                         f"{MODE_NAMES.get(mode, mode)} during the run (set_mode)")
+
+    def _controller_left(self) -> None:
+        run = self.run
+        if run is not None and not run.task_run.finished:
+            self._finish(run, "aborted", f"aborted: the hybrid controller left the graph (no liveliness for "
+                                         f"{LEASE:.1f} s: its process died?)")
 
     def _on_state(self, stamp: int, msg) -> None:
         self._pairing.add_state(stamp, msg)
@@ -190,12 +220,14 @@ class DmpServer(Node):
 
     def _tick(self, run: Run, stamp: int, q: np.ndarray, reading: np.ndarray) -> None:
         """One tick of the run for the state stamped `stamp` (ns)."""
+        if run.first_tick is None:
+            run.first_tick = stamp * 1e-9
         task_run = run.task_run
         sp = task_run.tick(self.latest_time, q, reading)
         if sp is not None:
             nxt = task_run.next_time
             if self.setpoint_sink is not None:
-                self.setpoint_sink(command_from_setpoint(sp), self.latest_time, nxt)
+                self.setpoint_sink(task_run.command, self.latest_time, nxt)
             if self.pub.get_subscription_count():
                 fill_command(self._msg, stamp_from_ns(stamp), sp)
                 self._msg.next_stamp = stamp_from_seconds(nxt) if nxt is not None else stamp_from_seconds(0.0)
@@ -225,9 +257,7 @@ class DmpServices(Node):
         self.create_service(ListTasks, "/dmp_server/list_tasks", guarded(self, self._on_list), callback_group=group)
 
     def _task_path(self, name: str) -> Path:
-        if not name or "/" in name or name.startswith("."):
-            raise ValueError(f"bad task name {name!r}: use letters, digits, '_' or '-'")
-        return self.server.task_dir / f"{name}.json"
+        return task_file(self.server.task_dir, name)
 
     def _on_learn(self, request: LearnTask.Request, response: LearnTask.Response):
         s = self.server
@@ -236,7 +266,7 @@ class DmpServices(Node):
             params = DMPParameters(alpha_z=float(s.param("alpha_z")), n_basis=int(s.param("n_basis")))
             with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
                 task = pool.submit(learn_from_bag, request.bag_path, request.task_name, params,
-                                   str(s.param("wrench_topic")), s.cpus).result()
+                                   str(s.param("wrench_topic")), s.cpus, float(request.start_time)).result()
             save_task(task, path)
         except (ValueError, OSError) as exc:       # BagError and TaskFormatError are ValueErrors
             response.success, response.message = False, f"learn failed: {exc}"
@@ -250,16 +280,19 @@ class DmpServices(Node):
         return response
 
     def _on_list(self, request: ListTasks.Request, response: ListTasks.Response):
-        names, sources = [], []
+        names, sources, bad = [], [], []
         for path in sorted(self.server.task_dir.glob("*.json")):
             try:
+                task_file(self.server.task_dir, path.stem)     # what execute can name
                 task = load_task(path)
-            except TaskFormatError:
+            except ValueError as exc:                         # TaskFormatError is a ValueError
+                bad.append(f"{path.name}: {exc}")
                 continue
-            names.append(task.name)
+            names.append(path.stem)                           # the library's key, as execute takes it
             sources.append(str(task.metadata.get("source", "")))
         response.success, response.task_names, response.source_bags = True, names, sources
-        response.message = f"{len(names)} task(s) in {self.server.task_dir}"
+        response.message = f"{len(names)} task(s) in {self.server.task_dir}" + (
+            f"; {len(bad)} file(s) not loadable: " + "; ".join(bad) if bad else "")
         return response
 
     def _on_execute(self, request: ExecuteTask.Request, response: ExecuteTask.Response):
@@ -275,9 +308,7 @@ class DmpServices(Node):
                     raise ValueError(f"unknown task {request.task_name!r}: learn it first "
                                      f"(known: {[p.stem for p in sorted(s.task_dir.glob('*.json'))]})")
                 task = load_task(path)
-                tau_scale = 1.0
-                if request.tau > 0:
-                    tau_scale = request.tau / task.phases[0].tau
+                tau_scale = tau_scale_for(task, float(request.tau))
                 offset = np.array([request.goal_offset.x, request.goal_offset.y, request.goal_offset.z])
                 ext = s.extensions(request.force_mode, list(request.halting_dimensions))
                 task_run = TaskRun(task, ext, request.frame_mode or "learned", tau_scale, offset,
@@ -300,14 +331,16 @@ class DmpServices(Node):
             # Sim time can run slower than wall time; allow a generous wall budget.
             if not run.done.wait(timeout=max(60.0, 20.0 * limit)):
                 s._finish(run, "timeout", "no joint states arrived: is the simulator running?")
-            if running():                 # at shutdown the controller may be gone already
+            if running() and not s.controller_gone():   # at shutdown it may be gone already
                 s.set_mode(ControllerState.MODE_HOLD)
             response.success = task_run.status == "done"
             response.message = task_run.message
             if len(task_run.recorder.times) >= 2:
                 response.metrics = self._metrics(task_run)
                 response.log_path = str(self._save_log(request.task_name, task_run))
-            s.get_logger().info(f"execute {request.task_name!r}: {task_run.status}: {task_run.message}")
+            said = task_run.message if task_run.message.startswith(task_run.status) else (
+                f"{task_run.status}: {task_run.message}")
+            s.get_logger().info(f"execute {request.task_name!r}: {said}")
             return response
         finally:
             with s.lock:
@@ -348,7 +381,7 @@ def start_services(server: DmpServer):
     def stop_services() -> None:
         run = server.run
         if run is not None:
-            server._finish(run, "error", "server shutting down")
+            server._finish(run, "aborted", "aborted: shutdown")
         thread.join(timeout=1.0)
         service_executor.shutdown(timeout_sec=1.0)     # lets a running execute answer
         services.destroy_node()

@@ -4,8 +4,10 @@ input on every service; the setpoint watchdog when the server dies mid-run.
 (That the graph computes what the in-process loop computes: test_lockstep.py.)"""
 from __future__ import annotations
 
+import re
 import shutil
 import signal
+import subprocess
 import time
 
 import numpy as np
@@ -170,6 +172,50 @@ def learned(demo_bag, node):
     return r
 
 
+def test_list_tasks_names_each_file_once_and_reports_what_it_cannot_load(graph, learned, node):
+    import shutil
+    from dmp_hfpc_msgs.srv import LearnTask, ListTasks
+    tasks = graph.work / "tasks"
+    shutil.copy(tasks / f"{TASK}.json", tasks / f"{TASK}_copy.json")      # the same task inside
+    (tasks / "broken.json").write_text("{not json")
+    try:
+        r = call(node, ListTasks, "/dmp_server/list_tasks", ListTasks.Request())
+        assert r.success and TASK in r.task_names and f"{TASK}_copy" in r.task_names
+        assert len(r.task_names) == len(set(r.task_names)) and "broken" not in r.task_names
+        assert "1 file(s) not loadable: broken.json:" in r.message, r.message
+    finally:
+        (tasks / f"{TASK}_copy.json").unlink()
+        (tasks / "broken.json").unlink()
+    r = call(node, LearnTask, "/dmp_server/learn", LearnTask.Request(bag_path="bags/slide", task_name="a b"))
+    assert not r.success and "bad task name 'a b'" in r.message, r.message
+
+
+def test_learning_from_the_demonstrations_start_leaves_out_the_bag_before_it(demo_bag, learned, node):
+    """LearnTask.start_time = RunDemonstration.start: the samples before it (the arm at
+    rest while the recorder started, as long as that took in sim time) are not learned,
+    so only the first phase is shorter, by exactly that lead."""
+    from dmp_hfpc.demonstration import load_bag
+    from dmp_hfpc_msgs.srv import LearnTask
+    bag, _, demo = demo_bag
+    start = demo.start.sec + demo.start.nanosec * 1e-9
+    whole, trimmed = load_bag(bag), load_bag(bag, start_time=start)
+    # The lead is 0 when the bag missed the demonstration's start (the xfail above).
+    lead = whole.times[-1] - trimmed.times[-1]
+    assert lead >= 0 and trimmed.times[0] == 0.0
+    np.testing.assert_array_equal(trimmed.positions, whole.positions[len(whole.times) - len(trimmed.times):])
+    r = call(node, LearnTask, "/dmp_server/learn",
+             LearnTask.Request(bag_path=str(bag), task_name=TASK + "_from_start", start_time=start), timeout=120)
+    assert r.success, r.message
+    full = [p.end_time - p.start_time for p in learned.phases]
+    cut = [p.end_time - p.start_time for p in r.phases]
+    assert cut[0] == pytest.approx(full[0] - lead, abs=0.05), (cut, full, lead)
+    assert cut[1:] == pytest.approx(full[1:], abs=0.05)
+    for bad, match in ((whole.times[-1] + start + 10.0, "ends at"), (float("nan"), "finite")):
+        r = call(node, LearnTask, "/dmp_server/learn",
+                 LearnTask.Request(bag_path=str(bag), task_name=TASK + "_bad", start_time=bad), timeout=120)
+        assert not r.success and match in r.message, r.message
+
+
 def _reset_to_start(node):
     """Teleport to the demonstration's start with the controller limp, then hold there."""
     from dmp_hfpc_msgs.srv import ResetScene, SetControlMode
@@ -221,7 +267,7 @@ def test_bad_bags_are_refused_and_the_server_keeps_running(graph, node, demo_bag
     _record(graph, node, only_joints, demo_task="", seconds=0.5, topics=["/joint_states"])
     nan_bag = tmp_path / "nan"
     _write_nan_bag(nan_bag)
-    cases = {str(tmp_path / "missing"): "does not exist", str(truncated): "unreadable", str(free): "no contact",
+    cases = {str(tmp_path / "missing"): "does not exist", str(truncated): "reindex --bag", str(free): "no contact",
              str(only_joints): "no messages on /ft_sensor/wrench", str(nan_bag): "NaN"}
     for path, match in cases.items():
         r = call(node, LearnTask, "/dmp_server/learn", LearnTask.Request(bag_path=path, task_name="bad"), timeout=60)
@@ -260,6 +306,11 @@ def test_execute_errors(learned, node):
     assert not r.success and "unknown force mode" in r.message
     r = call(node, ExecuteTask, "/dmp_server/execute", ExecuteTask.Request(task_name=TASK, frame_mode="sideways"))
     assert not r.success and "unknown frame mode" in r.message
+    # tau: NaN, negative, far too fast (a slide in 0.17 s hit the table at 20 N), far too
+    # slow (a run that never ended and wedged the server) are refused before anything moves.
+    for tau in (float("nan"), -1.0, 0.05, 1e6):
+        r = call(node, ExecuteTask, "/dmp_server/execute", ExecuteTask.Request(task_name=TASK, tau=tau))
+        assert not r.success and f"tau {tau} s refused" in r.message and "times that" in r.message, r.message
 
 
 @pytest.mark.timeout(ONE_RUN + 100)
@@ -278,39 +329,327 @@ def test_second_execute_is_refused_while_one_runs(learned, node):
     node.destroy_client(client)
 
 
-@pytest.mark.timeout(ONE_RUN)
-def test_controller_holds_when_the_server_dies_mid_run(graph, learned, node):
+@pytest.mark.timeout(ONE_RUN + 100)
+def test_a_reset_during_an_execute_ends_the_run_in_the_motion_envelope(graph, learned, node):
+    """reset_scene teleports the arm mid-slide (before, the old trajectory then drove it
+    into the table at 100 N): the setpoint is now far from the tool along the
+    position-controlled axes, the controller stops and holds, and the execute answers
+    failure with the envelope's reason."""
     import rclpy
-    from dmp_hfpc_msgs.msg import ControllerState
-    from dmp_hfpc_msgs.srv import ExecuteTask
-    from geometry_msgs.msg import WrenchStamped
+    from dmp_hfpc_msgs.srv import ExecuteTask, ResetScene
     _reset_to_start(node)
     client = node.create_client(ExecuteTask, "/dmp_server/execute")
     assert client.wait_for_service(timeout_sec=20)
-    client.call_async(ExecuteTask.Request(task_name=TASK))
-    _sim_time(node, 4.5)                                  # into the slide, pressing on sandpaper
-    graph.nodes["dmp_server"].stop(signal.SIGKILL)
+    run = client.call_async(ExecuteTask.Request(task_name=TASK))
+    _sim_time(node, 6.0)                                      # in contact, sliding
+    assert call(node, ResetScene, "/sim/reset_scene", ResetScene.Request(start_pose="slide")).success
+    rclpy.spin_until_future_complete(node, run, timeout_sec=ONE_RUN)
+    assert run.done(), "no answer"
+    r = run.result()
+    assert not r.success and r.metrics.safety_stop and "motion envelope" in r.message, r.message
+    log = np.load(graph.work / r.log_path)                   # the server's path, from its directory
+    assert np.linalg.norm(log["force"], axis=1).max() < 40.0                # no push into the table
+    node.destroy_client(client)
+
+
+@pytest.mark.timeout(2 * ONE_RUN)
+def test_a_mode_change_during_an_execute_aborts_the_run(graph, learned, node):
+    """set_mode gravity_compensation mid-slide (before, the execute answered success with
+    a 0.35 m position error, per issue 12): the run ends as "aborted", naming the mode,
+    and its log is saved."""
+    import rclpy
+    from dmp_hfpc_msgs.msg import ControllerState
+    from dmp_hfpc_msgs.srv import ExecuteTask, SetControlMode
+    _reset_to_start(node)
+    client = node.create_client(ExecuteTask, "/dmp_server/execute")
+    assert client.wait_for_service(timeout_sec=20)
+    run = client.call_async(ExecuteTask.Request(task_name=TASK))
+    _sim_time(node, 5.0)
+    assert call(node, SetControlMode, "/hybrid_controller/set_mode",
+                SetControlMode.Request(mode=ControllerState.MODE_GRAVITY_COMPENSATION)).success
+    rclpy.spin_until_future_complete(node, run, timeout_sec=ONE_RUN)
+    assert run.done(), "no answer"
+    r = run.result()
+    assert not r.success, r.message
+    assert r.message.startswith("aborted: the controller left hybrid mode for gravity_compensation"), r.message
+    assert np.load(graph.work / r.log_path)["status"] == "aborted"
+    node.destroy_client(client)
+
+
+def _execute_cli_until_in_contact(node, states):
+    """Start `ros2 run dmp_hfpc_learning execute` and spin (filling `states`, the
+    ControllerStates) until the run is 4.2 s in: pressing on the sandpaper."""
+    import rclpy
+    from dmp_hfpc_msgs.msg import ControllerState
+    cli = subprocess.Popen(["ros2", "run", "dmp_hfpc_learning", "execute", "--task", TASK],
+                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    end = time.monotonic() + 120.0
+    while not any(s.mode == ControllerState.MODE_HYBRID for s in states[-50:]):
+        if cli.poll() is not None or time.monotonic() > end:
+            cli.kill()
+            pytest.fail(f"the run did not start: {cli.communicate()[0]}")
+        rclpy.spin_once(node, timeout_sec=0.05)
+    _sim_time(node, 4.2)
+    return cli
+
+
+def _restart(graph, node, name: str) -> None:
+    """Start the killed node `name` again and wait until its services answer: DDS still
+    lists the dead one's for its lease (~20 s), and a call can go there unanswered."""
+    from dmp_hfpc_msgs.msg import ControllerState
+    from dmp_hfpc_msgs.srv import ListTasks, SetControlMode
+    graph.start(name)
+    srv, service, request = {"controller": (SetControlMode, "/hybrid_controller/set_mode",
+                                            SetControlMode.Request(mode=ControllerState.MODE_HOLD)),
+                             "dmp_server": (ListTasks, "/dmp_server/list_tasks", ListTasks.Request())}[name]
+    end = time.monotonic() + 120.0
+    while True:
+        try:
+            assert call(node, srv, service, request, wait=10.0, timeout=5.0).success
+            return
+        except (AssertionError, pytest.fail.Exception):
+            assert time.monotonic() < end, f"{name} did not come back: {graph.nodes[name].output()[-2000:]}"
+
+
+def _exits_naming(cli, killed_at: float, who: str, answer: str | None = None) -> float:
+    """The client's exit: code 3, naming `who` (or code 1 with the server's `answer`,
+    when the server saw it first); returns the s it took after killed_at."""
+    out, _ = cli.communicate(timeout=30)
+    took = time.monotonic() - killed_at
+    said = [line for line in out.splitlines() if line.startswith(("message:", "error:"))]
+    assert ((cli.returncode == 3 and f"{who} left the graph" in out)
+            or (answer is not None and cli.returncode == 1 and f"message: {answer}" in out)), (cli.returncode, said)
+    return took
+
+
+@pytest.mark.timeout(ONE_RUN)
+def test_controller_holds_when_the_server_dies_mid_run(graph, learned, node):
+    """kill -9 of the server mid-slide: the controller holds the arm, and the execute
+    client says within 2 s that the server left (before: it waited 600 s, then blamed
+    reachability)."""
+    import rclpy
+    from dmp_hfpc_msgs.msg import ControllerState
+    from geometry_msgs.msg import WrenchStamped
+    _reset_to_start(node)
     states, forces = [], []
     s1 = node.create_subscription(ControllerState, "/hybrid_controller/state", states.append, 1000)
-    s2 = node.create_subscription(WrenchStamped, "/sim/contact_wrench",
-                                  lambda m: forces.append(np.linalg.norm([m.wrench.force.x, m.wrench.force.y,
-                                                                          m.wrench.force.z])), 1000)
-    # The next setpoint never comes: the controller's watchdog (sync_timeout) holds the
-    # arm.  100 held states (0.5 s of sim time at the state decimation of 5), however long
-    # the subscriptions take to match on a loaded machine.
-    def holding(s):
-        return s.mode == ControllerState.MODE_HOLD or s.command_stale
-    end = time.monotonic() + 120.0
-    while sum(map(holding, states)) <= 100:
-        assert time.monotonic() < end, f"only {sum(map(holding, states))} held states in 120 s"
-        rclpy.spin_once(node, timeout_sec=0.05)
-    node.destroy_subscription(s1)
-    node.destroy_subscription(s2)
-    node.destroy_client(client)
-    assert "watchdog fault" in graph.nodes["controller"].output() and "for its setpoint" in graph.nodes[
-        "controller"].output()
-    held = [s for s in states if holding(s)]
-    p = np.array([[s.tool_pose.position.x, s.tool_pose.position.y, s.tool_pose.position.z] for s in held])
-    assert np.linalg.norm(p - p[0], axis=1).max() < 0.005
-    assert max(forces) < 40.0
-    graph.start("dmp_server")                             # for any later test
+    cli = _execute_cli_until_in_contact(node, states)
+    graph.nodes["dmp_server"].stop(signal.SIGKILL)
+    s2 = None
+    try:
+        assert _exits_naming(cli, time.monotonic(), "the DMP server (dmp_server)") < 2.0
+        del states[:]                                      # the hold before the run is not the one asked for
+        s2 = node.create_subscription(WrenchStamped, "/sim/contact_wrench",
+                                      lambda m: forces.append(np.linalg.norm([m.wrench.force.x, m.wrench.force.y,
+                                                                              m.wrench.force.z])), 1000)
+        # The next setpoint never comes: the controller's watchdog (sync_timeout) holds the
+        # arm.  100 held states (0.5 s of sim time at the state decimation of 5), however
+        # long the subscriptions take to match on a loaded machine.
+        def holding(s):
+            return s.mode == ControllerState.MODE_HOLD or s.command_stale
+        end = time.monotonic() + 120.0
+        while sum(map(holding, states)) <= 100:
+            assert time.monotonic() < end, f"only {sum(map(holding, states))} held states in 120 s"
+            rclpy.spin_once(node, timeout_sec=0.05)
+        assert "watchdog fault" in graph.nodes["controller"].output() and "for its setpoint" in graph.nodes[
+            "controller"].output()
+        held = [s for s in states if holding(s)]
+        p = np.array([[s.tool_pose.position.x, s.tool_pose.position.y, s.tool_pose.position.z] for s in held])
+        assert np.linalg.norm(p - p[0], axis=1).max() < 0.005
+        assert max(forces) < 40.0
+    finally:
+        node.destroy_subscription(s1)
+        if s2 is not None:
+            node.destroy_subscription(s2)
+        _restart(graph, node, "dmp_server")               # for any later test
+
+
+@pytest.mark.timeout(ONE_RUN)
+def test_the_run_aborts_when_the_controller_dies_mid_run(graph, learned, node):
+    """kill -9 of the controller mid-slide: the execute client says within 2 s that the
+    controller left, and the server ends the run as aborted, naming it (before: the
+    client reported "no contact reached?")."""
+    from dmp_hfpc_msgs.msg import ControllerState
+    from dmp_hfpc_msgs.srv import ListTasks
+    _reset_to_start(node)
+    states = []
+    sub = node.create_subscription(ControllerState, "/hybrid_controller/state", states.append, 1000)
+    cli = _execute_cli_until_in_contact(node, states)
+    graph.nodes["controller"].stop(signal.SIGKILL)
+    killed_at = time.time()
+    try:
+        # The client and the server each watch the controller: either may tell first.
+        assert _exits_naming(cli, time.monotonic(), "the hybrid controller (hybrid_controller)",
+                             answer="aborted: the hybrid controller left the graph") < 2.0
+        # The server's answer is as quick (before: 6.4 s, its set_mode(HOLD) waited 5 s
+        # for the dead controller's service, which DDS lists for its participant's lease).
+        server = graph.nodes["dmp_server"]
+        end = time.monotonic() + 30.0
+        while not (line := re.search(r"\[INFO\] \[([0-9.]+)\] \[dmp_server\]: execute 'slide': aborted: the "
+                                     r"hybrid controller left the graph", server.output())):
+            assert time.monotonic() < end, server.output()[-2000:]
+            time.sleep(0.1)
+        assert float(line.group(1)) - killed_at < 2.0
+    finally:
+        node.destroy_subscription(sub)
+        _restart(graph, node, "controller")               # for any later test
+    assert call(node, ListTasks, "/dmp_server/list_tasks", ListTasks.Request()).success   # the server runs on
+
+
+
+# A HybridCommand's numbers in _fuzz_command's layout.
+F_POSITION, F_QUAT, F_TWIST, F_ACCEL = slice(0, 3), slice(3, 7), slice(7, 13), slice(13, 19)
+F_FRAME, F_SELECTION, F_WRENCH, F_BETA = slice(19, 23), slice(23, 29), slice(29, 35), 35
+
+
+class FuzzCommands:
+    """Random HybridCommands around a hold pose: half plausible (a random walk of the
+    setpoint, 1.5 mm and 0.02 rad a step within 3 cm and 0.2 rad of the hold pose, with
+    random constraint frame, desired wrench up to 15 N, twist and acceleration), the
+    rest each a kind of garbage: NaN or inf in a random field, zero, huge or non-unit quaternions,
+    selections and IES betas outside [0, 1], huge finite values, stamps far off.
+
+    Before the envelope checked a setpoint's feedforward, a setpoint at the tool with a
+    huge (finite) twist or acceleration passed every limit, and its tick of saturated
+    torques threw the tool past 0.6 m/s: the tool left the 5 cm ball in the first round.
+
+    The plausible ones are position-controlled on every axis.  A force-controlled axis
+    in free space accelerates (nothing pushes back) until the 0.5 m/s limit stops it,
+    and the hold then overshoots, by 58 mm in one run with random selections: an open
+    defect of the stop (README, Safety) that this test leaves out."""
+
+    KINDS = ("plausible", "non-finite", "pose quaternion", "frame quaternion", "selection", "beta", "huge",
+             "stamp")
+    P = (0.5, 0.1, 0.08, 0.08, 0.08, 0.06, 0.05, 0.05)
+
+    def __init__(self, rng, hold_p: np.ndarray, hold_R: np.ndarray):
+        self.rng, self.hold_p, self.hold_R = rng, hold_p, hold_R
+        self.offset, self.turn = np.zeros(3), np.zeros(3)
+        self.kinds: list[str] = []
+
+    def next(self, stamp_ns: int):
+        import pinocchio as pin
+        from dmp_hfpc_msgs.msg import HybridCommand
+        rng = self.rng
+        kind = self.KINDS[rng.choice(len(self.KINDS), p=self.P)]
+        self.kinds.append(kind)
+        self.offset = np.clip(self.offset + rng.uniform(-0.0015, 0.0015, 3), -0.03, 0.03)
+        self.turn = np.clip(self.turn + rng.uniform(-0.02, 0.02, 3), -0.2, 0.2)
+        t_ns = stamp_ns + int(rng.integers(-20, 5)) * 1_000_000
+        if kind == "stamp":
+            t_ns = int(rng.integers(0, 2 ** 31)) * 1_000_000_000
+        q = pin.Quaternion(pin.exp3(self.turn) @ self.hold_R)
+        c = pin.Quaternion(pin.exp3(rng.uniform(-np.pi, np.pi, 3)))
+        f = np.concatenate([self.hold_p + self.offset, [q.x, q.y, q.z, q.w], rng.uniform(-0.02, 0.02, 6),
+                            rng.uniform(-0.1, 0.1, 6), [c.x, c.y, c.z, c.w], np.ones(6),
+                            rng.uniform(-15, 15, 6), [rng.choice([0.001, 1.0])]])
+        if kind == "non-finite":
+            f[rng.integers(f.size)] = rng.choice([np.nan, np.inf, -np.inf])
+        elif kind == "pose quaternion":
+            f[F_QUAT] *= rng.choice([0.0, 1e6, 1.5])
+        elif kind == "frame quaternion":
+            f[F_FRAME] *= rng.choice([0.0, 1e6, 1.5])
+        elif kind == "selection":
+            f[23 + rng.integers(6)] = rng.choice([-2.0, 1.5, 3.0])
+        elif kind == "beta":
+            f[F_BETA] = rng.choice([-0.5, 2.0, 1e9])
+        elif kind == "huge":
+            f[rng.integers(F_BETA)] *= 1e9
+        v = [float(x) for x in f]
+        m = HybridCommand()
+        m.header.stamp.sec, m.header.stamp.nanosec = divmod(max(t_ns, 0), 1_000_000_000)
+        m.pose.position.x, m.pose.position.y, m.pose.position.z = v[F_POSITION]
+        o = m.pose.orientation
+        o.x, o.y, o.z, o.w = v[F_QUAT]
+        t, a, c, w = m.twist, m.accel, m.constraint_frame, m.wrench_desired
+        t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z = v[F_TWIST]
+        a.linear.x, a.linear.y, a.linear.z, a.angular.x, a.angular.y, a.angular.z = v[F_ACCEL]
+        c.x, c.y, c.z, c.w = v[F_FRAME]
+        m.selection = v[F_SELECTION]
+        w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z = v[F_WRENCH]
+        m.ies_beta = v[F_BETA]
+        return m
+
+
+@pytest.mark.timeout(ONE_RUN)
+def test_a_thousand_random_commands_keep_the_tool_in_a_5_cm_ball(graph, node):
+    """Ten rounds of 100 random commands (FuzzCommands) at the arm in hybrid mode, each
+    round from the start pose held.  After a safety stop the test lets the hold settle
+    (0.2 s of sim time), then sets hybrid mode again: an episode.  In every episode the
+    tool stays within 5 cm of where it was armed, and the contact force under the 40 N
+    limit throughout; the controller refuses the garbage with a log line, stops on what
+    the motion envelope forbids, and keeps running."""
+    import pinocchio as pin
+    import rclpy
+    from dmp_hfpc_msgs.msg import ControllerState, HybridCommand
+    from dmp_hfpc_msgs.srv import SetControlMode
+    from geometry_msgs.msg import WrenchStamped
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    rng = np.random.default_rng(0)
+    states, forces = [], []
+    qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+    subs = [node.create_subscription(ControllerState, "/hybrid_controller/state", states.append, qos),
+            node.create_subscription(WrenchStamped, "/sim/contact_wrench", lambda m: forces.append(
+                np.linalg.norm([m.wrench.force.x, m.wrench.force.y, m.wrench.force.z])), qos)]
+    pub = node.create_publisher(HybridCommand, "/hybrid_controller/command", qos)
+    controller = graph.nodes["controller"]
+    logged_before = controller.output().count("bad HybridCommand ignored")
+    hybrid = SetControlMode.Request(mode=ControllerState.MODE_HYBRID)
+    episodes, followed, kinds, reasons = [], 0, [], set()
+
+    def spin_for(n_states: int):
+        end, k = time.monotonic() + 60.0, len(states)
+        while len(states) < k + n_states:
+            assert time.monotonic() < end, "the controller stopped answering"
+            rclpy.spin_once(node, timeout_sec=0.01)
+
+    def position(s) -> np.ndarray:
+        return np.array([s.tool_pose.position.x, s.tool_pose.position.y, s.tool_pose.position.z])
+
+    def arm() -> tuple[int, np.ndarray]:
+        """Hybrid mode from the newest state's pose: (its index, the pose's position)."""
+        assert call(node, SetControlMode, "/hybrid_controller/set_mode", hybrid).success
+        return len(states), position(states[-1])
+
+    def episode_end(start: int, armed_at: np.ndarray) -> None:
+        nonlocal followed
+        run = [s for s in states[start:] if s.mode != ControllerState.MODE_GRAVITY_COMPENSATION]   # no pose
+        followed += sum(s.mode == ControllerState.MODE_HYBRID and not s.command_stale for s in run)
+        reasons.update(s.safety_reason.split(":")[0] + ": " + s.safety_reason.split(":")[1].split()[0]
+                       for s in run if s.safety_stop)
+        episodes.append(max(float(np.linalg.norm(position(s) - armed_at)) for s in run))
+        assert episodes[-1] < 0.05, f"episode {len(episodes)}: the tool moved {episodes[-1] * 1e3:.1f} mm"
+    try:
+        for _ in range(10):
+            _reset_to_start(node)
+            spin_for(20)
+            while states[-1].mode != ControllerState.MODE_HOLD:       # the limp states before have no pose
+                spin_for(1)
+            held = states[-1]
+            o = held.tool_pose.orientation
+            fuzz = FuzzCommands(rng, position(held), pin.Quaternion(o.w, o.x, o.y, o.z).matrix())
+            start, armed_at = arm()
+            for _ in range(100):                  # every 5 ms of wall, stamped with the newest state
+                if states[-1].safety_stop:
+                    spin_for(40)                      # 0.2 s of sim time (states every 5th)
+                    episode_end(start, armed_at)
+                    start, armed_at = arm()
+                now = states[-1].state_stamp
+                pub.publish(fuzz.next(now.sec * 1_000_000_000 + now.nanosec))
+                end = time.monotonic() + 0.005
+                while time.monotonic() < end:
+                    rclpy.spin_once(node, timeout_sec=0.001)
+            spin_for(40)
+            episode_end(start, armed_at)
+            kinds += fuzz.kinds
+    finally:
+        for sub in subs:
+            node.destroy_subscription(sub)
+        node.destroy_publisher(pub)
+    assert forces and max(forces) < 40.0
+    assert controller.alive() and controller.output().count("bad HybridCommand ignored") > logged_before
+    assert len(episodes) >= 15 and followed > 300, (len(episodes), followed)   # the envelope and the law at work
+    print(f"fuzz: {len(kinds)} commands ({', '.join(f'{k} {kinds.count(k)}' for k in FuzzCommands.KINDS)}), "
+          f"{len(episodes)} episodes: the tool within {max(episodes) * 1e3:.1f} mm of where it was armed "
+          f"(median {np.median(episodes) * 1e3:.1f} mm), |F| <= {max(forces):.1f} N, {followed} states following "
+          f"a command; stops: {sorted(reasons)}")
