@@ -14,7 +14,7 @@ rate given, and the in-process loop on the same task for comparison.
 
 usage (repository root, after source scripts/env.sh):
     python -m benchmarks.bench_graph [--mode lockstep|realtime] [--rates 250 1000] [--hold 10]
-                                     [--topology separate composed]
+                                     [--topology separate composed] [--scheduling default permitted]
 """
 from __future__ import annotations
 
@@ -45,11 +45,14 @@ def cpu_seconds(pid: int) -> float:
 
 @contextmanager
 def graph(work: Path, mode: str, setpoint_rate: float | None = None, surface: str = "sandpaper",
-          topology: str = "separate"):
+          topology: str = "separate", scheduling: tuple[str, ...] = ()):
     """Start the graph's processes (PROCESSES[topology]) in work/; yield {process: pid};
     SIGTERM them after."""
-    extra = {"sim": ["-p", f"surface:={surface}", "-p", f"mode:={mode}"],
-             "controller": ["-p", f"sync_setpoints:={'true' if mode == 'lockstep' else 'false'}"],
+    extra = {"sim": ["-p", f"surface:={surface}", "-p", f"mode:={mode}", *scheduling],
+             # Separate, the controller's process is a 1 kHz loop too: the same priority (graph.sh's rule).
+             "controller": ["-p", f"sync_setpoints:={'true' if mode == 'lockstep' else 'false'}",
+                            *(a for i in range(0, len(scheduling), 2) if scheduling[i + 1].startswith("realtime_priority")
+                              for a in scheduling[i:i + 2])],
              "dmp_server": ["-p", f"setpoint_rate:={setpoint_rate}"] if setpoint_rate else [], "recorder": []}
     extra["loop"] = extra["sim"] + extra["controller"] + extra["dmp_server"]
     procs = {name: subprocess.Popen(["bash", str(ROOT / "scripts" / f"{name}.sh"), *extra[name]], cwd=work,
@@ -164,7 +167,7 @@ def report(title: str, probe: Probe, a: dict, b: dict, sim_seconds: float | None
               f"{missed:.0f} per 10,000 over 1.5 ms")
 
 
-def hold(mode: str, seconds: float, topology: str) -> None:
+def hold(mode: str, seconds: float, topology: str, scheduling: tuple[str, ...] = ()) -> None:
     import rclpy
 
     from dmp_hfpc_msgs.msg import ControllerState
@@ -174,14 +177,14 @@ def hold(mode: str, seconds: float, topology: str) -> None:
     rclpy.init()
     probe = Probe()
     try:
-        with graph(work, mode, topology=topology) as pids:
+        with graph(work, mode, topology=topology, scheduling=scheduling) as pids:
             probe.call(SetControlMode, "/hybrid_controller/set_mode",
                        SetControlMode.Request(mode=ControllerState.MODE_HOLD))
             time.sleep(3.0)
             a = probe.mark(pids)
             time.sleep(seconds)
             b = probe.mark(pids)
-        report(f"{mode}, {topology}, hold mode", probe, a, b)
+        report(f"{mode}, {topology}{_scheduling_label(scheduling)}, hold mode", probe, a, b)
         gc_report(work, pids)
         print(f"   (node logs in {work})")
     finally:
@@ -189,7 +192,11 @@ def hold(mode: str, seconds: float, topology: str) -> None:
         rclpy.shutdown()
 
 
-def execution(mode: str, rates: list[float], topology: str) -> None:
+def _scheduling_label(scheduling: tuple[str, ...]) -> str:
+    return "".join(f", {a}" for a in scheduling if a != "-p")
+
+
+def execution(mode: str, rates: list[float], topology: str, scheduling: tuple[str, ...] = ()) -> None:
     import rclpy
 
     from dmp_hfpc.demonstrator import DemoScript
@@ -213,7 +220,7 @@ def execution(mode: str, rates: list[float], topology: str) -> None:
         for rate in rates:
             work = Path(tempfile.mkdtemp(prefix="bench_graph_exec_"))
             save_task(task, work / "tasks" / "slide.json")
-            with graph(work, mode, rate, topology=topology) as pids:
+            with graph(work, mode, rate, topology=topology, scheduling=scheduling) as pids:
                 while not probe.call(SetControlMode, "/hybrid_controller/set_mode",
                                      SetControlMode.Request(mode=ControllerState.MODE_HOLD)).success:
                     time.sleep(0.2)
@@ -221,7 +228,7 @@ def execution(mode: str, rates: list[float], topology: str) -> None:
                 a = probe.mark(pids)
                 r = probe.call(ExecuteTask, "/dmp_server/execute", ExecuteTask.Request(task_name="slide"))
                 b = probe.mark(pids)
-            report(f"{mode}, {topology}, execution at {rate:.0f} Hz setpoints ({r.message}; force error RMS along C z "
+            report(f"{mode}, {topology}{_scheduling_label(scheduling)}, execution at {rate:.0f} Hz setpoints ({r.message}; force error RMS along C z "
                    f"{r.metrics.force_error_rms:.3f} N)", probe, a, b, r.metrics.duration + SETTLE_TIME)
             gc_report(work, pids)
             start = time.perf_counter()
@@ -245,8 +252,14 @@ if __name__ == "__main__":
     parser.add_argument("--hold", type=float, default=12.0, help="s of wall time measured in hold mode (0: skip)")
     parser.add_argument("--topology", choices=tuple(PROCESSES), nargs="*", default=list(PROCESSES),
                         help="one process per node, or the loop's three nodes in one")
+    parser.add_argument("--scheduling", choices=("default", "permitted"), nargs="*", default=["default"],
+                        help="the 1 kHz process's scheduling, each in turn: as it is, or what the machine "
+                             "grants of SCHED_FIFO and polling idle CPUs (as the realtime demo asks)")
     args = parser.parse_args()
-    for topology in args.topology:
-        if args.hold > 0:
-            hold(args.mode, args.hold, topology)
-        execution(args.mode, args.rates, topology)
+    from dmp_hfpc_ros.scheduling import permitted_realtime_arguments
+    for which in args.scheduling:
+        scheduling = () if which == "default" else tuple(permitted_realtime_arguments())
+        for topology in args.topology:
+            if args.hold > 0:
+                hold(args.mode, args.hold, topology, scheduling)
+            execution(args.mode, args.rates, topology, scheduling)

@@ -38,3 +38,7 @@ sim_bridge:
     # cpu_affinity: [1]
     nice: 0
     realtime_priority: 0
+    # A PM QoS request (us) keeping idle CPUs out of slow sleep states while the
+    # simulator runs; 0 = poll (halves a realtime step's CPU time on a KVM guest).
+    # Needs write access to /dev/cpu_dma_latency; -1 leaves it.
+    cpu_dma_latency: -1

@@ -6,6 +6,8 @@
 # running.  --realtime runs the graph in realtime mode (1 kHz of wall clock, as a real
 # arm's driver would) instead of lockstep; --separate runs each node in its own
 # process (default: the 1 kHz loop's three nodes composed in one, scripts/graph.sh).
+# In realtime mode the 1 kHz process asks for what the machine grants of SCHED_FIFO
+# and polling idle CPUs (realtime_priority, cpu_dma_latency: dmp_hfpc_ros/scheduling.py).
 set -uo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 MODE=lockstep
@@ -28,8 +30,13 @@ mkdir -p "$OUT"
 OUT="$(cd "$OUT" && pwd)"
 cd "$OUT" || exit 1
 export DMP_HFPC_GRAPH_LOGS="$OUT/graph_logs"
-echo "demo.sh: the graph in $MODE mode${TOPOLOGY[*]:+, one process per node}; output in $OUT"
-"$ROOT/scripts/graph.sh" "${TOPOLOGY[@]+"${TOPOLOGY[@]}"}" -p surface:=sandpaper -p start_pose:=slide -p mode:="$MODE" &
+SCHEDULING=()
+if [ "$MODE" = realtime ]; then
+    read -r -a SCHEDULING <<<"$(python -m dmp_hfpc_ros.scheduling)"
+fi
+echo "demo.sh: the graph in $MODE mode${TOPOLOGY[*]:+, one process per node}${SCHEDULING[*]:+ (${SCHEDULING[*]})}; output in $OUT"
+"$ROOT/scripts/graph.sh" "${TOPOLOGY[@]+"${TOPOLOGY[@]}"}" -p surface:=sandpaper -p start_pose:=slide -p mode:="$MODE" \
+    "${SCHEDULING[@]+"${SCHEDULING[@]}"}" &
 GRAPH=$!
 python "$ROOT/scripts/demo_pipeline.py" "$OUT"
 status=$?

@@ -80,7 +80,10 @@ def main() -> int:
         demo = d.call(RunDemonstration, "/sim/run_demonstration", RunDemonstration.Request(task="slide"))
         d.wait_sim(demo.start.sec + demo.start.nanosec * 1e-9 + demo.duration + 0.3)
         d.call(StopRecording, "/recorder/stop", StopRecording.Request())
-        d.call(LearnTask, "/dmp_server/learn", LearnTask.Request(bag_path=str(bag), task_name=TASK))
+        # From the demonstration's start: what the bag holds before it is the arm at rest
+        # while the recorder started, as long in sim time as that took.
+        d.call(LearnTask, "/dmp_server/learn", LearnTask.Request(bag_path=str(bag), task_name=TASK,
+                                                                 start_time=demo.start.sec + demo.start.nanosec * 1e-9))
         results = {}
         for frame in ("learned", "world"):
             # Each run starts where the demonstration did, as in the paper's protocol.  The

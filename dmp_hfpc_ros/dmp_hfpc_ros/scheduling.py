@@ -9,21 +9,39 @@ nothing, and none needs root):
 - `realtime_priority` (int, 0..99): SCHED_FIFO at that priority
   (os.sched_setscheduler); 0 leaves the normal scheduler.  Needs CAP_SYS_NICE or an
   rtprio limit (ulimit -r).
+- `cpu_dma_latency` (int, us): a PM QoS request on /dev/cpu_dma_latency, held while
+  the process runs, that keeps idle CPUs out of sleep states slower to leave than
+  this; 0 makes them poll.  -1 leaves it.  Between 1 kHz ticks a CPU idles for
+  ~0.5 ms; measured on a 2-vCPU KVM guest, a step after a halt took twice the CPU
+  time of one after a poll (the vCPU's caches go to whatever the host runs).
+  Needs write access to the device (root, as a rule).  Polling idle CPUs burn
+  their (host's) cycles while the process runs.
 
 A request the OS refuses is an error at start, with what it needs; the process does
-not run on without what was asked.
+not run on without what was asked.  `permitted_realtime_parameters` gives the
+requests this machine grants (`python -m dmp_hfpc_ros.scheduling` prints them as
+-p arguments), for a realtime run that asks for what it can and no more.
 """
 from __future__ import annotations
 
 import os
+import struct
+import subprocess
+import sys
 
 from rclpy.parameter import Parameter
+
+CPU_DMA_LATENCY = "/dev/cpu_dma_latency"
+# SCHED_FIFO priority of a realtime run, ros2_control's controller_manager's default.
+REALTIME_PRIORITY = 50
+_latency_requests: list[int] = []        # open descriptors: the requests last as long as they do
 
 
 def declare_scheduling(node) -> None:
     node.declare_parameter("cpu_affinity", Parameter.Type.INTEGER_ARRAY)     # unset: leave it
     node.declare_parameter("nice", 0)
     node.declare_parameter("realtime_priority", 0)
+    node.declare_parameter("cpu_dma_latency", -1)
 
 
 def apply_scheduling(node) -> str:
@@ -56,4 +74,38 @@ def apply_scheduling(node) -> str:
             raise ValueError(f"realtime_priority {priority} refused ({exc}): SCHED_FIFO needs CAP_SYS_NICE "
                              "or an rtprio limit (ulimit -r)") from exc
         done.append(f"SCHED_FIFO priority {priority}")
+    latency = int(node.get_parameter("cpu_dma_latency").value)
+    if latency < -1:
+        raise ValueError(f"cpu_dma_latency must be -1 (leave it) or a latency in us, got {latency}")
+    if latency >= 0:
+        try:
+            fd = os.open(CPU_DMA_LATENCY, os.O_WRONLY)
+        except OSError as exc:
+            raise ValueError(f"cpu_dma_latency {latency} refused ({exc}): the request needs write access "
+                             f"to {CPU_DMA_LATENCY} (root, as a rule)") from exc
+        os.write(fd, struct.pack("i", latency))
+        _latency_requests.append(fd)
+        done.append(f"CPU idle latency at most {latency} us")
     return ", ".join(done)
+
+
+def permitted_realtime_parameters(priority: int = REALTIME_PRIORITY) -> dict[str, int]:
+    """{parameter: value} of the realtime requests this machine grants a process started
+    from here: SCHED_FIFO at `priority` (tried in a child: capabilities, rtprio limits
+    and cgroups all have a say) and idle CPUs polling (a writable /dev/cpu_dma_latency)."""
+    out = {}
+    probe = f"import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param({int(priority)}))"
+    if subprocess.run([sys.executable, "-c", probe], capture_output=True).returncode == 0:
+        out["realtime_priority"] = priority
+    if os.access(CPU_DMA_LATENCY, os.W_OK):
+        out["cpu_dma_latency"] = 0
+    return out
+
+
+def permitted_realtime_arguments(priority: int = REALTIME_PRIORITY) -> list[str]:
+    """permitted_realtime_parameters as ROS arguments: ["-p", "name:=value", ...]."""
+    return [a for name, value in permitted_realtime_parameters(priority).items() for a in ("-p", f"{name}:={value}")]
+
+
+if __name__ == "__main__":
+    print(" ".join(permitted_realtime_arguments()))

@@ -13,8 +13,10 @@ spins (e.g. the controller's held-state flush), `period` bounds the wait (s) and
 `on_exit` runs before the node is destroyed (e.g. the recorder closing its bag).
 
 `GcPauses` moves everything alive after start-up out of the collector's reach
-(`gc.freeze()`) and times every collection in the loop; the nodes log the figures
-when they stop.
+(`gc.freeze()`), turns the collector's automatic runs off and runs them where the
+loop calls `collect` (between steps or callbacks, never inside one: an automatic
+run starts at whichever allocation crosses the threshold, mid-tick), and times
+every collection; the nodes log the figures when they stop.
 """
 from __future__ import annotations
 
@@ -49,14 +51,32 @@ def running() -> bool:
 
 
 class GcPauses:
-    """Freezes what start-up allocated (gc.freeze) and times each collection after."""
+    """Freezes what start-up allocated (gc.freeze), leaves the collections to `collect`
+    and times each one."""
 
     def __init__(self) -> None:
         gc.collect()
         gc.freeze()
+        gc.disable()
         self.pauses: list[tuple[int, float]] = []         # (generation, s)
         self._start = 0.0
         gc.callbacks.append(self._on_gc)
+
+    @staticmethod
+    def due() -> bool:
+        """Whether the automatic collector would have run by now."""
+        return gc.get_count()[0] > gc.get_threshold()[0]
+
+    def collect(self) -> None:
+        """Run the collection the automatic collector would have run by now, if any, on
+        its schedule: the oldest generation whose count exceeds its threshold (a count
+        is the allocations less deallocations for generation 0, the collections of the
+        generation below for the others).  CPython also defers a full collection until
+        a quarter of the long-lived objects are new; this one does not wait for that."""
+        if not self.due():
+            return
+        (_, young, old), (_, t_young, t_old) = gc.get_count(), gc.get_threshold()
+        gc.collect(2 if old > t_old and young > t_young else 1 if young > t_young else 0)
 
     def _on_gc(self, phase: str, info: dict) -> None:
         if phase == "start":
@@ -85,6 +105,7 @@ def spin_events(node, period: float = 0.1, each=None, executor: EventsExecutor |
             executor.spin_once(timeout_sec=wait)
             if each is not None:
                 each()
+            pauses.collect()
     finally:
         node.get_logger().info(pauses.summary())
         if on_exit is not None:

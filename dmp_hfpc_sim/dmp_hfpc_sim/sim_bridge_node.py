@@ -33,6 +33,7 @@ lockstep then steps at once, realtime at the next tick of wall time.
 """
 from __future__ import annotations
 
+import gc
 import time
 
 import numpy as np
@@ -63,6 +64,10 @@ MODES = ("lockstep", "realtime")
 # Composed (a local controller answers in process), lockstep: the executor is spun
 # once every this many steps, for services and timers (a spin costs ~100 us here).
 LOCAL_SPIN_EVERY = 10
+# Realtime: a garbage collection (100-300 us here) waits for a tick at least this far
+# away (s), unless GC_OVERDUE times the collector's threshold has piled up.
+GC_SLACK = 5e-4
+GC_OVERDUE = 4
 PUBLISH_DEPTH = 1000        # messages of history per published topic (1 s at 1 kHz)
 
 
@@ -213,15 +218,20 @@ class SimBridge(Node):
             self.pub_contact.publish(c)
         return stamp_ns(stamp)
 
-    def run(self, executor) -> None:
+    def run(self, executor, collector: GcPauses) -> None:
         """The simulation loop, on the calling thread; callbacks (commands, services)
-        run inside executor.spin_once between steps, so no locking is needed."""
+        run inside executor.spin_once between steps, so no locking is needed.  The
+        garbage collector runs between steps: in realtime mode while waiting for a
+        tick at least GC_SLACK s away (or any time, once GC_OVERDUE times its threshold
+        has piled up), else after the step."""
         def spin(timeout: float) -> None:
             executor.spin_once(timeout_sec=timeout)
 
         def wait_for_tick() -> None:
             nonlocal next_tick
             next_tick += self.dt
+            if collector.due() and (next_tick - time.monotonic() > GC_SLACK or gc.get_count()[0] > gc_overdue):
+                collector.collect()
             while True:
                 left = next_tick - time.monotonic()
                 if left <= 0:
@@ -231,10 +241,12 @@ class SimBridge(Node):
                 next_tick = time.monotonic()        # far behind: do not try to catch up
         wall0, sim0 = time.monotonic(), 0.0
         next_tick = time.monotonic()
-        periods: list[float] = []
+        periods = np.empty(self.timing_window)      # s, wall, between consecutive steps
+        n_periods = 0
         last_step = time.monotonic()
         warned = graph_checked = 0.0
         controlled = False
+        gc_overdue = GC_OVERDUE * gc.get_threshold()[0]
         while running():
             now = time.monotonic()
             if self.local_answer is None and now - graph_checked > 0.2:   # a graph query is too slow for every step
@@ -290,23 +302,31 @@ class SimBridge(Node):
             if self._epoch != epoch:
                 continue            # a service reset the world while we waited: publish the new state first
             self.session.step(tau if tau is not None else self.session.safe_hold(self.damping))
+            if self.mode == "lockstep":
+                collector.collect()
             now = time.monotonic()
-            periods.append(now - last_step)
+            periods[n_periods] = now - last_step
+            n_periods += 1
             last_step = now
-            if len(periods) >= self.timing_window:
+            if n_periods == self.timing_window:
                 self._report_timing(periods)
-                periods = []
+                n_periods = 0
             if now - wall0 >= 1.0:
                 rtf = (self.session.world.time - sim0) / (now - wall0)
                 self.pub_rtf.publish(Float64(data=float(rtf)))
                 wall0, sim0 = now, self.session.world.time
 
-    def _report_timing(self, periods: list[float]) -> None:
-        """Publish [p50, p99, max] of the step period (s, wall) and the missed deadlines
-        (periods over 1.5 dt) per 10,000 steps, over the last timing_window steps."""
-        p = np.array(periods)
-        missed = float(np.sum(p > 1.5 * self.dt)) * 10_000 / len(p)
-        stats = [float(np.percentile(p, 50)), float(np.percentile(p, 99)), float(p.max()), missed]
+    def _report_timing(self, periods: np.ndarray) -> None:
+        """Publish [p50, p99, max] of the step period (s, wall; order statistics) and the
+        missed deadlines (periods over 1.5 dt) per 10,000 steps, over the last
+        timing_window steps (periods, reordered in place: one partition, ~0.2 ms for
+        10,000, where np.percentile took ~1.2 ms and made the next step late)."""
+        n = len(periods)
+        ranks = [n // 2, min(n - 1, (99 * n) // 100)]
+        periods.partition(ranks)
+        p50, p99 = periods[ranks]
+        missed = float(np.count_nonzero(periods > 1.5 * self.dt)) * 10_000 / n
+        stats = [float(p50), float(p99), float(periods.max()), missed]
         self.pub_timing.publish(Float64MultiArray(data=stats))
         if self.mode == "realtime":
             self.get_logger().info(f"step period p50 {stats[0] * 1e6:.0f} us, p99 {stats[1] * 1e6:.0f} us, "
@@ -401,7 +421,7 @@ def serve(node: SimBridge, executor=None, on_exit=None, hosted=()) -> None:
     executor.add_node(node)
     pauses = GcPauses()
     try:
-        node.run(executor)
+        node.run(executor, pauses)
     finally:
         node.get_logger().info(pauses.summary())
         if on_exit is not None:

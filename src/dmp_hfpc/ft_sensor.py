@@ -49,9 +49,14 @@ def weight_reading(base_R_sensor: np.ndarray, mass: float, com: np.ndarray) -> n
 
 def contact_wrench(reading: np.ndarray, base_R_sensor: np.ndarray, mass: float, com: np.ndarray) -> np.ndarray:
     """(6,) tool-on-environment wrench in base axes (at the sensor origin) from a
-    sensor reading (6,) in sensor axes, with the tool's weight removed."""
-    w = np.asarray(reading, dtype=float) - weight_reading(base_R_sensor, mass, com)
-    return np.concatenate([base_R_sensor @ w[:3], base_R_sensor @ w[3:]])
+    sensor reading (6,) in sensor axes, with the tool's weight removed:
+    blockdiag(R, R) (reading - weight_reading), R = base_R_sensor.  Computed per tick as
+    the rotated reading plus the weight's wrench in base, m g and m (R com) x g, as
+    R (com x (-m R^T g)) = -m (R com) x g: half the array operations."""
+    out = (np.asarray(reading, dtype=float).reshape(2, 3) @ base_R_sensor.T).reshape(6)
+    out[:3] += mass * GRAVITY
+    out[3:] += mass * cross3(base_R_sensor @ com, GRAVITY)
+    return out
 
 
 @dataclass

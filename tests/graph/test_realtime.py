@@ -2,11 +2,11 @@
 recorder record a slide on sandpaper, learn it and execute it at 1 kHz of wall time.
 The execution finishes; its force error RMS along C z is within 1.5x of the same
 task's lockstep run (the in-process loop: test_lockstep shows the two are one).
-The share of the execution's steps that miss 1.5 ms (the simulator's /sim/timing,
-every 1,000 steps) is printed (`-s`), not asserted: it measures the host as much as
-the code (1.1-1.3 % on a quiet machine, 13-20 % on the same machine when its
-in-process loop ran 1.4x slower), and performance targets live in the benchmark
-(benchmarks/bench_graph.py --mode realtime)."""
+Under 3 % of the execution's steps miss 1.5 ms (the simulator's /sim/timing, every
+1,000 steps): a loose bound, as it measures the host as much as the code; the tight
+figures live in the benchmark (benchmarks/bench_graph.py --mode realtime).  As the
+realtime demo does, the loop asks for SCHED_FIFO and polling idle CPUs where the
+machine grants them (dmp_hfpc_ros.scheduling.permitted_realtime_arguments)."""
 from __future__ import annotations
 
 import time
@@ -14,12 +14,15 @@ import time
 import numpy as np
 import pytest
 
+from dmp_hfpc_ros.scheduling import permitted_realtime_arguments
+
 from .conftest import NodeProcess, call
 
 pytestmark = pytest.mark.graph
 
 ROOT = __import__("pathlib").Path(__file__).resolve().parents[2]
 TIMING_WINDOW = 1000           # steps per /sim/timing report
+LATE_SHARE = 0.03              # of the execution's steps over 1.5 ms, at most
 HOLD = 2.0                     # s of sim time from the reset to the run's start, in the graph and in process
 
 
@@ -28,7 +31,7 @@ def graph(tmp_path_factory):
     work = tmp_path_factory.mktemp("realtime")
     loop = NodeProcess(["bash", str(ROOT / "scripts" / "loop.sh"), "-p", "mode:=realtime", "-p",
                         "sync_setpoints:=false", "-p", "surface:=sandpaper", "-p", "start_pose:=slide",
-                        "-p", f"timing_window:={TIMING_WINDOW}"],
+                        "-p", f"timing_window:={TIMING_WINDOW}", *permitted_realtime_arguments()],
                        work / "loop.log", work)
     recorder = NodeProcess(["bash", str(ROOT / "scripts" / "recorder.sh")], work / "recorder.log", work)
     yield work, {"loop": loop, "recorder": recorder}
@@ -76,8 +79,9 @@ def test_the_realtime_pipeline_records_learns_and_executes(graph, rclpy_node):
     assert demo.success, demo.message
     _sim_time(node, state, demo.start.sec + demo.start.nanosec * 1e-9 + demo.duration + 0.3)
     assert call(node, StopRecording, "/recorder/stop", StopRecording.Request()).success
-    learned = call(node, LearnTask, "/dmp_server/learn", LearnTask.Request(bag_path=str(bag), task_name="slide"),
-                   timeout=120)
+    learned = call(node, LearnTask, "/dmp_server/learn",
+                   LearnTask.Request(bag_path=str(bag), task_name="slide",
+                                     start_time=demo.start.sec + demo.start.nanosec * 1e-9), timeout=120)
     assert learned.success, learned.message
     assert call(node, SetControlMode, "/hybrid_controller/set_mode",
                 SetControlMode.Request(mode=ControllerState.MODE_GRAVITY_COMPENSATION)).success
@@ -114,3 +118,4 @@ def test_the_realtime_pipeline_records_learns_and_executes(graph, rclpy_node):
           f"steps over 1.5 ms per 10,000, per 1,000-step window, executing: {late}, recording and learning: "
           f"{before}; phases {[round(p.end_time - p.start_time, 2) for p in learned.phases]} s")
     assert len(late) >= 5, f"only {len(late)} /sim/timing window(s) reported during a 10 s execution"
+    assert np.mean(late) / 10_000 < LATE_SHARE, f"{np.mean(late) / 100:.1f} % of the execution's steps over 1.5 ms"

@@ -54,3 +54,31 @@ def test_a_cpu_the_machine_lacks_is_refused_at_start(start_node, tmp_path):
     node.proc.wait(timeout=60)
     assert node.proc.returncode != 0
     assert f"cpu_affinity [{missing}]: this machine's CPUs are" in node.output()
+
+
+def _latency_request_held(pid: int) -> bool:
+    """Whether the process holds /dev/cpu_dma_latency open (its PM QoS request)."""
+    fds = Path(f"/proc/{pid}/fd")
+    return any(os.readlink(fds / fd) == "/dev/cpu_dma_latency" for fd in os.listdir(fds))
+
+
+def test_a_cpu_dma_latency_request_is_held_while_the_simulator_runs_or_refused_at_start(start_node, tmp_path):
+    """cpu_dma_latency:=0 where the device is writable: the request (the open device,
+    the kernel's aggregate target 0 us) lasts while the node runs.  Where it is not
+    (no root), the node stops at start and says what the request needs."""
+    node = start_node(["bash", str(ROOT / "scripts" / "sim.sh"), "-p", "cpu_dma_latency:=0"], "sim", cwd=tmp_path)
+    if not os.access("/dev/cpu_dma_latency", os.W_OK):
+        node.proc.wait(timeout=60)
+        assert node.proc.returncode != 0
+        assert "cpu_dma_latency 0 refused" in node.output() and "write access" in node.output()
+        return
+    end = time.monotonic() + 60
+    while "process scheduling" not in node.output():
+        assert node.alive(), node.output()
+        assert time.monotonic() < end, node.output()
+        time.sleep(0.2)
+    assert "process scheduling: CPU idle latency at most 0 us" in node.output()
+    pid = _descendant(node.proc.pid, "sim_bridge")
+    assert pid is not None and _latency_request_held(pid)
+    with open("/dev/cpu_dma_latency", "rb") as device:
+        assert int.from_bytes(device.read(4), "little", signed=True) == 0

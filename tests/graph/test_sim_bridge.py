@@ -205,6 +205,22 @@ def test_realtime_mode_never_runs_ahead_of_wall_time(start_node, rclpy_node):
     assert sim.alive()
 
 
+def test_the_timing_report_describes_the_steps_wall_periods(start_node, rclpy_node):
+    """/sim/timing, every timing_window steps: [p50, p99, max] of the step period (s,
+    wall) and the steps over 1.5 ms per 10,000.  In realtime the steps average 1 ms, so
+    the median period is near it; the statistics are ordered and the count a share."""
+    from std_msgs.msg import Float64MultiArray
+    sim = _sim(start_node, "mode:=realtime", "timing_window:=200")
+    timing = Collector(rclpy_node, Float64MultiArray, "/sim/timing")
+    _spin_until(rclpy_node, lambda: len(timing.items) >= 5, "5 timing reports")
+    for _, msg in timing.items[1:]:                 # the first window holds the start-up
+        p50, p99, worst, late = msg.data
+        assert 0.8e-3 <= p50 <= 1.2e-3, msg.data
+        assert p50 <= p99 <= worst, msg.data
+        assert 0.0 <= late <= 10_000 and late % 50 == 0, msg.data    # whole steps of 200
+    assert sim.alive()
+
+
 @pytest.mark.parametrize("request_kwargs, match", [
     (dict(scene="kitchen"), "unknown scene"),
     (dict(surface="ice"), "unknown surface"),

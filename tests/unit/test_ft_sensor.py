@@ -47,6 +47,19 @@ def test_weight_compensation_round_trip():
     np.testing.assert_allclose(contact_wrench(reading, R, 0.1, com)[:3], contact, atol=1e-12)
 
 
+def test_contact_wrench_is_the_rotated_reading_less_the_tools_weight():
+    """The per-tick form against the definition: blockdiag(R, R) (reading - weight reading),
+    forces and torques, for random orientations, centres of mass and readings."""
+    from scipy.spatial.transform import Rotation
+    rng = np.random.default_rng(7)
+    for seed in range(20):
+        R = Rotation.random(random_state=seed).as_matrix()
+        com, mass, reading = rng.normal(0, 0.1, 3), rng.uniform(0.05, 0.5), rng.normal(0, 5, 6)
+        w = reading - weight_reading(R, mass, com)
+        np.testing.assert_allclose(contact_wrench(reading, R, mass, com), np.concatenate([R @ w[:3], R @ w[3:]]),
+                                   atol=1e-12)
+
+
 def test_noise_has_the_stated_sigma_and_bias():
     noise = SensorNoise(force_sigma=0.1, torque_sigma=0.003, bias=np.array([0.5, 0, 0, 0, 0, 0.01]), seed=2)
     samples = np.array([noise.apply(np.zeros(6)) for _ in range(20000)])
