@@ -14,7 +14,9 @@ watchdog are dmp_hfpc.supervisor's; this node converts messages and times things
 With `sync_setpoints` (lockstep), a state is answered once the F/T reading of the
 same step and, on a setpoint tick (the last setpoint's next_stamp), the setpoint
 stamped with it have arrived; if one of them is `sync_timeout` s (wall) late that
-is a watchdog fault: it is logged and the arm is held.  Without it (realtime)
+is a watchdog fault: it is logged, and a run stops as at a safety limit
+(ControlSupervisor.fault: SAFETY_STOP with the reason, the arm held), which ends the
+DMP server's run with that reason.  Without it (realtime)
 each state is answered at once with what has arrived.  A wall-clock timer logs,
 and sends a gravity-only command for the last state, when no joint state
 arrived for `state_timeout` s.
@@ -32,7 +34,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from dmp_hfpc.control import GAIN_NAMES, SETPOINT_EVALUATIONS, HybridCommandSet, HybridGains
 from dmp_hfpc.envelope import ENVELOPE_NAMES, MotionEnvelope
 from dmp_hfpc.robot import ARM_JOINTS, BaxterArm
-from dmp_hfpc.supervisor import HOLD, HYBRID, SETTABLE_MODES, ControlSupervisor, TickResult
+from dmp_hfpc.supervisor import SETTABLE_MODES, ControlSupervisor, TickResult
 from dmp_hfpc_msgs.msg import ControllerState, HybridCommand, JointEffortCommand
 from dmp_hfpc_msgs.srv import SetControlMode
 from dmp_hfpc_ros.conversions import command_from_msg, decode, set_wrench, stamp_from_ns, stamp_ns
@@ -178,10 +180,9 @@ class HybridControllerNode(Node):
         stamp, msg, reading = self._pairing.take_oldest(self._reading)
         missing = ("its setpoint (is the DMP server running?)" if self.supervisor.setpoint_due(stamp * 1e-9)
                    else "its F/T reading")
-        self.get_logger().error(f"watchdog fault: the state at t = {stamp * 1e-9:.3f} s waited "
-                                f"{self.sync_timeout:.1f} s for {missing}: holding the arm")
-        if self.supervisor.mode == HYBRID or self.supervisor.setpoint_due(stamp * 1e-9):
-            self.supervisor.set_mode(HOLD)
+        reason = f"watchdog fault: the state at t = {stamp * 1e-9:.3f} s waited {self.sync_timeout:.1f} s for {missing}"
+        self.get_logger().error(f"{reason}: holding the arm")
+        self.supervisor.fault(reason)
         self._answer(msg, reading)
         self._waiting_since = time.monotonic() if self._pairing.waiting else None
         self._answer_ready()

@@ -113,6 +113,21 @@ class ControlSupervisor:
             self._next_setpoint = None
         return MODE_NAMES[mode]
 
+    def fault(self, reason: str) -> None:
+        """A host's watchdog fault (a setpoint or reading that never came): in HYBRID, or
+        about to switch to it, the arm stops as at a limit (SAFETY_STOP with the reason,
+        the pose of the next tick held), so that whoever runs the task learns why; in
+        the other modes nothing is controlled that could wait for it."""
+        pending_hybrid = self._pending_mode is not None and self._pending_mode[0] == HYBRID
+        if self.mode != HYBRID and not pending_hybrid:
+            return
+        self._pending_mode = None
+        self.mode = SAFETY_STOP
+        self.safety_reason = reason
+        self._hold = None
+        self._next_setpoint = None
+        self.controller.reset_integral()
+
     def set_command(self, command: HybridCommandSet, t: float, next_time: float | None = None) -> None:
         """The setpoint stamped t (s); next_time: when the next one is due (None: none is)."""
         self._command, self._command_time = command, t

@@ -203,3 +203,26 @@ def test_the_held_pose_becomes_the_null_space_posture(sup):
     sup.set_mode(HOLD)
     sup.tick(0.001, q1, ZERO, np.zeros(6))
     np.testing.assert_array_equal(sup.controller.posture, q1)
+
+
+def test_a_watchdog_fault_stops_a_run_with_its_reason_and_holds_the_next_pose(sup):
+    """A setpoint that never came (the host's sync watchdog): due or running, HYBRID
+    ends in SAFETY_STOP naming it, so the DMP server ends the run with the reason
+    (before: HOLD, which the server could not tell from a hold before its first tick, and
+    the run timed out 28 s later as 'no contact reached?'); in HOLD it changes nothing."""
+    sup.tick(0.0, Q, ZERO, np.zeros(6))
+    sup.set_mode(HOLD)
+    sup.fault("watchdog fault: nothing")
+    assert sup.tick(0.001, Q, ZERO, np.zeros(6)).mode == HOLD
+    sup.set_mode(HYBRID, at=0.005)
+    assert sup.setpoint_due(0.005)
+    sup.fault("watchdog fault: the state at t = 0.005 s waited 2.0 s for its setpoint")
+    assert not sup.setpoint_due(0.005)                  # the waiting state is answered now
+    q = Q + 0.01
+    r = sup.tick(0.005, q, ZERO, np.zeros(6))
+    assert r.mode == SAFETY_STOP and r.safety_reason.startswith("watchdog fault: the state at t = 0.005 s")
+    np.testing.assert_allclose(r.command.pose.translation, _pose(sup.arm, q).translation, atol=1e-12)
+    assert sup.tick(0.006, q, ZERO, np.zeros(6)).mode == SAFETY_STOP      # until a mode is set
+    sup.set_mode(HYBRID)
+    sup.fault("watchdog fault: mid-run")
+    assert sup.tick(0.007, q, ZERO, np.zeros(6)).safety_reason == "watchdog fault: mid-run"
