@@ -82,7 +82,7 @@ def main() -> int:
         d.call(StopRecording, "/recorder/stop", StopRecording.Request())
         # From the demonstration's start: what the bag holds before it is the arm at rest
         # while the recorder started, as long in sim time as that took.
-        d.call(LearnTask, "/dmp_server/learn", LearnTask.Request(bag_path=str(bag), task_name=TASK,
+        d.call(LearnTask, "/dmp_server/learn", LearnTask.Request(bag_path=str(bag), task_name=TASK, overwrite=True,
                                                                  start_time=demo.start.sec + demo.start.nanosec * 1e-9))
         results = {}
         for frame in ("learned", "world"):

@@ -59,11 +59,13 @@ def learn(argv: list[str] | None = None) -> None:
     parser.add_argument("--task", required=True)
     parser.add_argument("--start-time", type=float, default=0.0,
                         help="s of the bag's stamps to learn from (run_demonstration's start); 0 = the bag's start")
+    parser.add_argument("--overwrite", action="store_true", help="replace a learned task of that name")
     parser.add_argument("--service", default="/dmp_server/learn")
     argv = sys.argv if argv is None else argv
     args = parser.parse_args(remove_ros_args(argv)[1:])
     sys.exit(run_client(LearnTask, args.service, LearnTask.Request(bag_path=args.bag, task_name=args.task,
-                                                                   start_time=args.start_time),
+                                                                   start_time=args.start_time,
+                                                                   overwrite=args.overwrite),
                         timeout=args.timeout, wait=args.wait, args=argv))
 
 

@@ -21,6 +21,7 @@ import multiprocessing
 import os
 import threading
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
@@ -39,29 +40,36 @@ from dmp_hfpc.robot import ARM_JOINTS, BaxterArm
 from dmp_hfpc.supervisor import MODE_NAMES
 from dmp_hfpc.task import learn_task, load_task, save_task, task_file
 from dmp_hfpc.task_executor import EXTENSION_PARAMETERS, Extensions, configured_extensions, tau_scale_for
+from dmp_hfpc.task_plausibility import arm_reach, check_plausible
 from dmp_hfpc.task_run import SETPOINT_RATE, TIMEOUT_FACTOR, TaskRun
 from dmp_hfpc_msgs.msg import ControllerState, ExecutionMetrics, HybridCommand, PhaseInfo
 from dmp_hfpc_msgs.srv import ExecuteTask, LearnTask, ListTasks, SetControlMode
 from dmp_hfpc_ros.conversions import PHASE_TYPE_CODES, decode, fill_command, stamp_from_ns, stamp_from_seconds, stamp_ns
 from dmp_hfpc_ros.liveliness import LEASE, Watch, announcing
 from dmp_hfpc_ros.pairing import STATE_INPUTS, StatePairing, subscribe_state_input
-from dmp_hfpc_ros.service_guard import guarded
+from dmp_hfpc_ros.service_guard import Answers
 from dmp_hfpc_ros.spinning import STOP_POLL, init, running, spin_events
 
 
-def learn_from_bag(bag_path: str, name: str, params: DMPParameters, wrench_topic: str, cpus: set[int],
+def learn_from_bag(bag_path: str, name: str, params: DMPParameters, wrench_topic: str,
                    start_time: float = 0.0):
-    """Segment the bag's demonstration (from start_time, s of its stamps) and learn the
-    task (dmp_hfpc.task.Task).  Run in
-    a child process: learning takes seconds of CPU, which in the composed loop's process
-    would hold the GIL that the 1 kHz loop needs.  The child leaves the loop's
-    scheduling (dmp_hfpc_ros.scheduling), which it inherits: the normal scheduler, the
-    CPUs the server started with, and a lower priority, so that the loop keeps its core."""
+    """Segment the bag's demonstration (from start_time, s of its stamps), learn the
+    task (dmp_hfpc.task.Task) and check its rollout (ImplausibleTask); in the worker."""
+    demo = load_bag(bag_path, wrench_topic=wrench_topic, arm=BaxterArm(), start_time=start_time)
+    task = learn_task(name, demo, params, metadata={"source": bag_path, "start_time": start_time})
+    check_plausible(task)
+    return task
+
+
+def leave_loop_scheduling(cpus: set[int]) -> None:
+    """The worker's start: learning and a task's rollout check take seconds and tenths
+    of a second of CPU, which in the composed loop's process would hold the GIL that the
+    1 kHz loop needs.  The worker leaves the loop's scheduling (dmp_hfpc_ros.scheduling),
+    which it inherits: the normal scheduler, the CPUs the server started with, and a
+    lower priority, so that the loop keeps its core."""
     os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
     os.sched_setaffinity(0, cpus)
     os.nice(10)
-    demo = load_bag(bag_path, wrench_topic=wrench_topic, arm=BaxterArm(), start_time=start_time)
-    return learn_task(name, demo, params, metadata={"source": bag_path, "start_time": start_time})
 
 
 def phase_infos(task) -> list[PhaseInfo]:
@@ -240,6 +248,9 @@ class DmpServer(Node):
         run.done.set()
 
 
+WORKER_START_TIMEOUT = 30.0    # s
+
+
 class DmpServices(Node):
     """The services half (own thread): learn, execute, list_tasks."""
 
@@ -252,9 +263,55 @@ class DmpServices(Node):
         # Reentrant, on a multi-threaded executor: while one execute waits for its run,
         # a second execute (refused) or a list_tasks is still answered.
         group = ReentrantCallbackGroup()
-        self.create_service(LearnTask, "/dmp_server/learn", guarded(self, self._on_learn), callback_group=group)
-        self.create_service(ExecuteTask, "/dmp_server/execute", guarded(self, self._on_execute), callback_group=group)
-        self.create_service(ListTasks, "/dmp_server/list_tasks", guarded(self, self._on_list), callback_group=group)
+        self.answers = Answers()
+        self.answers.serve(self, LearnTask, "/dmp_server/learn", self._on_learn, callback_group=group)
+        self.answers.serve(self, ExecuteTask, "/dmp_server/execute", self._on_execute, callback_group=group)
+        self.answers.serve(self, ListTasks, "/dmp_server/list_tasks", self._on_list, callback_group=group)
+        self._worker: ProcessPoolExecutor | None = None
+        self._worker_lock = threading.Lock()
+        self._plausible: set[tuple] = set()      # (path, mtime ns, size, tau_scale) checked already
+        # Its imports (2-3 s) now, before the services answer: an execute's check must fit
+        # between its request and its start_time.
+        try:
+            self._start_worker().submit(arm_reach).result(timeout=WORKER_START_TIMEOUT)
+        except Exception as exc:  # noqa: BLE001 - any failure to start is reported the same way
+            self.get_logger().error(f"the worker process did not start within {WORKER_START_TIMEOUT:.0f} s "
+                                    f"({type(exc).__name__}: {exc}): learn and execute will fail until it does")
+
+    def _start_worker(self) -> ProcessPoolExecutor:
+        with self._worker_lock:
+            if self._worker is None:
+                self._worker = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"),
+                                                   initializer=leave_loop_scheduling, initargs=(self.server.cpus,))
+            return self._worker
+
+    def check_plausible(self, path: Path, task, tau_scale: float, name: str) -> None:
+        """ImplausibleTask unless the task file's rollout at tau_scale is plausible;
+        checked once per version of the file."""
+        info = path.stat()
+        key = (str(path), info.st_mtime_ns, info.st_size, tau_scale)
+        if key not in self._plausible:
+            self.run_in_worker(check_plausible, task, tau_scale, name)
+            self._plausible.add(key)
+
+    def run_in_worker(self, fn, *args):
+        """fn(*args) in the worker process (leave_loop_scheduling), started at the first
+        call and again after it died; its exceptions are raised here."""
+        worker = self._start_worker()
+        try:
+            return worker.submit(fn, *args).result()
+        except BrokenProcessPool:
+            with self._worker_lock:
+                if self._worker is worker:
+                    self._worker = None
+            raise OSError("the server's worker process died (killed?); the next request starts a new one") from None
+
+    def stop_worker(self) -> None:
+        """Cancel what waits for the worker; a learn already running ends with it."""
+        with self._worker_lock:
+            if self._worker is not None:
+                self._worker.shutdown(wait=False, cancel_futures=True)
+                self._worker = None
 
     def _task_path(self, name: str) -> Path:
         return task_file(self.server.task_dir, name)
@@ -263,10 +320,12 @@ class DmpServices(Node):
         s = self.server
         try:
             path = self._task_path(request.task_name)
+            if path.exists() and not request.overwrite:
+                raise ValueError(f"a task named {request.task_name!r} exists ({path}): ask to overwrite it "
+                                 "(LearnTask.overwrite, learn --overwrite) or choose another name")
             params = DMPParameters(alpha_z=float(s.param("alpha_z")), n_basis=int(s.param("n_basis")))
-            with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
-                task = pool.submit(learn_from_bag, request.bag_path, request.task_name, params,
-                                   str(s.param("wrench_topic")), s.cpus, float(request.start_time)).result()
+            task = self.run_in_worker(learn_from_bag, request.bag_path, request.task_name, params,
+                                      str(s.param("wrench_topic")), float(request.start_time))
             save_task(task, path)
         except (ValueError, OSError) as exc:       # BagError and TaskFormatError are ValueErrors
             response.success, response.message = False, f"learn failed: {exc}"
@@ -309,6 +368,7 @@ class DmpServices(Node):
                                      f"(known: {[p.stem for p in sorted(s.task_dir.glob('*.json'))]})")
                 task = load_task(path)
                 tau_scale = tau_scale_for(task, float(request.tau))
+                self.check_plausible(path, task, tau_scale, request.task_name)   # a file may have been edited
                 offset = np.array([request.goal_offset.x, request.goal_offset.y, request.goal_offset.z])
                 ext = s.extensions(request.force_mode, list(request.halting_dimensions))
                 task_run = TaskRun(task, ext, request.frame_mode or "learned", tau_scale, offset,
@@ -317,7 +377,7 @@ class DmpServices(Node):
                 if start > 0 and start <= s.latest_time:
                     raise ValueError(f"start_time {start:.3f} s has passed (the simulator is at "
                                      f"{s.latest_time:.3f} s)")
-            except ValueError as exc:
+            except (ValueError, OSError) as exc:          # ImplausibleTask is a ValueError
                 response.success, response.message = False, f"execute refused: {exc}"
                 return response
             run = Run(task_run, threading.Event(), max(start, 0.0))
@@ -382,8 +442,13 @@ def start_services(server: DmpServer):
         run = server.run
         if run is not None:
             server._finish(run, "aborted", "aborted: shutdown")
+        services.stop_worker()
+        # The aborted execute answers (its log saved, its metrics) before the service goes.
+        if owed := services.answers.wait_sent(timeout=1.0):
+            services.get_logger().error(f"shutdown: {owed} request(s) still unanswered after 1 s (a learn "
+                                        "running?): their callers get no answer")
         thread.join(timeout=1.0)
-        service_executor.shutdown(timeout_sec=1.0)     # lets a running execute answer
+        service_executor.shutdown(timeout_sec=0.0)
         services.destroy_node()
     return stop_services
 

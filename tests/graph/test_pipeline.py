@@ -190,6 +190,41 @@ def test_list_tasks_names_each_file_once_and_reports_what_it_cannot_load(graph, 
     assert not r.success and "bad task name 'a b'" in r.message, r.message
 
 
+def test_learn_overwrites_only_when_asked_and_execute_refuses_an_implausible_file(graph, demo_bag, learned, node):
+    """A task of that name is replaced only with LearnTask.overwrite (before: silently);
+    a task file edited to weights of 1e9 is refused before anything moves, naming the
+    phase and the limit (before: it ran, with setpoints up to 1.5e8 m)."""
+    import json
+    from dmp_hfpc_msgs.msg import ControllerState
+    from dmp_hfpc_msgs.srv import ExecuteTask, LearnTask
+    tasks = graph.work / "tasks"
+    again, huge = tasks / f"{TASK}_again.json", tasks / f"{TASK}_huge.json"
+    shutil.copy(tasks / f"{TASK}.json", again)
+    d = json.loads((tasks / f"{TASK}.json").read_text())
+    d["phases"][1]["position"]["weights"] = (np.array(d["phases"][1]["position"]["weights"]) * 1e9).tolist()
+    huge.write_text(json.dumps(d))
+    try:
+        request = LearnTask.Request(bag_path=str(demo_bag[0]), task_name=f"{TASK}_again")
+        r = call(node, LearnTask, "/dmp_server/learn", request, timeout=120)
+        assert not r.success and f"a task named '{TASK}_again' exists" in r.message and "overwrite" in r.message
+        assert again.read_bytes() == (tasks / f"{TASK}.json").read_bytes()
+        request.overwrite = True
+        r = call(node, LearnTask, "/dmp_server/learn", request, timeout=120)
+        assert r.success, r.message
+        assert again.read_bytes() != (tasks / f"{TASK}.json").read_bytes()     # learned anew: a new 'created'
+        r = call(node, ExecuteTask, "/dmp_server/execute", ExecuteTask.Request(task_name=f"{TASK}_huge"))
+        assert not r.success and re.search(rf"execute refused: task '{TASK}_huge' is not plausible: phase "
+                                           r"'in_contact' \(in_contact\) at t = \d+\.\d\d s: tool centre", r.message), r.message
+        states = []
+        sub = node.create_subscription(ControllerState, "/hybrid_controller/state", states.append, 10)
+        _sim_time(node, 0.1)
+        node.destroy_subscription(sub)
+        assert states and all(st.mode != ControllerState.MODE_HYBRID for st in states)
+    finally:
+        again.unlink()
+        huge.unlink()
+
+
 def test_learning_from_the_demonstrations_start_leaves_out_the_bag_before_it(demo_bag, learned, node):
     """LearnTask.start_time = RunDemonstration.start: the samples before it (the arm at
     rest while the recorder started, as long as that took in sim time) are not learned,
@@ -446,7 +481,7 @@ def test_controller_holds_when_the_server_dies_mid_run(graph, learned, node):
         # arm.  100 held states (0.5 s of sim time at the state decimation of 5), however
         # long the subscriptions take to match on a loaded machine.
         def holding(s):
-            return s.mode == ControllerState.MODE_HOLD or s.command_stale
+            return s.mode in (ControllerState.MODE_HOLD, ControllerState.MODE_SAFETY_STOP) or s.command_stale
         end = time.monotonic() + 120.0
         while sum(map(holding, states)) <= 100:
             assert time.monotonic() < end, f"only {sum(map(holding, states))} held states in 120 s"

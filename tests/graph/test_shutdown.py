@@ -91,3 +91,60 @@ def test_an_idle_dmp_server_stays_idle_under_load(start_node, rclpy_node, tmp_pa
             h.kill()
     assert share < 0.5, f"the idle server used {share:.0%} of a core"
     assert server.alive()
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_mid_run_aborts_it_saves_its_log_and_leaves_no_traceback(tmp_path, rclpy_node, sig):
+    """The server stopped 1 s into a slide: the execute answers success false, "aborted:
+    shutdown", with its metrics and the log of what ran saved (before: InvalidHandle, no
+    metrics, no log, and tracebacks in the server's log); the server exits within 2 s."""
+    import rclpy
+    from dmp_hfpc.demonstrator import DemoScript
+    from dmp_hfpc.report import load_log
+    from dmp_hfpc.simulation import record_demonstration
+    from dmp_hfpc.task import learn_task, save_task
+    from dmp_hfpc_msgs.msg import ControllerState
+    from dmp_hfpc_msgs.srv import ExecuteTask, ResetScene, SetControlMode
+    rec = record_demonstration(DemoScript("slide"))
+    save_task(learn_task("slide", rec.demonstration(), evaluate=False), tmp_path / "tasks" / "slide.json")
+    nodes = {name: NodeProcess(["bash", str(ROOT / "scripts" / f"{name}.sh")], tmp_path / f"{name}.log", cwd=tmp_path)
+             for name in ("sim", "controller", "dmp_server")}
+    client = rclpy_node.create_client(ExecuteTask, "/dmp_server/execute")
+    states = []
+    sub = rclpy_node.create_subscription(ControllerState, "/hybrid_controller/state", states.append, 100)
+    try:
+        end = time.monotonic() + 60
+        while not call(rclpy_node, SetControlMode, "/hybrid_controller/set_mode",
+                       SetControlMode.Request(mode=ControllerState.MODE_GRAVITY_COMPENSATION), wait=60).success:
+            assert time.monotonic() < end, "the controller never got a state"
+            time.sleep(0.2)
+        assert call(rclpy_node, ResetScene, "/sim/reset_scene", ResetScene.Request(start_pose="slide")).success
+        assert call(rclpy_node, SetControlMode, "/hybrid_controller/set_mode",
+                    SetControlMode.Request(mode=ControllerState.MODE_HOLD)).success
+        assert client.wait_for_service(timeout_sec=60)
+        answer = client.call_async(ExecuteTask.Request(task_name="slide"))
+        while sum(s.mode == ControllerState.MODE_HYBRID for s in states) < 200:    # 1 s at the decimation of 5
+            assert time.monotonic() < end + 120 and not answer.done(), "the run did not start"
+            rclpy.spin_once(rclpy_node, timeout_sec=0.05)
+        server = nodes["dmp_server"]
+        server.proc.send_signal(sig)
+        sent = time.monotonic()
+        rclpy.spin_until_future_complete(rclpy_node, answer, timeout_sec=10)
+        server.proc.wait(timeout=10)
+        took = time.monotonic() - sent
+    finally:
+        rclpy_node.destroy_subscription(sub)
+        rclpy_node.destroy_client(client)
+        for node in nodes.values():
+            node.stop()           # SIGINT: killed, their services would stay listed for the next test (20 s)
+    log = server.output()
+    assert answer.done(), f"no answer:\n{log}"
+    r = answer.result()
+    assert not r.success and r.message == "aborted: shutdown", r.message
+    # What ran is kept: a second of hybrid states, less the run's settling before its
+    # first setpoint is logged, and the log holds that span to the tick.
+    assert r.metrics.duration > 0.5
+    ran = load_log(tmp_path / r.log_path)
+    assert ran["times"][-1] - ran["times"][0] == pytest.approx(r.metrics.duration, abs=2e-3)
+    assert took <= 2.0 and server.proc.returncode == 0, (took, server.proc.returncode, log)
+    assert "Traceback" not in log and "RCLError" not in log, log

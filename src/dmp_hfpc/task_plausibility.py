@@ -1,0 +1,97 @@
+"""Whether a task's rollout is one the arm may be asked to follow: checked when a task
+is learned and before it runs, so that a task file that would throw the arm (weights
+of 1e9, a goal 2 m up) is refused with the phase, the time and the value named,
+instead of meeting the controller's envelope mid-run.
+
+Each phase's primitives are integrated open loop (as TaskExecutor steps them in free
+space, at the run's tau) and every sample must keep:
+- the tool centre within the arm's reach: |p - p_shoulder| <= arm_reach() (base frame);
+- the setpoint's feedforward within the controller's envelope
+  (MotionEnvelope.feedforward_violation, the check the controller makes of every
+  setpoint: linear and angular speed and acceleration);
+- the desired force magnitude finite and within [0, HybridGains.force_limit] N.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from .control import HybridGains
+from .envelope import MotionEnvelope
+from .task import Phase, Task
+
+# s: five of the executor's steps.  The DMPs' slowest time constant (tau / 12.5 for
+# alpha_z 25) is over 40 of these at the shortest tau allowed, and the check must fit
+# between an execute's request and its start_time.
+DT = 5e-3
+
+
+class ImplausibleTask(ValueError):
+    """A task whose rollout leaves what the arm may do; the message names the phase,
+    the time into it and the value."""
+
+
+@dataclass(frozen=True)
+class Reach:
+    """A ball the tool centre cannot leave: centre (3,) base frame, radius (m)."""
+    centre: np.ndarray
+    radius: float
+
+
+@lru_cache(maxsize=1)
+def arm_reach() -> Reach:
+    """The Baxter right arm's reach, from its model: a ball about the first joint
+    (right_s0) whose radius is the sum of the joint-to-joint offsets down to the tool
+    centre, a bound no configuration can pass."""
+    import pinocchio as pin
+    from .robot import BaxterArm
+    arm = BaxterArm()
+    model = arm.model
+    data = model.createData()
+    pin.forwardKinematics(model, data, pin.neutral(model))
+    radius = sum(np.linalg.norm(model.jointPlacements[j].translation) for j in range(2, model.njoints))
+    radius += np.linalg.norm(model.frames[arm.tool_frame].placement.translation)
+    return Reach(data.oMi[1].translation.copy(), float(radius))
+
+
+def _first(bad: np.ndarray) -> int | None:
+    hits = np.flatnonzero(bad)
+    return int(hits[0]) if hits.size else None
+
+
+def phase_violation(phase: Phase, tau_scale: float = 1.0, reach: Reach | None = None,
+                    envelope: MotionEnvelope = MotionEnvelope(),
+                    force_limit: float = HybridGains().force_limit) -> str:
+    """'' if the phase's rollout at tau = phase.tau * tau_scale keeps every limit, else
+    what it passes first: 't = 1.23 s: <what>'."""
+    reach = arm_reach() if reach is None else reach
+    tau = phase.tau * tau_scale
+    times, p, v, a = phase.position.rollout(DT, tau=tau)
+    _, _, w = phase.orientation.rollout(DT, tau=tau)
+    _, f, _, _ = phase.force.rollout(DT, tau=tau)
+    w_dot = np.gradient(w, DT, axis=0) if len(w) > 1 else np.zeros_like(w)
+    distance = np.linalg.norm(p - reach.centre, axis=1)
+    if (k := _first(~(distance <= reach.radius))) is not None:                 # NaN fails too
+        return (f"t = {times[k]:.2f} s: tool centre {distance[k]:.3g} m from the shoulder, beyond the arm's "
+                f"reach of {reach.radius:.2f} m")
+    magnitude = f[:, 0]
+    if (k := _first(~((magnitude >= 0.0) & (magnitude <= force_limit)))) is not None:
+        return (f"t = {times[k]:.2f} s: desired force {magnitude[k]:.3g} N outside [0, {force_limit:g}] N "
+                "(the controller's force limit)")
+    twist, accel = np.hstack([v, w]), np.hstack([a, w_dot])
+    for k in range(len(times)):
+        if reason := envelope.feedforward_violation(twist[k], accel[k]):
+            return f"t = {times[k]:.2f} s: {reason}"
+    return ""
+
+
+def check_plausible(task: Task, tau_scale: float = 1.0, name: str | None = None, **limits) -> None:
+    """ImplausibleTask naming the task (name, else task.name: a library's file may hold
+    another) and the first phase whose rollout (phase_violation) passes a limit;
+    limits: phase_violation's reach, envelope, force_limit."""
+    for phase in task.phases:
+        if reason := phase_violation(phase, tau_scale, **limits):
+            raise ImplausibleTask(f"task {name or task.name!r} is not plausible: phase {phase.name!r} ({phase.type}) at "
+                                  f"{reason}" + (f" (tau x {tau_scale:g})" if tau_scale != 1.0 else ""))
