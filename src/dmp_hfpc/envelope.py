@@ -8,7 +8,7 @@ libfranka's limit and discontinuity checks.
   force-controlled direction is left out, because there the setpoint may lead the tool
   into the surface (the epsilon push) by design.
 - max_setpoint_step (m): how far the setpoint's position may move from one tick to the
-  next.
+  next (over n ticks when the host skipped states: n times that).
 - max_tool_speed (m/s): the tool's measured linear speed.
 - max_setpoint_speed (m/s), max_setpoint_acceleration (m/s^2),
   max_setpoint_angular_speed (rad/s), max_setpoint_angular_acceleration (rad/s^2): the
@@ -58,16 +58,17 @@ class MotionEnvelope:
             raise ValueError(f"unknown envelope limit(s) {sorted(unknown)}; known: {list(ENVELOPE_NAMES)}")
         return cls(**{k: float(v) for k, v in params.items()})
 
-    def violation(self, position_error: float, setpoint_step: float, tool_speed: float) -> str:
+    def violation(self, position_error: float, setpoint_step: float, tool_speed: float, ticks: int = 1) -> str:
         """'' when within the envelope, else which limit was passed, with the value: the
-        position-controlled error (m), the setpoint's step since the last tick (m), the
-        tool's linear speed (m/s)."""
+        position-controlled error (m), the setpoint's step since the last tick checked (m),
+        `ticks` of the control period ago, the tool's linear speed (m/s)."""
         if not position_error <= self.max_position_error:       # NaN fails too
             return (f"motion envelope: setpoint {position_error * 1e3:.1f} mm from the tool along the "
                     f"position-controlled axes (limit {self.max_position_error * 1e3:.1f} mm)")
-        if not setpoint_step <= self.max_setpoint_step:
-            return (f"motion envelope: setpoint moved {setpoint_step * 1e3:.1f} mm in one tick "
-                    f"(limit {self.max_setpoint_step * 1e3:.1f} mm)")
+        if not setpoint_step <= self.max_setpoint_step * ticks:
+            over = "in one tick" if ticks == 1 else f"in {ticks} ticks"
+            return (f"motion envelope: setpoint moved {setpoint_step * 1e3:.1f} mm {over} "
+                    f"(limit {self.max_setpoint_step * 1e3:.1f} mm a tick)")
         if not tool_speed <= self.max_tool_speed:
             return f"motion envelope: tool at {tool_speed:.2f} m/s (limit {self.max_tool_speed:.2f} m/s)"
         return ""

@@ -71,6 +71,8 @@ class ControlSupervisor:
         self.command_timeout = command_timeout
         self.envelope = envelope
         self._last_setpoint: np.ndarray | None = None   # the last HYBRID tick's setpoint position (m)
+        self._last_setpoint_t = 0.0                     # s, that tick's time
+        self.dt = dt
         self._feedforward_violation = ""                # the envelope's verdict on the setpoint's twist, accel
         self.mode = mode
         self._hold: HybridCommandSet | None = None
@@ -215,7 +217,11 @@ class ControlSupervisor:
     def _envelope_violation(self, out: ControlOutput) -> str:
         """The motion envelope's verdict on this tick's setpoint and measured tool ('' if within)."""
         position = out.setpoint_position
-        step = 0.0 if self._last_setpoint is None else float(np.linalg.norm(position - self._last_setpoint))
-        self._last_setpoint = position
+        step, ticks = 0.0, 1
+        if self._last_setpoint is not None:
+            step = float(np.linalg.norm(position - self._last_setpoint))
+            # A host that skipped states (realtime under load) checks the mean step a tick.
+            ticks = max(1, round((self._t - self._last_setpoint_t) / self.dt))
+        self._last_setpoint, self._last_setpoint_t = position, self._t
         return self.envelope.violation(float(np.linalg.norm(out.controlled_error)), step,
-                                       float(np.linalg.norm(out.tool_twist[:3])))
+                                       float(np.linalg.norm(out.tool_twist[:3])), ticks)

@@ -44,7 +44,10 @@ def test_each_limit_is_reported_with_its_value():
     assert env.violation(0.049, 0.004, 0.49) == ""
     assert env.violation(0.12, 0.0, 0.0) == ("motion envelope: setpoint 120.0 mm from the tool along the "
                                              "position-controlled axes (limit 50.0 mm)")
-    assert "moved 6.0 mm in one tick (limit 5.0 mm)" in env.violation(0.0, 0.006, 0.0)
+    assert "moved 6.0 mm in one tick (limit 5.0 mm a tick)" in env.violation(0.0, 0.006, 0.0)
+    # States skipped: the step over n ticks is allowed n times the limit.
+    assert env.violation(0.0, 0.006, 0.0, ticks=2) == ""
+    assert "moved 16.0 mm in 3 ticks (limit 5.0 mm a tick)" in env.violation(0.0, 0.016, 0.0, ticks=3)
     assert "tool at 0.80 m/s (limit 0.50 m/s)" in env.violation(0.0, 0.0, 0.8)
     assert env.violation(float("nan"), 0.0, 0.0).startswith("motion envelope: setpoint nan mm")
 
@@ -80,6 +83,20 @@ def test_a_setpoint_jump_between_ticks_stops(sup):
     sup.set_command(HybridCommandSet(pose=_moved(here, [0.0, 0.0, -0.004])), 0.001)
     r = sup.tick(0.001, Q, ZERO, np.zeros(6))                           # 8 mm in one tick, 4 mm away
     assert r.mode == SAFETY_STOP and "moved 8.0 mm in one tick" in r.safety_reason
+
+
+def test_a_host_that_skipped_states_is_allowed_the_step_of_each_tick_it_missed(sup):
+    """Ticks 59 ms apart (a controller that dropped states under load; a CI run stopped a
+    slow approach at "5.9 mm in one tick"): 5.9 mm is 0.1 mm a tick, within the limit;
+    the same move in one tick is not."""
+    here = _here(sup.arm)
+    sup.set_command(HybridCommandSet(pose=here), 0.0)
+    assert sup.tick(0.0, Q, ZERO, np.zeros(6)).mode == HYBRID
+    sup.set_command(HybridCommandSet(pose=_moved(here, [0.0, 0.0, -0.0059])), 0.059)
+    assert sup.tick(0.059, Q, ZERO, np.zeros(6)).mode == HYBRID
+    sup.set_command(HybridCommandSet(pose=_moved(here, [0.0, 0.0, -0.0118])), 0.060)
+    r = sup.tick(0.060, Q, ZERO, np.zeros(6))
+    assert r.mode == SAFETY_STOP and "moved 5.9 mm in one tick" in r.safety_reason
 
 
 def test_a_tool_faster_than_the_limit_stops(sup):
