@@ -105,6 +105,7 @@ def test_a_signal_mid_run_aborts_it_saves_its_log_and_leaves_no_traceback(tmp_pa
     from dmp_hfpc.task import learn_task, save_task
     from dmp_hfpc_msgs.msg import ControllerState
     from dmp_hfpc_msgs.srv import ExecuteTask, ResetScene, SetControlMode
+    from std_srvs.srv import Trigger
     rec = record_demonstration(DemoScript("slide"))
     save_task(learn_task("slide", rec.demonstration(), evaluate=False), tmp_path / "tasks" / "slide.json")
     nodes = {name: NodeProcess(["bash", str(ROOT / "scripts" / f"{name}.sh")], tmp_path / f"{name}.log", cwd=tmp_path)
@@ -118,13 +119,19 @@ def test_a_signal_mid_run_aborts_it_saves_its_log_and_leaves_no_traceback(tmp_pa
                        SetControlMode.Request(mode=ControllerState.MODE_GRAVITY_COMPENSATION), wait=60).success:
             assert time.monotonic() < end, "the controller never got a state"
             time.sleep(0.2)
+        # The demo pipeline's protocol: limp, tared, reset to the start, held there.
+        _spin_states(rclpy_node, states, 100)
+        assert call(rclpy_node, Trigger, "/ft_sensor/tare", Trigger.Request()).success
         assert call(rclpy_node, ResetScene, "/sim/reset_scene", ResetScene.Request(start_pose="slide")).success
         assert call(rclpy_node, SetControlMode, "/hybrid_controller/set_mode",
                     SetControlMode.Request(mode=ControllerState.MODE_HOLD)).success
+        _spin_states(rclpy_node, states, 100)
         assert client.wait_for_service(timeout_sec=60)
         answer = client.call_async(ExecuteTask.Request(task_name="slide"))
+        del states[:]
         while sum(s.mode == ControllerState.MODE_HYBRID for s in states) < 200:    # 1 s at the decimation of 5
-            assert time.monotonic() < end + 120 and not answer.done(), "the run did not start"
+            assert time.monotonic() < end + 120, "the run did not start"
+            assert not answer.done(), f"the run ended early: {answer.result().message}"
             rclpy.spin_once(rclpy_node, timeout_sec=0.05)
         server = nodes["dmp_server"]
         server.proc.send_signal(sig)
@@ -148,3 +155,12 @@ def test_a_signal_mid_run_aborts_it_saves_its_log_and_leaves_no_traceback(tmp_pa
     assert ran["times"][-1] - ran["times"][0] == pytest.approx(r.metrics.duration, abs=2e-3)
     assert took <= 2.0 and server.proc.returncode == 0, (took, server.proc.returncode, log)
     assert "Traceback" not in log and "RCLError" not in log, log
+
+
+def _spin_states(node, states: list, n: int, limit: float = 60.0) -> None:
+    """Spin until n more ControllerStates have come into `states`."""
+    import rclpy
+    want, end = len(states) + n, time.monotonic() + limit
+    while len(states) < want:
+        assert time.monotonic() < end, f"only {len(states) - want + n} of {n} controller states in {limit} s"
+        rclpy.spin_once(node, timeout_sec=0.05)

@@ -266,8 +266,20 @@ def test_a_silent_simulator_trips_the_state_watchdog(start_node, sim):
 
 @pytest.fixture
 def task_dir(tmp_path):
+    """The slide, demonstrated from where the played arm's tool is (at Q): its DMPs then
+    move as demonstrated, 0.09 m/s at most.  From the demo's own start, 1.2 m away, the
+    run set off at up to 1.2 m/s, which the envelope's feedforward limit stops first."""
+    from dmp_hfpc.cdmp import quat_from_matrix
+    from dmp_hfpc.robot import BaxterArm
+    from dmp_hfpc.task import Demonstration
+    demo = contact_demo()
+    arm = BaxterArm()
+    arm.place(Q)
+    tool = arm.tool_pose()
+    here = Demonstration(demo.times, demo.positions - demo.positions[0] + tool.translation,
+                         np.tile(quat_from_matrix(tool.rotation), (len(demo.times), 1)), demo.forces)
     d = tmp_path / "tasks"
-    save_task(learn_task("slide", contact_demo(), evaluate=False), d / "slide.json")
+    save_task(learn_task("slide", here, evaluate=False), d / "slide.json")
     return d
 
 
