@@ -266,13 +266,14 @@ def test_a_silent_simulator_trips_the_state_watchdog(start_node, sim):
 
 @pytest.fixture
 def task_dir(tmp_path):
-    """The slide, demonstrated from where the played arm's tool is (at Q): its DMPs then
-    move as demonstrated, 0.09 m/s at most.  From the demo's own start, 1.2 m away, the
-    run set off at up to 1.2 m/s, which the envelope's feedforward limit stops first."""
+    """The slide at half speed (13 s), demonstrated from where the played arm's tool is
+    (at Q): its DMPs then move as demonstrated, under 0.05 m/s.  From the demo's own
+    start, 1.2 m away, the run set off at up to 1.2 m/s, which the envelope's
+    feedforward limit stops first."""
     from dmp_hfpc.cdmp import quat_from_matrix
     from dmp_hfpc.robot import BaxterArm
     from dmp_hfpc.task import Demonstration
-    demo = contact_demo()
+    demo = contact_demo(duration_scale=2.0)
     arm = BaxterArm()
     arm.place(Q)
     tool = arm.tool_pose()
@@ -300,10 +301,16 @@ def _execute(start_node, sim, rclpy_node, task_dir, reading_at, *server_params, 
         future = client.call_async(ExecuteTask.Request(task_name="slide", force_mode="ours"))
         end = time.monotonic() + 3 * WALL_LIMIT
         import rclpy
+        # In lockstep with the controller, as the simulator steps: each state once the
+        # last is answered.  Published as fast as the loop went, the states flooded the
+        # nodes' queues, and a state whose setpoint or reading was dropped waited out the
+        # sync watchdog, one after the other (a CI run: no answer in 180 s).
         while not future.done():
             assert time.monotonic() < end, "execute did not answer:\n" + server.output()
-            sim.publish(reading_at(sim.k))
-            rclpy.spin_once(rclpy_node, timeout_sec=0.0005)
+            stamp = sim.publish(reading_at(sim.k))
+            answer_by = time.monotonic() + 3.0            # past the controller's sync_timeout
+            while stamp not in sim.efforts and not future.done() and time.monotonic() < answer_by:
+                rclpy.spin_once(rclpy_node, timeout_sec=0.001)
         assert server.alive()
         return future.result(), server
     finally:
@@ -330,10 +337,11 @@ def test_a_run_aborts_on_a_nan_reading(start_node, sim, rclpy_node, task_dir, st
 
 
 def test_a_run_that_never_reaches_contact_times_out_in_sim_time(start_node, sim, rclpy_node, task_dir):
-    # timeout_factor 0.05 of the 6.5 s task, plus 1 s: the run stops 1.33 s of sim
-    # time after the settle, in the approach (a free tool never makes contact).
+    # timeout_factor 0.025 of the 13 s task, plus 1 s: the run stops 1.325 s of sim
+    # time after the settle, in the approach (a free tool never makes contact), with
+    # the setpoint 20 mm below the played tool, inside the envelope's 50 mm.
     response, server = _execute(start_node, sim, rclpy_node, task_dir, lambda k: np.zeros(6),
-                                "timeout_factor:=0.05")
+                                "timeout_factor:=0.025")
     assert not response.success
     assert "stopped after 1.3 s of sim time in phase 'making_contact'" in response.message, response.message
-    assert response.metrics.duration == pytest.approx(1.33, abs=0.01)
+    assert response.metrics.duration == pytest.approx(1.325, abs=0.01)
