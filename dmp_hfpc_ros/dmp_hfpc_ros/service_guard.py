@@ -40,10 +40,12 @@ class Answers:
 
     def serve(self, node, srv_type, name: str, handler, **kwargs):
         """node.create_service(srv_type, name, guarded(node, handler), **kwargs), counted."""
+        answer = guarded(node, handler)
+
         def counted(request, response):
             with self._changed:
                 self._owed += 1
-            return guarded(node, handler)(request, response)
+            return answer(request, response)
         service = node.create_service(srv_type, name, counted, **kwargs)
         send = service.send_response
 
