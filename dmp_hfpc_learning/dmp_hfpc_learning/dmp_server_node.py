@@ -270,8 +270,11 @@ class DmpServices(Node):
         self._worker: ProcessPoolExecutor | None = None
         self._worker_lock = threading.Lock()
         self._plausible: set[tuple] = set()      # (path, mtime ns, size, tau_scale) checked already
-        # Its imports (2-3 s) now, before the services answer: an execute's check must fit
-        # between its request and its start_time.
+
+    def warm_worker(self) -> None:
+        """Start the worker and wait for its imports (2-3 s): on the services' thread
+        before they answer, since an execute's check must fit between its request and its
+        start_time, and not on the 1 kHz path's, whose queues would overflow meanwhile."""
         try:
             self._start_worker().submit(arm_reach).result(timeout=WORKER_START_TIMEOUT)
         except Exception as exc:  # noqa: BLE001 - any failure to start is reported the same way
@@ -433,6 +436,7 @@ def start_services(server: DmpServer):
     service_executor.add_node(services)
 
     def spin_services() -> None:
+        services.warm_worker()
         while running():
             service_executor.spin_once(timeout_sec=STOP_POLL)
     thread = threading.Thread(target=spin_services, daemon=True)

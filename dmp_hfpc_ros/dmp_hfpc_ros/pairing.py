@@ -84,7 +84,10 @@ class StatePairing:
         """(stamp ns, state, reading) of the first waiting state if its reading is in
         (a state whose reading was lost gets the newest earlier one), else None.  Until
         the first reading arrives, states come with reading None: at start-up the
-        reading topic may match after the states' topic, and nothing is waited for."""
+        reading topic may match after the states' topic, and nothing is waited for.
+        A state older than every reading kept comes with reading None too: readings
+        arrive in order, so its own is lost, and one of a later step is no reading of
+        its (a node whose queues overflowed waited for it for ever)."""
         if not self._states:
             return None
         stamp, state = self._states[0]
@@ -96,7 +99,7 @@ class StatePairing:
                 return None
             earlier = [s for s in self._order if s < stamp]
             if not earlier:
-                return None
+                return stamp, state, None
             reading = self._readings[max(earlier)]
         return stamp, state, reading
 
