@@ -272,9 +272,11 @@ class DmpServices(Node):
         self._plausible: set[tuple] = set()      # (path, mtime ns, size, tau_scale) checked already
 
     def warm_worker(self) -> None:
-        """Start the worker and wait for its imports (2-3 s): on the services' thread
-        before they answer, since an execute's check must fit between its request and its
-        start_time, and not on the 1 kHz path's, whose queues would overflow meanwhile."""
+        """Start the worker and wait for its imports (2-3 s), before the services answer
+        and before the 1 kHz path spins: an execute's check must fit between its request
+        and its start_time, and a composed lockstep loop runs 4x real time.  What the 1 kHz
+        subscriptions lose meanwhile is old states (StatePairing hands those out without
+        a reading)."""
         try:
             self._start_worker().submit(arm_reach).result(timeout=WORKER_START_TIMEOUT)
         except Exception as exc:  # noqa: BLE001 - any failure to start is reported the same way
@@ -432,11 +434,11 @@ def start_services(server: DmpServer):
     """Serve the server's services on their own thread (a multi-threaded executor);
     returns the function that stops them (it ends a running execute first)."""
     services = DmpServices(server)
+    services.warm_worker()
     service_executor = MultiThreadedExecutor(num_threads=3)
     service_executor.add_node(services)
 
     def spin_services() -> None:
-        services.warm_worker()
         while running():
             service_executor.spin_once(timeout_sec=STOP_POLL)
     thread = threading.Thread(target=spin_services, daemon=True)
