@@ -26,16 +26,11 @@ PROCESSES = {"separate": ("sim", "controller", "dmp_server", "recorder"), "compo
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_every_node_stops_within_2_s_without_a_traceback(tmp_path, rclpy_node, sig, topology):
     from dmp_hfpc_msgs.msg import ControllerState
-    from dmp_hfpc_msgs.srv import SetControlMode, StartRecording
-    nodes = {name: NodeProcess(["bash", str(ROOT / "scripts" / f"{name}.sh")], tmp_path / f"{name}.log", cwd=tmp_path)
-             for name in PROCESSES[topology]}
+    from dmp_hfpc_msgs.srv import StartRecording
+    nodes = _start(tmp_path, PROCESSES[topology])
     try:
         # The loop busy: the arm held in lockstep, a recording open.
-        end = time.monotonic() + 60
-        while not call(rclpy_node, SetControlMode, "/hybrid_controller/set_mode",
-                       SetControlMode.Request(mode=ControllerState.MODE_HOLD), wait=60).success:
-            assert time.monotonic() < end, "the controller never got a state to hold"
-            time.sleep(0.2)
+        end = _set_mode_once_a_state_came(rclpy_node, ControllerState.MODE_HOLD)
         bag = tmp_path / "open_bag"
         assert call(rclpy_node, StartRecording, "/recorder/start", StartRecording.Request(bag_path=str(bag)),
                     wait=60).success
@@ -108,17 +103,12 @@ def test_a_signal_mid_run_aborts_it_saves_its_log_and_leaves_no_traceback(tmp_pa
     from std_srvs.srv import Trigger
     rec = record_demonstration(DemoScript("slide"))
     save_task(learn_task("slide", rec.demonstration(), evaluate=False), tmp_path / "tasks" / "slide.json")
-    nodes = {name: NodeProcess(["bash", str(ROOT / "scripts" / f"{name}.sh")], tmp_path / f"{name}.log", cwd=tmp_path)
-             for name in ("sim", "controller", "dmp_server")}
+    nodes = _start(tmp_path, ("sim", "controller", "dmp_server"))
     client = rclpy_node.create_client(ExecuteTask, "/dmp_server/execute")
     states = []
     sub = rclpy_node.create_subscription(ControllerState, "/hybrid_controller/state", states.append, 100)
     try:
-        end = time.monotonic() + 60
-        while not call(rclpy_node, SetControlMode, "/hybrid_controller/set_mode",
-                       SetControlMode.Request(mode=ControllerState.MODE_GRAVITY_COMPENSATION), wait=60).success:
-            assert time.monotonic() < end, "the controller never got a state"
-            time.sleep(0.2)
+        end = _set_mode_once_a_state_came(rclpy_node, ControllerState.MODE_GRAVITY_COMPENSATION)
         # The demo pipeline's protocol: limp, tared, reset to the start, held there.
         _spin_states(rclpy_node, states, 100)
         assert call(rclpy_node, Trigger, "/ft_sensor/tare", Trigger.Request()).success
@@ -164,3 +154,21 @@ def _spin_states(node, states: list, n: int, limit: float = 60.0) -> None:
     while len(states) < want:
         assert time.monotonic() < end, f"only {len(states) - want + n} of {n} controller states in {limit} s"
         rclpy.spin_once(node, timeout_sec=0.05)
+
+
+def _start(tmp_path: Path, names) -> dict[str, NodeProcess]:
+    """The scripts/<name>.sh processes, in tmp_path, logging to <name>.log."""
+    return {name: NodeProcess(["bash", str(ROOT / "scripts" / f"{name}.sh")], tmp_path / f"{name}.log", cwd=tmp_path)
+            for name in names}
+
+
+def _set_mode_once_a_state_came(node, mode: int, limit: float = 60.0) -> float:
+    """Set the controller's mode, retrying until it has a state to act on; returns the
+    monotonic time the wait was allowed until."""
+    from dmp_hfpc_msgs.srv import SetControlMode
+    end = time.monotonic() + limit
+    while not call(node, SetControlMode, "/hybrid_controller/set_mode", SetControlMode.Request(mode=mode),
+                   wait=60).success:
+        assert time.monotonic() < end, "the controller never got a state"
+        time.sleep(0.2)
+    return end
