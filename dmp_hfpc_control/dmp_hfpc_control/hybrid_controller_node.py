@@ -9,7 +9,8 @@ answered) and /hybrid_controller/state (ControllerState, every
 `state_decimation` ticks).  Service /hybrid_controller/set_mode (SetControlMode).
 
 The law, the modes, the setpoint's evaluation between setpoints, the motion envelope
-(`max_position_error`, `max_setpoint_step`, `max_tool_speed`) and the setpoint
+(`max_position_error`, `max_setpoint_step`, `max_setpoint_angular_step`,
+`max_tool_speed`, the feedforward limits) and the setpoint
 watchdog are dmp_hfpc.supervisor's; this node converts messages and times things.
 With `sync_setpoints` (lockstep), a state is answered once the F/T reading of the
 same step and, on a setpoint tick (the last setpoint's next_stamp), the setpoint
@@ -233,12 +234,15 @@ class HybridControllerNode(Node):
         s.header.stamp = stamp
         s.state_stamp = stamp
         p, o = s.tool_pose.position, s.tool_pose.orientation
+        v, w = s.tool_twist.linear, s.tool_twist.angular
         if result.output is not None:
             x = self.arm.tool_pose()
             p.x, p.y, p.z = x.translation.tolist()
             o.x, o.y, o.z, o.w = pin.Quaternion(x.rotation).coeffs().tolist()
+            v.x, v.y, v.z, w.x, w.y, w.z = result.output.tool_twist.tolist()
         else:
             p.x = p.y = p.z = o.x = o.y = o.z = o.w = 0.0
+            v.x = v.y = v.z = w.x = w.y = w.z = 0.0
         set_wrench(s.wrench_base, wrench)
         cmd = result.command
         if cmd is not None and result.output is not None:
