@@ -47,8 +47,10 @@ hybrid_controller:
     # violation is a safety stop that holds the measured pose and ends the run:
     # the setpoint's distance from the tool along the position-controlled axes (m),
     max_position_error: 0.05
-    # how far the setpoint may move in one tick (m),
+    # how far the setpoint may move in one tick (m; the first, from the tool),
     max_setpoint_step: 0.005
+    # how far a new setpoint's orientation may jump from the last one's (rad; the first, from the tool's),
+    max_setpoint_angular_step: 0.01
     # the tool's linear speed (m/s),
     max_tool_speed: 0.5
     # and each setpoint's feedforward: linear speed (m/s) and acceleration (m/s^2),

@@ -8,7 +8,15 @@ libfranka's limit and discontinuity checks.
   force-controlled direction is left out, because there the setpoint may lead the tool
   into the surface (the epsilon push) by design.
 - max_setpoint_step (m): how far the setpoint's position may move from one tick to the
-  next (over n ticks when the host skipped states: n times that).
+  next (over n ticks when the host skipped states: n times that).  The first tick of
+  hybrid mode (and the first after a joint jump) steps from the measured tool: a
+  session starts where the arm is, as libfranka's motion generators must.
+- max_setpoint_angular_step (rad): how far a new setpoint's orientation may jump from
+  the one it replaces, both evaluated at the tick it takes over (or, as it starts, from
+  the measured tool's).  Rotation is the stiff axis (kp 2500 against 400): here a
+  setpoint 0.1 rad off at the tool's position saturated the torques and threw the tool
+  at 0.5-0.6 m/s, 13 mm in 5 ms; 0.01 rad moves it 2 mm at 0.04 m/s, about what a
+  5 mm position step does.
 - max_tool_speed (m/s): the tool's measured linear speed.
 - max_setpoint_speed (m/s), max_setpoint_acceleration (m/s^2),
   max_setpoint_angular_speed (rad/s), max_setpoint_angular_acceleration (rad/s^2): the
@@ -20,7 +28,9 @@ libfranka's limit and discontinuity checks.
 The defaults are a margin over what the paper's experiments reach here (every
 condition of dmp_hfpc.experiments, seed 0): a position-controlled error of at most
 15.5 mm (the slide, the high table), setpoint steps of at most 0.3 mm per tick, the tool
-at most 0.29 m/s (the high table's PI baseline, bouncing), setpoints at most 0.26 m/s,
+at most 0.29 m/s (the high table's PI baseline, bouncing), orientation jumps between
+setpoints of at most 0.05 mrad (1.6 mrad were the setpoints held, not extrapolated: 0.39
+rad/s at 250 Hz), first setpoints exactly at the tool, setpoints at most 0.26 m/s,
 2.4 m/s^2, 0.39 rad/s and 6.3 rad/s^2 (the bowl), which the fastest tau allowed
 (task_executor.TAU_SCALE_RANGE, half the demonstrated time) doubles and quadruples.  A violation is a reason string; the supervisor then stops as for the force
 limit (SAFETY_STOP, holding the measured pose), and the DMP server ends the run with
@@ -38,6 +48,7 @@ class MotionEnvelope:
     max_position_error: float = 0.05      # m
     max_setpoint_step: float = 0.005      # m per tick (5 m/s at 1 kHz)
     max_tool_speed: float = 0.5           # m/s
+    max_setpoint_angular_step: float = 0.01   # rad between setpoints
     max_setpoint_speed: float = 0.6       # m/s
     max_setpoint_acceleration: float = 20.0          # m/s^2
     max_setpoint_angular_speed: float = 2.0          # rad/s
@@ -58,17 +69,29 @@ class MotionEnvelope:
             raise ValueError(f"unknown envelope limit(s) {sorted(unknown)}; known: {list(ENVELOPE_NAMES)}")
         return cls(**{k: float(v) for k, v in params.items()})
 
-    def violation(self, position_error: float, setpoint_step: float, tool_speed: float, ticks: int = 1) -> str:
+    def violation(self, position_error: float, setpoint_step: float, tool_speed: float, ticks: int = 1,
+                  angular_step: float = 0.0, starting: bool = False) -> str:
         """'' when within the envelope, else which limit was passed, with the value: the
         position-controlled error (m), the setpoint's step since the last tick checked (m),
-        `ticks` of the control period ago, the tool's linear speed (m/s)."""
+        `ticks` of the control period ago, the tool's linear speed (m/s), the setpoint's
+        orientation jump (rad); starting: the steps are from the measured tool, as
+        hybrid mode starts."""
         if not position_error <= self.max_position_error:       # NaN fails too
             return (f"motion envelope: setpoint {position_error * 1e3:.1f} mm from the tool along the "
                     f"position-controlled axes (limit {self.max_position_error * 1e3:.1f} mm)")
         if not setpoint_step <= self.max_setpoint_step * ticks:
+            if starting:
+                return (f"motion envelope: the first setpoint is {setpoint_step * 1e3:.1f} mm from the tool "
+                        f"(limit {self.max_setpoint_step * 1e3:.1f} mm: start where the arm is)")
             over = "in one tick" if ticks == 1 else f"in {ticks} ticks"
             return (f"motion envelope: setpoint moved {setpoint_step * 1e3:.1f} mm {over} "
                     f"(limit {self.max_setpoint_step * 1e3:.1f} mm a tick)")
+        if not angular_step <= self.max_setpoint_angular_step:
+            if starting:
+                return (f"motion envelope: the first setpoint is turned {angular_step * 1e3:.1f} mrad from the "
+                        f"tool (limit {self.max_setpoint_angular_step * 1e3:.1f} mrad: start where the arm is)")
+            return (f"motion envelope: setpoint orientation jumped {angular_step * 1e3:.1f} mrad "
+                    f"(limit {self.max_setpoint_angular_step * 1e3:.1f} mrad)")
         if not tool_speed <= self.max_tool_speed:
             return f"motion envelope: tool at {tool_speed:.2f} m/s (limit {self.max_tool_speed:.2f} m/s)"
         return ""

@@ -31,8 +31,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import pinocchio as pin
 
-from .control import SETPOINT_EVALUATIONS, ControlOutput, HybridCommandSet, HybridController, HybridGains
+from .control import SETPOINT_EVALUATIONS, ControlOutput, HybridCommandSet, HybridController, HybridGains, command_at
 from .control_kernel import CompiledHybridController
 from .envelope import MotionEnvelope
 from .robot import BaxterArm
@@ -72,6 +73,10 @@ class ControlSupervisor:
         self.envelope = envelope
         self._last_setpoint: np.ndarray | None = None   # the last HYBRID tick's setpoint position (m)
         self._last_setpoint_t = 0.0                     # s, that tick's time
+        # The setpoint followed last in HYBRID and its stamp (s); None: none since the
+        # mode was set or the joints jumped, so the next one steps from the tool.
+        self._followed: HybridCommandSet | None = None
+        self._followed_t = 0.0
         self.dt = dt
         self._feedforward_violation = ""                # the envelope's verdict on the setpoint's twist, accel
         self.mode = mode
@@ -108,6 +113,7 @@ class ControlSupervisor:
         self.mode = mode
         self.safety_reason = ""
         self._last_setpoint = None
+        self._followed = None
         self.controller.reset_integral()
         self.controller.reset_force_limit()
         self._stale_hold = None
@@ -170,6 +176,8 @@ class ControlSupervisor:
             # where the arm now is, not where it was (that pull flung it across the room).
             self._hold = None
             self._stale_hold = None
+            self._last_setpoint = None
+            self._followed = None
             self.controller.reset_integral()
         self._q, self._t = q, t
         if self._pending_mode is not None and t >= self._pending_mode[1]:
@@ -182,7 +190,6 @@ class ControlSupervisor:
         if self.mode == HYBRID:
             if self._command is None or t - self._command_time > self.command_timeout:
                 stale = True
-                self._last_setpoint = None
                 if self._stale_hold is None:
                     self._stale_hold = self._pose_here()
                     self.controller.reset_integral()
@@ -205,7 +212,7 @@ class ControlSupervisor:
                 reason = (f"contact force {self.controller.mean_contact_force:.1f} N (mean over "
                           f"{gains.force_limit_window * 1e3:.0f} ms) above the limit {gains.force_limit:.1f} N")
             elif not stale:
-                reason = self._feedforward_violation or self._envelope_violation(out)
+                reason = self._feedforward_violation or self._envelope_violation(out, cmd, t)
             if reason:
                 self.mode = SAFETY_STOP
                 self.safety_reason = reason
@@ -214,14 +221,28 @@ class ControlSupervisor:
                 out = self.controller.compute(q, dq, self._hold, wrench, update=False)
         return TickResult(out.tau, out, cmd, self.mode, stale, self.safety_reason)
 
-    def _envelope_violation(self, out: ControlOutput) -> str:
-        """The motion envelope's verdict on this tick's setpoint and measured tool ('' if within)."""
+    def _envelope_violation(self, out: ControlOutput, cmd: HybridCommandSet, t: float) -> str:
+        """The motion envelope's verdict on this tick's setpoint cmd (stamped
+        _command_time) and the measured tool ('' if within).  After a stale hold the
+        steps are from the setpoint followed before it, so that a late stream that
+        resumes on its course is not a jump."""
         position = out.setpoint_position
-        step, ticks = 0.0, 1
-        if self._last_setpoint is not None:
+        starting = self._followed is None
+        ticks = 1
+        if self._last_setpoint is None:
+            step = float(np.linalg.norm(position - self.arm.tool_pose().translation))
+        else:
             step = float(np.linalg.norm(position - self._last_setpoint))
             # A host that skipped states (realtime under load) checks the mean step a tick.
             ticks = max(1, round((self._t - self._last_setpoint_t) / self.dt))
         self._last_setpoint, self._last_setpoint_t = position, self._t
+        turn = 0.0
+        if cmd is not self._followed:
+            # Both orientations as they stand at this tick (control.command_at).
+            now = command_at(cmd, t - self._command_time, self.evaluation).pose.rotation
+            before = (self.arm.tool_pose().rotation if starting else
+                      command_at(self._followed, t - self._followed_t, self.evaluation).pose.rotation)
+            turn = float(np.linalg.norm(pin.log3(now @ before.T)))
+            self._followed, self._followed_t = cmd, self._command_time
         return self.envelope.violation(float(np.linalg.norm(out.controlled_error)), step,
-                                       float(np.linalg.norm(out.tool_twist[:3])), ticks)
+                                       float(np.linalg.norm(out.tool_twist[:3])), ticks, turn, starting)

@@ -539,14 +539,15 @@ F_FRAME, F_SELECTION, F_WRENCH, F_BETA = slice(19, 23), slice(23, 29), slice(29,
 
 class FuzzCommands:
     """Random HybridCommands around a hold pose: half plausible (a random walk of the
-    setpoint, 1.5 mm and 0.02 rad a step within 3 cm and 0.2 rad of the hold pose, with
+    setpoint, 1.5 mm and 5 mrad a step on each axis within 3 cm and 0.2 rad of the hold
+    pose, restarted where the tool is when hybrid mode is set again, with
     random constraint frame, desired wrench up to 15 N, twist and acceleration), the
     rest each a kind of garbage: NaN or inf in a random field, zero, huge or non-unit quaternions,
     selections and IES betas outside [0, 1], huge finite values, stamps far off.
 
     Before the envelope checked a setpoint's feedforward, a setpoint at the tool with a
     huge (finite) twist or acceleration passed every limit, and its tick of saturated
-    torques threw the tool past 0.6 m/s: the tool left the 5 cm ball in the first round.
+    torques threw the tool past 0.6 m/s, 37 mm from where it was armed, in the first round.
 
     The plausible ones are position-controlled on every axis.  A force-controlled axis
     in free space accelerates (nothing pushes back) until the 0.5 m/s limit stops it,
@@ -556,11 +557,18 @@ class FuzzCommands:
     KINDS = ("plausible", "non-finite", "pose quaternion", "frame quaternion", "selection", "beta", "huge",
              "stamp")
     P = (0.5, 0.1, 0.08, 0.08, 0.08, 0.06, 0.05, 0.05)
+    BOX = 0.03          # m: the plausible setpoints stay within this of the hold position, per axis
 
     def __init__(self, rng, hold_p: np.ndarray, hold_R: np.ndarray):
         self.rng, self.hold_p, self.hold_R = rng, hold_p, hold_R
         self.offset, self.turn = np.zeros(3), np.zeros(3)
         self.kinds: list[str] = []
+
+    def restart(self, p: np.ndarray, R: np.ndarray) -> None:
+        """The walk goes on from the tool's position p (3,) and rotation R (3, 3), base."""
+        import pinocchio as pin
+        self.offset = np.clip(p - self.hold_p, -self.BOX, self.BOX)
+        self.turn = np.clip(pin.log3(R @ self.hold_R.T), -0.2, 0.2)
 
     def next(self, stamp_ns: int):
         import pinocchio as pin
@@ -568,8 +576,9 @@ class FuzzCommands:
         rng = self.rng
         kind = self.KINDS[rng.choice(len(self.KINDS), p=self.P)]
         self.kinds.append(kind)
-        self.offset = np.clip(self.offset + rng.uniform(-0.0015, 0.0015, 3), -0.03, 0.03)
-        self.turn = np.clip(self.turn + rng.uniform(-0.02, 0.02, 3), -0.2, 0.2)
+        if kind == "plausible":       # the garbage sits where the last plausible one was
+            self.offset = np.clip(self.offset + rng.uniform(-0.0015, 0.0015, 3), -self.BOX, self.BOX)
+            self.turn = np.clip(self.turn + rng.uniform(-0.005, 0.005, 3), -0.2, 0.2)
         t_ns = stamp_ns + int(rng.integers(-20, 5)) * 1_000_000
         if kind == "stamp":
             t_ns = int(rng.integers(0, 2 ** 31)) * 1_000_000_000
@@ -607,19 +616,36 @@ class FuzzCommands:
 
 
 @pytest.mark.timeout(ONE_RUN)
-def test_a_thousand_random_commands_keep_the_tool_in_a_5_cm_ball(graph, node):
+def test_a_thousand_random_commands_keep_the_tool_in_the_commanded_box(graph, node):
     """Ten rounds of 100 random commands (FuzzCommands) at the arm in hybrid mode, each
     round from the start pose held.  After a safety stop the test lets the hold settle
-    (0.2 s of sim time), then sets hybrid mode again: an episode.  In every episode the
-    tool stays within 5 cm of where it was armed, and the contact force under the 40 N
-    limit throughout; the controller refuses the garbage with a log line, stops on what
-    the motion envelope forbids, and keeps running."""
+    (0.2 s of sim time), then sets hybrid mode again: an episode.
+
+    What the garbage must not do is move the tool where no plausible command sent it:
+    the tool stays within the box of the plausible setpoints (FuzzCommands.BOX about the
+    round's hold pose), give or take what a hold needs to stop it.  A hold (a stop, or
+    the stale-setpoint watchdog) latches the pose while the tool still moves, at most
+    at the envelope's max_tool_speed v; the critically damped hold (kp = w^2) stops it
+    v / (w e) further on, 9.2 mm at 0.5 m/s and w = 20 rad/s.  The tool's speed stays
+    under v, give or take one tick's acceleration.  The contact force stays under the
+    40 N limit throughout; the controller refuses the garbage with a log line, stops on
+    what the motion envelope forbids, and keeps running.
+
+    Before the envelope checked orientation jumps and the first setpoint of a session,
+    a setpoint at the tool but turned 0.1 rad threw the tool at 0.5 m/s (rotation is the
+    stiff axis), and a stop could hold the tool up to 50 mm from the walk's setpoint,
+    which then pulled it back across at the next arming: up to 32 mm outside the box,
+    and 72 mm from where an episode was armed in a CI run."""
     import pinocchio as pin
     import rclpy
+    from dmp_hfpc.control import HybridGains
+    from dmp_hfpc.envelope import MotionEnvelope
     from dmp_hfpc_msgs.msg import ControllerState, HybridCommand
     from dmp_hfpc_msgs.srv import SetControlMode
     from geometry_msgs.msg import WrenchStamped
     from rclpy.qos import QoSProfile, ReliabilityPolicy
+    v_max, omega = MotionEnvelope().max_tool_speed, float(np.sqrt(HybridGains().kp[0]))
+    stopping = v_max / (omega * np.e)                   # m
     rng = np.random.default_rng(0)
     states, forces = [], []
     qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
@@ -630,7 +656,7 @@ def test_a_thousand_random_commands_keep_the_tool_in_a_5_cm_ball(graph, node):
     controller = graph.nodes["controller"]
     logged_before = controller.output().count("bad HybridCommand ignored")
     hybrid = SetControlMode.Request(mode=ControllerState.MODE_HYBRID)
-    episodes, followed, kinds, reasons = [], 0, [], set()
+    outside, speeds, followed, kinds, reasons = [], [], 0, [], set()
 
     def spin_for(n_states: int):
         end, k = time.monotonic() + 60.0, len(states)
@@ -641,19 +667,26 @@ def test_a_thousand_random_commands_keep_the_tool_in_a_5_cm_ball(graph, node):
     def position(s) -> np.ndarray:
         return np.array([s.tool_pose.position.x, s.tool_pose.position.y, s.tool_pose.position.z])
 
-    def arm() -> tuple[int, np.ndarray]:
-        """Hybrid mode from the newest state's pose: (its index, the pose's position)."""
+    def arm(fuzz: FuzzCommands) -> int:
+        """Hybrid mode, the walk restarted at the tool; the index of the first state after it."""
         assert call(node, SetControlMode, "/hybrid_controller/set_mode", hybrid).success
-        return len(states), position(states[-1])
+        o = states[-1].tool_pose.orientation
+        fuzz.restart(position(states[-1]), pin.Quaternion(o.w, o.x, o.y, o.z).matrix())
+        return len(states)
 
-    def episode_end(start: int, armed_at: np.ndarray) -> None:
+    def episode_end(start: int, hold_p: np.ndarray) -> None:
         nonlocal followed
         run = [s for s in states[start:] if s.mode != ControllerState.MODE_GRAVITY_COMPENSATION]   # no pose
         followed += sum(s.mode == ControllerState.MODE_HYBRID and not s.command_stale for s in run)
         reasons.update(s.safety_reason.split(":")[0] + ": " + s.safety_reason.split(":")[1].split()[0]
                        for s in run if s.safety_stop)
-        episodes.append(max(float(np.linalg.norm(position(s) - armed_at)) for s in run))
-        assert episodes[-1] < 0.05, f"episode {len(episodes)}: the tool moved {episodes[-1] * 1e3:.1f} mm"
+        beyond = [np.linalg.norm(np.maximum(np.abs(position(s) - hold_p) - FuzzCommands.BOX, 0.0)) for s in run]
+        speed = [np.linalg.norm([s.tool_twist.linear.x, s.tool_twist.linear.y, s.tool_twist.linear.z]) for s in run]
+        outside.append(float(max(beyond)))
+        speeds.append(float(max(speed)))
+        assert outside[-1] < stopping, (f"episode {len(outside)}: the tool went {outside[-1] * 1e3:.1f} mm outside "
+                                        f"the commanded box (a hold stops it within {stopping * 1e3:.1f} mm)")
+        assert speeds[-1] < v_max + 0.05, f"episode {len(outside)}: the tool reached {speeds[-1]:.2f} m/s"
     try:
         for _ in range(10):
             _reset_to_start(node)
@@ -663,19 +696,19 @@ def test_a_thousand_random_commands_keep_the_tool_in_a_5_cm_ball(graph, node):
             held = states[-1]
             o = held.tool_pose.orientation
             fuzz = FuzzCommands(rng, position(held), pin.Quaternion(o.w, o.x, o.y, o.z).matrix())
-            start, armed_at = arm()
+            start = arm(fuzz)
             for _ in range(100):                  # every 5 ms of wall, stamped with the newest state
                 if states[-1].safety_stop:
                     spin_for(40)                      # 0.2 s of sim time (states every 5th)
-                    episode_end(start, armed_at)
-                    start, armed_at = arm()
+                    episode_end(start, fuzz.hold_p)
+                    start = arm(fuzz)
                 now = states[-1].state_stamp
                 pub.publish(fuzz.next(now.sec * 1_000_000_000 + now.nanosec))
                 end = time.monotonic() + 0.005
                 while time.monotonic() < end:
                     rclpy.spin_once(node, timeout_sec=0.001)
             spin_for(40)
-            episode_end(start, armed_at)
+            episode_end(start, fuzz.hold_p)
             kinds += fuzz.kinds
     finally:
         for sub in subs:
@@ -683,8 +716,9 @@ def test_a_thousand_random_commands_keep_the_tool_in_a_5_cm_ball(graph, node):
         node.destroy_publisher(pub)
     assert forces and max(forces) < 40.0
     assert controller.alive() and controller.output().count("bad HybridCommand ignored") > logged_before
-    assert len(episodes) >= 15 and followed > 300, (len(episodes), followed)   # the envelope and the law at work
+    assert len(outside) >= 15 and followed > 300, (len(outside), followed)   # the envelope and the law at work
+    assert max(speeds) > 0.05                                                   # the tool moved, and says so
     print(f"fuzz: {len(kinds)} commands ({', '.join(f'{k} {kinds.count(k)}' for k in FuzzCommands.KINDS)}), "
-          f"{len(episodes)} episodes: the tool within {max(episodes) * 1e3:.1f} mm of where it was armed "
-          f"(median {np.median(episodes) * 1e3:.1f} mm), |F| <= {max(forces):.1f} N, {followed} states following "
-          f"a command; stops: {sorted(reasons)}")
+          f"{len(outside)} episodes: the tool at most {max(outside) * 1e3:.1f} mm outside the commanded box "
+          f"(bound {stopping * 1e3:.1f} mm), at most {max(speeds):.2f} m/s, |F| <= {max(forces):.1f} N, {followed} "
+          f"states following a command; stops: {sorted(reasons)}")

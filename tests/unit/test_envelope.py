@@ -52,12 +52,22 @@ def test_each_limit_is_reported_with_its_value():
     assert env.violation(float("nan"), 0.0, 0.0).startswith("motion envelope: setpoint nan mm")
 
 
+def _walk(sup, here, offsets, S=np.ones(6), t0=0.0):
+    """One setpoint a tick at here + each offset (m), the arm standing still at Q;
+    the results."""
+    results = []
+    for k, offset in enumerate(offsets):
+        sup.set_command(HybridCommandSet(pose=_moved(here, offset), selection=S), t0 + k * 1e-3)
+        results.append(sup.tick(t0 + k * 1e-3, Q, ZERO, np.zeros(6)))
+    return results
+
+
 def test_a_setpoint_far_from_the_tool_stops_and_holds_the_measured_pose(sup):
     here = _here(sup.arm)
-    sup.set_command(HybridCommandSet(pose=_moved(here, [0.0, 0.0, 0.01])), 0.0)
-    assert sup.tick(0.0, Q, ZERO, np.zeros(6)).mode == HYBRID           # 10 mm: inside
-    sup.set_command(HybridCommandSet(pose=_moved(here, [1.0, 0.0, 0.0])), 0.001)
-    stopped = sup.tick(0.001, Q, ZERO, np.zeros(6))
+    walked = _walk(sup, here, [[0.0, 0.0, 0.002 * k] for k in range(6)])       # 2 mm a tick, to 10 mm
+    assert [r.mode for r in walked] == [HYBRID] * 6, walked[-1].safety_reason       # 10 mm: inside
+    sup.set_command(HybridCommandSet(pose=_moved(here, [1.0, 0.0, 0.0])), 0.006)
+    stopped = sup.tick(0.006, Q, ZERO, np.zeros(6))
     assert stopped.mode == SAFETY_STOP
     assert stopped.safety_reason.startswith("motion envelope: setpoint 1000.0 mm from the tool")
     # The hold: the measured pose, every axis position-controlled, only the holding torque.
@@ -70,10 +80,11 @@ def test_the_force_controlled_direction_is_outside_the_position_check(sup):
     the same offset on a position-controlled axis stops."""
     here = _here(sup.arm)
     S = np.array([1, 1, 0, 1, 1, 1.0])
-    sup.set_command(HybridCommandSet(pose=_moved(here, [0.0, 0.0, -0.2]), selection=S), 0.0)
-    assert sup.tick(0.0, Q, ZERO, np.zeros(6)).mode == HYBRID
-    sup.set_command(HybridCommandSet(pose=_moved(here, [0.2, 0.0, 0.0]), selection=S), 0.001)
-    assert sup.tick(0.001, Q, ZERO, np.zeros(6)).mode == SAFETY_STOP
+    pushed = _walk(sup, here, [[0.0, 0.0, -0.004 * k] for k in range(51)], S)    # 4 mm a tick, to 0.2 m
+    assert [r.mode for r in pushed] == [HYBRID] * 51, pushed[-1].safety_reason
+    sideways = _walk(sup, _moved(here, [0.0, 0.0, -0.2]), [[0.004 * k, 0.0, 0.0] for k in range(1, 51)], S, 0.051)
+    assert [r.mode for r in sideways].index(SAFETY_STOP) == 12          # the first past 50 mm: 52 mm
+    assert sideways[-1].safety_reason.startswith("motion envelope: setpoint 52.0 mm from the tool along")
 
 
 def test_a_setpoint_jump_between_ticks_stops(sup):
@@ -109,16 +120,92 @@ def test_a_tool_faster_than_the_limit_stops(sup):
     assert r.mode == SAFETY_STOP and "tool at 0.60 m/s" in r.safety_reason
 
 
-def test_a_stale_setpoints_hold_is_not_checked_against_the_old_setpoint(sup):
-    """Past command_timeout the supervisor holds where the arm is; the envelope then has
-    no setpoint of the run's to compare, and a fresh one is compared with itself first."""
+def test_a_stale_setpoints_hold_steps_from_the_setpoint_followed_before_it(sup):
+    """Past command_timeout the supervisor holds where the arm is.  A fresh setpoint
+    then steps from the last one followed, allowed the step of every tick in between,
+    so that a late stream resuming on its course is no jump; its orientation must
+    continue that setpoint's, extrapolated to the tick it takes over."""
     here = _here(sup.arm)
     sup.set_command(HybridCommandSet(pose=_moved(here, [0.0, 0.0, 0.004])), 0.0)
     assert sup.tick(0.0, Q, ZERO, np.zeros(6)).mode == HYBRID
     stale = sup.tick(0.2, Q, ZERO, np.zeros(6))
     assert stale.command_stale and stale.mode == HYBRID
     sup.set_command(HybridCommandSet(pose=_moved(here, [0.0, 0.0, -0.004])), 0.2)
-    assert sup.tick(0.2, Q, ZERO, np.zeros(6)).mode == HYBRID
+    assert sup.tick(0.2, Q, ZERO, np.zeros(6)).mode == HYBRID           # 8 mm over 200 ticks
+    stale = sup.tick(0.4, Q, ZERO, np.zeros(6))
+    assert stale.command_stale
+    turned = pin.SE3(pin.exp3(np.array([0.0, 0.03, 0.0])) @ here.rotation, here.translation)
+    sup.set_command(HybridCommandSet(pose=turned), 0.4)
+    r = sup.tick(0.4, Q, ZERO, np.zeros(6))
+    assert r.mode == SAFETY_STOP and r.safety_reason == ("motion envelope: setpoint orientation jumped "
+                                                         "30.0 mrad (limit 10.0 mrad)")
+
+
+def _turned(pose: pin.SE3, rotation_vector) -> pin.SE3:
+    return pin.SE3(pin.exp3(np.asarray(rotation_vector, float)) @ pose.rotation, pose.translation)
+
+
+def test_hybrid_mode_starts_where_the_arm_is(sup):
+    """The first setpoint of a hybrid session (and the first after a joint jump) steps
+    from the measured tool: 4 mm and 8 mrad off is a start, 6 mm or 12 mrad is not."""
+    here = _here(sup.arm)
+    sup.tick(0.0, Q, ZERO, np.zeros(6))
+    for k, (pose, reason) in enumerate([
+            (_moved(here, [0.0, 0.004, 0.0]), ""),
+            (_turned(here, [0.008, 0.0, 0.0]), ""),
+            (_moved(here, [0.0, 0.006, 0.0]), "motion envelope: the first setpoint is 6.0 mm from the tool "
+                                              "(limit 5.0 mm: start where the arm is)"),
+            (_turned(here, [0.0, 0.0, 0.012]), "motion envelope: the first setpoint is turned 12.0 mrad from "
+                                               "the tool (limit 10.0 mrad: start where the arm is)")]):
+        t = 0.1 * (k + 1)
+        sup.set_mode(HYBRID)
+        sup.set_command(HybridCommandSet(pose=pose), t)
+        r = sup.tick(t, Q, ZERO, np.zeros(6))
+        assert r.safety_reason == reason and r.mode == (SAFETY_STOP if reason else HYBRID)
+
+
+def test_orientation_jumps_between_setpoints_stop_and_a_turning_course_does_not(sup):
+    """A setpoint turning at 1 rad/s (extrapolated between setpoints, 4 ms apart) is
+    continued by the next setpoint on its course, 4 mrad further: no jump.  One
+    15 mrad off that course stops."""
+    here = _here(sup.arm)
+    omega = np.array([0.0, 0.0, 1.0])
+    for k in range(5):
+        t = 0.004 * k
+        sup.set_command(HybridCommandSet(pose=_turned(here, omega * t), twist=np.r_[0.0, 0.0, 0.0, omega]), t)
+        for j in range(4):
+            r = sup.tick(t + 0.001 * j, Q, ZERO, np.zeros(6))
+            assert r.mode == HYBRID, r.safety_reason
+    t = 0.02
+    sup.set_command(HybridCommandSet(pose=_turned(here, omega * t + [0.015, 0.0, 0.0])), t)
+    r = sup.tick(t, Q, ZERO, np.zeros(6))
+    assert r.mode == SAFETY_STOP and "orientation jumped 15.0 mrad" in r.safety_reason
+
+
+def test_a_setpoint_turned_at_the_tool_is_stopped_before_it_throws_the_tool():
+    """In MuJoCo: a first setpoint at the tool's position but turned 0.1 rad.  Rotation
+    is the stiff axis (kp 2500): followed, it saturated the torques and threw the tool
+    at 0.5-0.6 m/s, 13-14 mm in a few ms.  Refused, the tool is held where it stood."""
+    from dmp_hfpc.simulation import start_configuration
+    from dmp_hfpc.world import World
+    world = World()
+    arm = BaxterArm()
+    q0 = start_configuration(arm, np.array([0.62, -0.45, -0.045]))
+    world.reset(q0)
+    sup = ControlSupervisor(BaxterArm(), posture=q0, mode=HYBRID)
+    t, moved = 0.0, []
+    for k in range(300):
+        q, dq = world.joint_positions(), world.joint_velocities()
+        if k == 0:
+            sup.arm.update(q, dq)
+            here = sup.arm.tool_pose().copy()
+            sup.set_command(HybridCommandSet(pose=_turned(here, [0.1, 0.0, 0.0])), t)
+        r = sup.tick(t, q, dq, np.zeros(6))
+        moved.append(np.linalg.norm(sup.arm.tool_pose().translation - here.translation))
+        world.step(r.tau)
+        t += 1e-3
+    assert r.mode == SAFETY_STOP and "turned 100.0 mrad" in r.safety_reason
+    assert max(moved) < 1e-3
 
 
 def test_each_feedforward_limit_is_reported_with_its_value():

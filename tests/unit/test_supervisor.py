@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from dmp_hfpc.control import HybridCommandSet
+from dmp_hfpc.envelope import MotionEnvelope
 from dmp_hfpc.robot import BaxterArm
 from dmp_hfpc.supervisor import (GRAVITY_COMPENSATION, HOLD, HYBRID, JOINT_JUMP, SAFETY_STOP,
                                  ControlSupervisor)
@@ -56,7 +57,16 @@ def test_a_joint_jump_relatches_the_hold_where_the_arm_now_is(sup):
     assert np.abs(r.output.error).max() > 1e-4          # ordinary motion is corrected
 
 
-def test_stale_setpoint_holds_and_a_fresh_one_resumes(sup):
+@pytest.fixture()
+def wide(sup):
+    """sup with setpoint steps up to 10 cm: these tests set setpoints centimetres from an
+    arm that stands still (the envelope's own steps: test_envelope.py)."""
+    sup.envelope = MotionEnvelope(max_setpoint_step=0.1)
+    return sup
+
+
+def test_stale_setpoint_holds_and_a_fresh_one_resumes(wide):
+    sup = wide
     sup.tick(0.0, Q, ZERO, np.zeros(6))
     sup.set_mode(HYBRID)
     target = _pose(sup.arm, Q)
@@ -84,7 +94,7 @@ def _stop(sup, push):
     sup.tick(0.0, Q, ZERO, np.zeros(6))
     sup.set_mode(HYBRID)
     target = _pose(sup.arm, Q)
-    target.translation += np.array([0.0, 0.0, -0.02])       # pressing down into the surface
+    target.translation += np.array([0.0, 0.0, -0.004])      # pressing down into the surface
     sup.set_command(HybridCommandSet(pose=target), 0.0)
     return [sup.tick(k * 1e-3, Q, ZERO, push) for k in range(15)]
 
@@ -178,7 +188,8 @@ def test_a_setpoint_is_due_on_the_first_hybrid_tick_then_when_announced(sup):
     assert not sup.setpoint_due(5.0)
 
 
-def test_a_mode_set_for_a_later_time_switches_at_the_first_tick_at_or_after_it(sup):
+def test_a_mode_set_for_a_later_time_switches_at_the_first_tick_at_or_after_it(wide):
+    sup = wide
     sup.tick(0.0, Q, ZERO, np.zeros(6))
     sup.set_mode(HOLD)
     assert sup.set_mode(HYBRID, at=0.005) == "hybrid from t = 0.005 s"
