@@ -557,17 +557,20 @@ class FuzzCommands:
     KINDS = ("plausible", "non-finite", "pose quaternion", "frame quaternion", "selection", "beta", "huge",
              "stamp")
     P = (0.5, 0.1, 0.08, 0.08, 0.08, 0.06, 0.05, 0.05)
-    BOX = 0.03          # m: the plausible setpoints stay within this of the hold position, per axis
+    RADIUS = 0.03       # m: the plausible setpoints stay within this of the hold position
 
     def __init__(self, rng, hold_p: np.ndarray, hold_R: np.ndarray):
         self.rng, self.hold_p, self.hold_R = rng, hold_p, hold_R
         self.offset, self.turn = np.zeros(3), np.zeros(3)
         self.kinds: list[str] = []
 
+    def _in_ball(self, offset: np.ndarray) -> np.ndarray:
+        return offset * min(1.0, self.RADIUS / max(float(np.linalg.norm(offset)), 1e-12))
+
     def restart(self, p: np.ndarray, R: np.ndarray) -> None:
         """The walk goes on from the tool's position p (3,) and rotation R (3, 3), base."""
         import pinocchio as pin
-        self.offset = np.clip(p - self.hold_p, -self.BOX, self.BOX)
+        self.offset = self._in_ball(p - self.hold_p)
         self.turn = np.clip(pin.log3(R @ self.hold_R.T), -0.2, 0.2)
 
     def next(self, stamp_ns: int):
@@ -577,7 +580,7 @@ class FuzzCommands:
         kind = self.KINDS[rng.choice(len(self.KINDS), p=self.P)]
         self.kinds.append(kind)
         if kind == "plausible":       # the garbage sits where the last plausible one was
-            self.offset = np.clip(self.offset + rng.uniform(-0.0015, 0.0015, 3), -self.BOX, self.BOX)
+            self.offset = self._in_ball(self.offset + rng.uniform(-0.0015, 0.0015, 3))
             self.turn = np.clip(self.turn + rng.uniform(-0.005, 0.005, 3), -0.2, 0.2)
         t_ns = stamp_ns + int(rng.integers(-20, 5)) * 1_000_000
         if kind == "stamp":
@@ -616,14 +619,15 @@ class FuzzCommands:
 
 
 @pytest.mark.timeout(ONE_RUN)
-def test_a_thousand_random_commands_keep_the_tool_in_the_commanded_box(graph, node):
+def test_a_thousand_random_commands_keep_the_tool_in_a_5_cm_ball(graph, node):
     """Ten rounds of 100 random commands (FuzzCommands) at the arm in hybrid mode, each
     round from the start pose held.  After a safety stop the test lets the hold settle
     (0.2 s of sim time), then sets hybrid mode again: an episode.
 
     What the garbage must not do is move the tool where no plausible command sent it:
-    the tool stays within the box of the plausible setpoints (FuzzCommands.BOX about the
-    round's hold pose), give or take what a hold needs to stop it.  A hold (a stop, or
+    the tool stays within the ball of the plausible setpoints (FuzzCommands.RADIUS, 3 cm
+    about the round's hold pose), give or take what a hold needs to stop it, and so
+    within 5 cm of the hold pose.  A hold (a stop, or
     the stale-setpoint watchdog) latches the pose while the tool still moves, at most
     at the envelope's max_tool_speed v; the critically damped hold (kp = w^2) stops it
     v / (w e) further on, 9.2 mm at 0.5 m/s and w = 20 rad/s.  The tool's speed stays
@@ -634,7 +638,7 @@ def test_a_thousand_random_commands_keep_the_tool_in_the_commanded_box(graph, no
     Before the envelope checked orientation jumps and the first setpoint of a session,
     a setpoint at the tool but turned 0.1 rad threw the tool at 0.5 m/s (rotation is the
     stiff axis), and a stop could hold the tool up to 50 mm from the walk's setpoint,
-    which then pulled it back across at the next arming: up to 32 mm outside the box,
+    which then pulled it back across at the next arming: up to 32 mm outside a 3 cm box,
     and 72 mm from where an episode was armed in a CI run."""
     import pinocchio as pin
     import rclpy
@@ -680,12 +684,14 @@ def test_a_thousand_random_commands_keep_the_tool_in_the_commanded_box(graph, no
         followed += sum(s.mode == ControllerState.MODE_HYBRID and not s.command_stale for s in run)
         reasons.update(s.safety_reason.split(":")[0] + ": " + s.safety_reason.split(":")[1].split()[0]
                        for s in run if s.safety_stop)
-        beyond = [np.linalg.norm(np.maximum(np.abs(position(s) - hold_p) - FuzzCommands.BOX, 0.0)) for s in run]
+        away = [float(np.linalg.norm(position(s) - hold_p)) for s in run]
+        beyond = [max(d - FuzzCommands.RADIUS, 0.0) for d in away]
         speed = [np.linalg.norm([s.tool_twist.linear.x, s.tool_twist.linear.y, s.tool_twist.linear.z]) for s in run]
         outside.append(float(max(beyond)))
         speeds.append(float(max(speed)))
         assert outside[-1] < stopping, (f"episode {len(outside)}: the tool went {outside[-1] * 1e3:.1f} mm outside "
-                                        f"the commanded box (a hold stops it within {stopping * 1e3:.1f} mm)")
+                                        f"the commanded ball (a hold stops it within {stopping * 1e3:.1f} mm)")
+        assert max(away) < 0.05, f"episode {len(outside)}: the tool {max(away) * 1e3:.1f} mm from the hold pose"
         assert speeds[-1] < v_max + 0.05, f"episode {len(outside)}: the tool reached {speeds[-1]:.2f} m/s"
     try:
         for _ in range(10):
@@ -719,6 +725,6 @@ def test_a_thousand_random_commands_keep_the_tool_in_the_commanded_box(graph, no
     assert len(outside) >= 15 and followed > 300, (len(outside), followed)   # the envelope and the law at work
     assert max(speeds) > 0.05                                                   # the tool moved, and says so
     print(f"fuzz: {len(kinds)} commands ({', '.join(f'{k} {kinds.count(k)}' for k in FuzzCommands.KINDS)}), "
-          f"{len(outside)} episodes: the tool at most {max(outside) * 1e3:.1f} mm outside the commanded box "
+          f"{len(outside)} episodes: the tool at most {max(outside) * 1e3:.1f} mm outside the commanded ball "
           f"(bound {stopping * 1e3:.1f} mm), at most {max(speeds):.2f} m/s, |F| <= {max(forces):.1f} N, {followed} "
           f"states following a command; stops: {sorted(reasons)}")

@@ -196,14 +196,14 @@ def _hybrid_with_a_publisher(start_node, sim, rclpy_node):
 def test_bad_commands_are_dropped_with_a_log_line_and_the_last_good_one_kept(start_node, sim, rclpy_node):
     from dmp_hfpc_msgs.msg import ControllerState
     ctl, here, tool_xyzw, pub = _hybrid_with_a_publisher(start_node, sim, rclpy_node)
-    target = here.translation + np.array([0.0, 0.0, 0.01])
+    target = here.translation + np.array([0.0, 0.0, 0.004])  # within the first setpoint's 5 mm of the tool
     try:
         pub.publish(_command(sim.k * 1_000_000, target, tool_xyzw))
 
         def error_of(stamp):
             e = sim.states[stamp].position_error
             return np.array([e.x, e.y, e.z])
-        sim.spin_until(lambda: np.allclose(error_of(sim.step()), [0.0, 0.0, 0.01], atol=1e-9),
+        sim.spin_until(lambda: np.allclose(error_of(sim.step()), [0.0, 0.0, 0.004], atol=1e-9),
                        "the controller following the good command")
         for bad in (_command(sim.k * 1_000_000, target + 0.3, (0.0, 0.0, 0.0, 0.0)),
                     _command(sim.k * 1_000_000, target + 0.3, tool_xyzw, (1, 1, float("nan"), 1, 1, 1)),
@@ -213,7 +213,7 @@ def test_bad_commands_are_dropped_with_a_log_line_and_the_last_good_one_kept(sta
         sim.spin_until(lambda: ctl.output().count("bad HybridCommand ignored") >= 1, "a log line for the bad commands")
         for _ in range(30):
             stamp = sim.step()
-            np.testing.assert_allclose(error_of(stamp), [0.0, 0.0, 0.01], atol=1e-9)
+            np.testing.assert_allclose(error_of(stamp), [0.0, 0.0, 0.004], atol=1e-9)
             assert sim.states[stamp].mode == ControllerState.MODE_HYBRID and not sim.states[stamp].command_stale
             assert np.all(np.isfinite(sim.efforts[stamp]))
         assert "not a rotation" in ctl.output()
