@@ -660,7 +660,7 @@ def test_a_thousand_random_commands_keep_the_tool_in_a_5_cm_ball(graph, node):
     controller = graph.nodes["controller"]
     logged_before = controller.output().count("bad HybridCommand ignored")
     hybrid = SetControlMode.Request(mode=ControllerState.MODE_HYBRID)
-    outside, speeds, followed, kinds, reasons = [], [], 0, [], set()
+    outside, farthest, speeds, followed, kinds, reasons = [], [], [], 0, [], set()
 
     def spin_for(n_states: int):
         end, k = time.monotonic() + 60.0, len(states)
@@ -688,6 +688,7 @@ def test_a_thousand_random_commands_keep_the_tool_in_a_5_cm_ball(graph, node):
         beyond = [max(d - FuzzCommands.RADIUS, 0.0) for d in away]
         speed = [np.linalg.norm([s.tool_twist.linear.x, s.tool_twist.linear.y, s.tool_twist.linear.z]) for s in run]
         outside.append(float(max(beyond)))
+        farthest.append(max(away))
         speeds.append(float(max(speed)))
         assert outside[-1] < stopping, (f"episode {len(outside)}: the tool went {outside[-1] * 1e3:.1f} mm outside "
                                         f"the commanded ball (a hold stops it within {stopping * 1e3:.1f} mm)")
@@ -725,6 +726,7 @@ def test_a_thousand_random_commands_keep_the_tool_in_a_5_cm_ball(graph, node):
     assert len(outside) >= 15 and followed > 300, (len(outside), followed)   # the envelope and the law at work
     assert max(speeds) > 0.05                                                   # the tool moved, and says so
     print(f"fuzz: {len(kinds)} commands ({', '.join(f'{k} {kinds.count(k)}' for k in FuzzCommands.KINDS)}), "
-          f"{len(outside)} episodes: the tool at most {max(outside) * 1e3:.1f} mm outside the commanded ball "
+          f"{len(outside)} episodes: the tool at most {max(farthest) * 1e3:.1f} mm from the hold pose and "
+          f"{max(outside) * 1e3:.1f} mm outside the commanded ball "
           f"(bound {stopping * 1e3:.1f} mm), at most {max(speeds):.2f} m/s, |F| <= {max(forces):.1f} N, {followed} "
           f"states following a command; stops: {sorted(reasons)}")
