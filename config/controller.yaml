@@ -53,6 +53,8 @@ hybrid_controller:
     max_setpoint_angular_step: 0.01
     # the tool's linear speed (m/s),
     max_tool_speed: 0.5
+    # how far the tool may pass the setpoint along the desired force (m: free space, nothing pushing back),
+    max_force_overtravel: 0.02
     # and each setpoint's feedforward: linear speed (m/s) and acceleration (m/s^2),
     # angular speed (rad/s) and acceleration (rad/s^2).
     max_setpoint_speed: 0.6

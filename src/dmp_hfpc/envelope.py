@@ -18,6 +18,12 @@ libfranka's limit and discontinuity checks.
   at 0.5-0.6 m/s, 13 mm in 5 ms; 0.01 rad moves it 2 mm at 0.04 m/s, about what a
   5 mm position step does.
 - max_tool_speed (m/s): the tool's measured linear speed.
+- max_force_overtravel (m): how far the tool may pass the setpoint along the desired
+  force on a force-controlled axis, (1 - S_i) max(0, sign(F_d,i) (p - p_d)_i) in C's
+  axes.  Pressing on a surface the tool stays short of the setpoint (the epsilon push
+  leads it in); past it, nothing is pushing back: in free space eq. 4's integral winds
+  up and the tool accelerates until a limit stops it.  The speed limit alone let a
+  graph run with random selections carry the tool 58-75 mm.
 - max_setpoint_speed (m/s), max_setpoint_acceleration (m/s^2),
   max_setpoint_angular_speed (rad/s), max_setpoint_angular_acceleration (rad/s^2): the
   setpoint's feedforward twist and acceleration, checked once per setpoint.  Eq. 2
@@ -30,7 +36,8 @@ condition of dmp_hfpc.experiments, seed 0): a position-controlled error of at mo
 15.5 mm (the slide, the high table), setpoint steps of at most 0.3 mm per tick, the tool
 at most 0.29 m/s (the high table's PI baseline, bouncing), orientation jumps between
 setpoints of at most 0.05 mrad (1.6 mrad were the setpoints held, not extrapolated: 0.39
-rad/s at 250 Hz), first setpoints exactly at the tool, setpoints at most 0.26 m/s,
+rad/s at 250 Hz), first setpoints exactly at the tool, the tool at most 7.5 mm past the setpoint along
+the desired force (the bowl in the world frame; seeds 0-2), setpoints at most 0.26 m/s,
 2.4 m/s^2, 0.39 rad/s and 6.3 rad/s^2 (the bowl), which the fastest tau allowed
 (task_executor.TAU_SCALE_RANGE, half the demonstrated time) doubles and quadruples.  A violation is a reason string; the supervisor then stops as for the force
 limit (SAFETY_STOP, holding the measured pose), and the DMP server ends the run with
@@ -48,6 +55,7 @@ class MotionEnvelope:
     max_position_error: float = 0.05      # m
     max_setpoint_step: float = 0.005      # m per tick (5 m/s at 1 kHz)
     max_tool_speed: float = 0.5           # m/s
+    max_force_overtravel: float = 0.02    # m
     max_setpoint_angular_step: float = 0.01   # rad between setpoints
     max_setpoint_speed: float = 0.6       # m/s
     max_setpoint_acceleration: float = 20.0          # m/s^2
@@ -70,12 +78,13 @@ class MotionEnvelope:
         return cls(**{k: float(v) for k, v in params.items()})
 
     def violation(self, position_error: float, setpoint_step: float, tool_speed: float, ticks: int = 1,
-                  angular_step: float = 0.0, starting: bool = False) -> str:
+                  angular_step: float = 0.0, starting: bool = False, force_overtravel: float = 0.0) -> str:
         """'' when within the envelope, else which limit was passed, with the value: the
         position-controlled error (m), the setpoint's step since the last tick checked (m),
         `ticks` of the control period ago, the tool's linear speed (m/s), the setpoint's
         orientation jump (rad); starting: the steps are from the measured tool, as
-        hybrid mode starts."""
+        hybrid mode starts; how far the tool is past the setpoint along the desired
+        force (m)."""
         if not position_error <= self.max_position_error:       # NaN fails too
             return (f"motion envelope: setpoint {position_error * 1e3:.1f} mm from the tool along the "
                     f"position-controlled axes (limit {self.max_position_error * 1e3:.1f} mm)")
@@ -94,6 +103,9 @@ class MotionEnvelope:
                     f"(limit {self.max_setpoint_angular_step * 1e3:.1f} mrad)")
         if not tool_speed <= self.max_tool_speed:
             return f"motion envelope: tool at {tool_speed:.2f} m/s (limit {self.max_tool_speed:.2f} m/s)"
+        if not force_overtravel <= self.max_force_overtravel:
+            return (f"motion envelope: tool {force_overtravel * 1e3:.1f} mm past the setpoint along the desired "
+                    f"force, nothing pushing back (limit {self.max_force_overtravel * 1e3:.1f} mm)")
         return ""
 
     def feedforward_violation(self, twist, accel) -> str:

@@ -58,6 +58,18 @@ class TickResult:
     wrench: np.ndarray | None = None    # (6,) the contact wrench, base (tick_sensed)
 
 
+def force_overtravel(error: np.ndarray, cmd: HybridCommandSet) -> float:
+    """How far (m) the tool is past the setpoint along the desired force: the largest
+    (1 - S_i) max(0, sign(F_d,i) (p - p_d)_i) over C's linear axes i, for the position
+    error (3,) p_d - p in base axes; 0 where S_i = 1 or F_d,i = 0."""
+    force_share = 1.0 - cmd.selection[:3]
+    if not force_share.any():
+        return 0.0
+    base_R_C = cmd.frame
+    past = -(base_R_C.T @ error) * np.sign(base_R_C.T @ cmd.wrench[:3])
+    return float(np.max(force_share * np.maximum(past, 0.0)))
+
+
 class ControlSupervisor:
     def __init__(self, arm: BaxterArm, gains: HybridGains = HybridGains(), dt: float = 1e-3,
                  command_timeout: float = COMMAND_TIMEOUT, posture: np.ndarray | None = None,
@@ -245,4 +257,5 @@ class ControlSupervisor:
             turn = float(np.linalg.norm(pin.log3(now @ before.T)))
             self._followed, self._followed_t = cmd, self._command_time
         return self.envelope.violation(float(np.linalg.norm(out.controlled_error)), step,
-                                       float(np.linalg.norm(out.tool_twist[:3])), ticks, turn, starting)
+                                       float(np.linalg.norm(out.tool_twist[:3])), ticks, turn, starting,
+                                       force_overtravel(out.error[:3], cmd))

@@ -539,25 +539,24 @@ F_FRAME, F_SELECTION, F_WRENCH, F_BETA = slice(19, 23), slice(23, 29), slice(29,
 
 class FuzzCommands:
     """Random HybridCommands around a hold pose: half plausible (a random walk of the
-    setpoint, 1.5 mm and 5 mrad a step on each axis within 3 cm and 0.2 rad of the hold
-    pose, restarted where the tool is when hybrid mode is set again, with
-    random constraint frame, desired wrench up to 15 N, twist and acceleration), the
-    rest each a kind of garbage: NaN or inf in a random field, zero, huge or non-unit quaternions,
-    selections and IES betas outside [0, 1], huge finite values, stamps far off.
+    setpoint, 1.5 mm and 5 mrad a step on each axis within 15 mm and 0.2 rad of the hold
+    pose, restarted where the tool is when hybrid mode is set again, with a random
+    constraint frame, each of its linear axes force-controlled with probability 0.3,
+    desired wrench up to 15 N, twist and acceleration), the rest each a kind of garbage:
+    NaN or inf in a random field, zero, huge or non-unit quaternions, selections and IES
+    betas outside [0, 1], huge finite values, stamps far off.
 
     Before the envelope checked a setpoint's feedforward, a setpoint at the tool with a
     huge (finite) twist or acceleration passed every limit, and its tick of saturated
     torques threw the tool past 0.6 m/s, 37 mm from where it was armed, in the first round.
-
-    The plausible ones are position-controlled on every axis.  A force-controlled axis
-    in free space accelerates (nothing pushes back) until the 0.5 m/s limit stops it,
-    and the hold then overshoots, by 58 mm in one run with random selections: an open
-    defect of the stop (README, Safety) that this test leaves out."""
+    Before max_force_overtravel, a force-controlled axis in free space (nothing pushes
+    back) carried the tool until the speed limit stopped it, 58-75 mm in runs with
+    random selections."""
 
     KINDS = ("plausible", "non-finite", "pose quaternion", "frame quaternion", "selection", "beta", "huge",
              "stamp")
     P = (0.5, 0.1, 0.08, 0.08, 0.08, 0.06, 0.05, 0.05)
-    RADIUS = 0.03       # m: the plausible setpoints stay within this of the hold position
+    RADIUS = 0.015      # m: the plausible setpoints stay within this of the hold position
 
     def __init__(self, rng, hold_p: np.ndarray, hold_R: np.ndarray):
         self.rng, self.hold_p, self.hold_R = rng, hold_p, hold_R
@@ -588,7 +587,8 @@ class FuzzCommands:
         q = pin.Quaternion(pin.exp3(self.turn) @ self.hold_R)
         c = pin.Quaternion(pin.exp3(rng.uniform(-np.pi, np.pi, 3)))
         f = np.concatenate([self.hold_p + self.offset, [q.x, q.y, q.z, q.w], rng.uniform(-0.02, 0.02, 6),
-                            rng.uniform(-0.1, 0.1, 6), [c.x, c.y, c.z, c.w], np.ones(6),
+                            rng.uniform(-0.1, 0.1, 6), [c.x, c.y, c.z, c.w],
+                            np.r_[rng.choice([0.0, 1.0], 3, p=[0.3, 0.7]), np.ones(3)],
                             rng.uniform(-15, 15, 6), [rng.choice([0.001, 1.0])]])
         if kind == "non-finite":
             f[rng.integers(f.size)] = rng.choice([np.nan, np.inf, -np.inf])
@@ -625,13 +625,15 @@ def test_a_thousand_random_commands_keep_the_tool_in_a_5_cm_ball(graph, node):
     (0.2 s of sim time), then sets hybrid mode again: an episode.
 
     What the garbage must not do is move the tool where no plausible command sent it:
-    the tool stays within the ball of the plausible setpoints (FuzzCommands.RADIUS, 3 cm
-    about the round's hold pose), give or take what a hold needs to stop it, and so
-    within 5 cm of the hold pose.  A hold (a stop, or
-    the stale-setpoint watchdog) latches the pose while the tool still moves, at most
-    at the envelope's max_tool_speed v; the critically damped hold (kp = w^2) stops it
-    v / (w e) further on, 9.2 mm at 0.5 m/s and w = 20 rad/s.  The tool's speed stays
-    under v, give or take one tick's acceleration.  The contact force stays under the
+    the tool stays within the ball of the plausible setpoints (FuzzCommands.RADIUS, 15 mm
+    about the round's hold pose), give or take how far it may pass a setpoint along a
+    desired force (max_force_overtravel, 20 mm) and what a hold needs to stop it, and
+    within 5 cm of the hold pose.  A hold (a stop, or the stale-setpoint watchdog)
+    latches the pose while the tool still moves, at most at the envelope's
+    max_tool_speed v; the critically damped hold (kp = w^2) stops it v / (w e) further
+    on, 9.2 mm at 0.5 m/s and w = 20 rad/s.  The tool's speed stays under v, give or
+    take one tick's acceleration: the limit trips at the first state past v, and one
+    tick of a saturated free force law added up to 0.06 m/s here (0.1 m/s allowed).  The contact force stays under the
     40 N limit throughout; the controller refuses the garbage with a log line, stops on
     what the motion envelope forbids, and keeps running.
 
@@ -639,7 +641,7 @@ def test_a_thousand_random_commands_keep_the_tool_in_a_5_cm_ball(graph, node):
     a setpoint at the tool but turned 0.1 rad threw the tool at 0.5 m/s (rotation is the
     stiff axis), and a stop could hold the tool up to 50 mm from the walk's setpoint,
     which then pulled it back across at the next arming: up to 32 mm outside a 3 cm box,
-    and 72 mm from where an episode was armed in a CI run."""
+    and 72 mm from where an episode was armed in a CI run (all axes position-controlled)."""
     import pinocchio as pin
     import rclpy
     from dmp_hfpc.control import HybridGains
@@ -650,6 +652,7 @@ def test_a_thousand_random_commands_keep_the_tool_in_a_5_cm_ball(graph, node):
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     v_max, omega = MotionEnvelope().max_tool_speed, float(np.sqrt(HybridGains().kp[0]))
     stopping = v_max / (omega * np.e)                   # m
+    overtravel = MotionEnvelope().max_force_overtravel
     rng = np.random.default_rng(0)
     states, forces = [], []
     qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
@@ -690,10 +693,11 @@ def test_a_thousand_random_commands_keep_the_tool_in_a_5_cm_ball(graph, node):
         outside.append(float(max(beyond)))
         farthest.append(max(away))
         speeds.append(float(max(speed)))
-        assert outside[-1] < stopping, (f"episode {len(outside)}: the tool went {outside[-1] * 1e3:.1f} mm outside "
-                                        f"the commanded ball (a hold stops it within {stopping * 1e3:.1f} mm)")
+        assert outside[-1] < overtravel + stopping, (
+            f"episode {len(outside)}: the tool went {outside[-1] * 1e3:.1f} mm outside the commanded ball (the "
+            f"overtravel allowed along a force, {overtravel * 1e3:.0f} mm, and a hold's {stopping * 1e3:.1f} mm)")
         assert max(away) < 0.05, f"episode {len(outside)}: the tool {max(away) * 1e3:.1f} mm from the hold pose"
-        assert speeds[-1] < v_max + 0.05, f"episode {len(outside)}: the tool reached {speeds[-1]:.2f} m/s"
+        assert speeds[-1] < v_max + 0.1, f"episode {len(outside)}: the tool reached {speeds[-1]:.2f} m/s"
     try:
         for _ in range(10):
             _reset_to_start(node)
@@ -728,5 +732,5 @@ def test_a_thousand_random_commands_keep_the_tool_in_a_5_cm_ball(graph, node):
     print(f"fuzz: {len(kinds)} commands ({', '.join(f'{k} {kinds.count(k)}' for k in FuzzCommands.KINDS)}), "
           f"{len(outside)} episodes: the tool at most {max(farthest) * 1e3:.1f} mm from the hold pose and "
           f"{max(outside) * 1e3:.1f} mm outside the commanded ball "
-          f"(bound {stopping * 1e3:.1f} mm), at most {max(speeds):.2f} m/s, |F| <= {max(forces):.1f} N, {followed} "
+          f"(bound {(overtravel + stopping) * 1e3:.1f} mm), at most {max(speeds):.2f} m/s, |F| <= {max(forces):.1f} N, {followed} "
           f"states following a command; stops: {sorted(reasons)}")

@@ -227,3 +227,68 @@ def test_a_setpoint_at_the_tool_with_a_huge_acceleration_stops_before_its_torque
     r = sup.tick(0.0, Q, ZERO, np.zeros(6))
     assert r.mode == SAFETY_STOP and r.safety_reason.startswith("motion envelope: setpoint acceleration 1e+09")
     np.testing.assert_allclose(r.tau, sup.arm.holding_torque(Q), atol=1e-6)        # holding, at rest
+
+
+def test_force_overtravel_is_how_far_the_tool_is_past_the_setpoint_along_the_desired_force():
+    from dmp_hfpc.supervisor import force_overtravel
+    down = np.diag([1.0, -1.0, -1.0])                    # C z points down, into a table
+    S = np.array([1, 1, 0, 1, 1, 1.0])
+    pressing = HybridCommandSet(pose=pin.SE3.Identity(), frame=down, selection=S, wrench=np.r_[0, 0, -5.0, 0, 0, 0])
+    # error = p_d - p: the tool 30 mm below the setpoint is past it; above it, short of it.
+    assert force_overtravel(np.array([0.0, 0.0, 0.03]), pressing) == pytest.approx(0.03)
+    assert force_overtravel(np.array([0.0, 0.0, -0.03]), pressing) == 0.0
+    assert force_overtravel(np.array([0.05, 0.0, 0.0]), pressing) == 0.0     # a position-controlled axis
+    half = HybridCommandSet(pose=pin.SE3.Identity(), frame=down, selection=np.r_[1, 1, 0.5, 1, 1, 1.0],
+                            wrench=pressing.wrench)
+    assert force_overtravel(np.array([0.0, 0.0, 0.03]), half) == pytest.approx(0.015)   # eq. 14's blend
+    no_force = HybridCommandSet(pose=pin.SE3.Identity(), frame=down, selection=S)
+    assert force_overtravel(np.array([0.0, 0.0, 0.03]), no_force) == 0.0
+    assert force_overtravel(np.array([0.0, 0.0, 0.03]), HybridCommandSet(pose=pin.SE3.Identity())) == 0.0
+    assert "tool 30.0 mm past the setpoint along the desired force" in MotionEnvelope().violation(
+        0.0, 0.0, 0.0, force_overtravel=0.03)
+
+
+def _force_axis_in_free_space(envelope: MotionEnvelope, force: float = 2.0, ticks: int = 1500):
+    """In MuJoCo: C z up, force-controlled, F_d = force N up into the air, the setpoint
+    at the start; (how far the tool went, m; the result of the first stopped tick)."""
+    from dmp_hfpc.simulation import start_configuration
+    from dmp_hfpc.world import World
+    world = World()
+    q0 = start_configuration(BaxterArm(), np.array([0.62, -0.45, 0.05]))
+    world.reset(q0)
+    sup = ControlSupervisor(BaxterArm(), posture=q0, mode=HYBRID, envelope=envelope)
+    up = np.diag([1.0, 1.0, 1.0])
+    S = np.array([1, 1, 0, 1, 1, 1.0])
+    t, farthest, stopped, here = 0.0, 0.0, None, None
+    for k in range(ticks):
+        q, dq = world.joint_positions(), world.joint_velocities()
+        sup.arm.update(q, dq)
+        if here is None:
+            here = sup.arm.tool_pose().copy()
+        if k % 4 == 0:
+            sup.set_command(HybridCommandSet(pose=here, frame=up, selection=S, wrench=np.r_[0, 0, force, 0, 0, 0]), t)
+        r = sup.tick(t, q, dq, np.zeros(6), updated=True)
+        if stopped is None and r.mode == SAFETY_STOP:
+            stopped = r
+        farthest = max(farthest, float(np.linalg.norm(sup.arm.tool_pose().translation - here.translation)))
+        world.step(r.tau)
+        t += 1e-3
+    return farthest, stopped
+
+
+def test_a_force_axis_in_free_space_stops_once_past_the_setpoint():
+    """Nothing pushes back, eq. 4's integral winds up: without max_force_overtravel a
+    2 N push carried the tool 92 mm in 0.46 s, under the speed limit until then.  With
+    it the tool stops 20 mm past the setpoint, and the hold brings it to rest within the
+    critically damped distance v / (w e) of the speed it had (w = sqrt(kp)), give or
+    take 1 mm."""
+    from dmp_hfpc.control import HybridGains
+    unlimited, _ = _force_axis_in_free_space(MotionEnvelope(max_force_overtravel=10.0))
+    assert unlimited > 3 * MotionEnvelope().max_force_overtravel
+    envelope = MotionEnvelope()
+    farthest, stopped = _force_axis_in_free_space(envelope)
+    assert stopped is not None and "past the setpoint along the desired force" in stopped.safety_reason
+    v = float(np.linalg.norm(stopped.output.tool_twist[:3]))
+    assert 0.05 < v < envelope.max_tool_speed
+    braking = v / (np.sqrt(HybridGains().kp[0]) * np.e)
+    assert farthest < envelope.max_force_overtravel + braking + 1e-3, (farthest, braking)
