@@ -78,27 +78,28 @@ class MotionEnvelope:
         return cls(**{k: float(v) for k, v in params.items()})
 
     def violation(self, position_error: float, setpoint_step: float, tool_speed: float, ticks: int = 1,
-                  angular_step: float = 0.0, starting: bool = False, force_overtravel: float = 0.0) -> str:
+                  angular_step: float = 0.0, starting: str = "", force_overtravel: float = 0.0) -> str:
         """'' when within the envelope, else which limit was passed, with the value: the
         position-controlled error (m), the setpoint's step since the last tick checked (m),
         `ticks` of the control period ago, the tool's linear speed (m/s), the setpoint's
-        orientation jump (rad); starting: the steps are from the measured tool, as
-        hybrid mode starts; how far the tool is past the setpoint along the desired
-        force (m)."""
+        orientation jump (rad); starting: if not '', the steps are from the measured
+        tool, and this says since when ("hybrid mode started"); how far the tool is
+        past the setpoint along the desired force (m)."""
         if not position_error <= self.max_position_error:       # NaN fails too
             return (f"motion envelope: setpoint {position_error * 1e3:.1f} mm from the tool along the "
                     f"position-controlled axes (limit {self.max_position_error * 1e3:.1f} mm)")
         if not setpoint_step <= self.max_setpoint_step * ticks:
             if starting:
-                return (f"motion envelope: the first setpoint is {setpoint_step * 1e3:.1f} mm from the tool "
-                        f"(limit {self.max_setpoint_step * 1e3:.1f} mm: start where the arm is)")
+                return (f"motion envelope: the first setpoint since {starting} is {setpoint_step * 1e3:.1f} mm "
+                        f"from the tool (limit {self.max_setpoint_step * 1e3:.1f} mm: start where the arm is)")
             over = "in one tick" if ticks == 1 else f"in {ticks} ticks"
             return (f"motion envelope: setpoint moved {setpoint_step * 1e3:.1f} mm {over} "
                     f"(limit {self.max_setpoint_step * 1e3:.1f} mm a tick)")
         if not angular_step <= self.max_setpoint_angular_step:
             if starting:
-                return (f"motion envelope: the first setpoint is turned {angular_step * 1e3:.1f} mrad from the "
-                        f"tool (limit {self.max_setpoint_angular_step * 1e3:.1f} mrad: start where the arm is)")
+                return (f"motion envelope: the first setpoint since {starting} is turned {angular_step * 1e3:.1f} "
+                        f"mrad from the tool (limit {self.max_setpoint_angular_step * 1e3:.1f} mrad: start where "
+                        f"the arm is)")
             return (f"motion envelope: setpoint orientation jumped {angular_step * 1e3:.1f} mrad "
                     f"(limit {self.max_setpoint_angular_step * 1e3:.1f} mrad)")
         if not tool_speed <= self.max_tool_speed:

@@ -89,6 +89,7 @@ class ControlSupervisor:
         # mode was set or the joints jumped, so the next one steps from the tool.
         self._followed: HybridCommandSet | None = None
         self._followed_t = 0.0
+        self._since = "hybrid mode started"             # why _followed is None, for the envelope's message
         self.dt = dt
         self._feedforward_violation = ""                # the envelope's verdict on the setpoint's twist, accel
         self.mode = mode
@@ -125,7 +126,7 @@ class ControlSupervisor:
         self.mode = mode
         self.safety_reason = ""
         self._last_setpoint = None
-        self._followed = None
+        self._followed, self._since = None, "hybrid mode started"
         self.controller.reset_integral()
         self.controller.reset_force_limit()
         self._stale_hold = None
@@ -189,7 +190,7 @@ class ControlSupervisor:
             self._hold = None
             self._stale_hold = None
             self._last_setpoint = None
-            self._followed = None
+            self._followed, self._since = None, "the joints jumped (a simulator reset?)"
             self.controller.reset_integral()
         self._q, self._t = q, t
         if self._pending_mode is not None and t >= self._pending_mode[1]:
@@ -239,7 +240,7 @@ class ControlSupervisor:
         steps are from the setpoint followed before it, so that a late stream that
         resumes on its course is not a jump."""
         position = out.setpoint_position
-        starting = self._followed is None
+        starting = self._since if self._followed is None else ""
         ticks = 1
         if self._last_setpoint is None:
             step = float(np.linalg.norm(position - self.arm.tool_pose().translation))

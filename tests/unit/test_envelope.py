@@ -153,10 +153,11 @@ def test_hybrid_mode_starts_where_the_arm_is(sup):
     for k, (pose, reason) in enumerate([
             (_moved(here, [0.0, 0.004, 0.0]), ""),
             (_turned(here, [0.008, 0.0, 0.0]), ""),
-            (_moved(here, [0.0, 0.006, 0.0]), "motion envelope: the first setpoint is 6.0 mm from the tool "
-                                              "(limit 5.0 mm: start where the arm is)"),
-            (_turned(here, [0.0, 0.0, 0.012]), "motion envelope: the first setpoint is turned 12.0 mrad from "
-                                               "the tool (limit 10.0 mrad: start where the arm is)")]):
+            (_moved(here, [0.0, 0.006, 0.0]), "motion envelope: the first setpoint since hybrid mode started is "
+                                              "6.0 mm from the tool (limit 5.0 mm: start where the arm is)"),
+            (_turned(here, [0.0, 0.0, 0.012]), "motion envelope: the first setpoint since hybrid mode started is "
+                                               "turned 12.0 mrad from the tool (limit 10.0 mrad: start where the "
+                                               "arm is)")]):
         t = 0.1 * (k + 1)
         sup.set_mode(HYBRID)
         sup.set_command(HybridCommandSet(pose=pose), t)
@@ -292,3 +293,17 @@ def test_a_force_axis_in_free_space_stops_once_past_the_setpoint():
     assert 0.05 < v < envelope.max_tool_speed
     braking = v / (np.sqrt(HybridGains().kp[0]) * np.e)
     assert farthest < envelope.max_force_overtravel + braking + 1e-3, (farthest, braking)
+
+
+def test_after_a_joint_jump_the_setpoint_steps_from_where_the_arm_now_is(sup):
+    """A teleport mid-run (reset_scene): the setpoint being followed is checked against
+    the tool where it now is, and the stop says why."""
+    from dmp_hfpc.supervisor import JOINT_JUMP
+    here = _here(sup.arm)
+    sup.set_command(HybridCommandSet(pose=here), 0.0)
+    assert sup.tick(0.0, Q, ZERO, np.zeros(6)).mode == HYBRID
+    jumped = Q + np.r_[0.0, 0.0, 0.0, 0.0, 0.0, 1.2 * JOINT_JUMP, 0.0]
+    r = sup.tick(0.001, jumped, ZERO, np.zeros(6))
+    assert r.mode == SAFETY_STOP
+    assert r.safety_reason.startswith("motion envelope: the first setpoint since the joints jumped (a simulator "
+                                      "reset?) is "), r.safety_reason
