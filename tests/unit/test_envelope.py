@@ -279,7 +279,7 @@ def _force_axis_in_free_space(envelope: MotionEnvelope, force: float = 2.0, tick
 
 def test_a_force_axis_in_free_space_stops_once_past_the_setpoint():
     """Nothing pushes back, eq. 4's integral winds up: without max_force_overtravel a
-    2 N push carried the tool 92 mm in 0.46 s, under the speed limit until then.  With
+    2 N push carried the tool 92 mm before the speed limit stopped it.  With
     it the tool stops 20 mm past the setpoint, and the hold brings it to rest within the
     critically damped distance v / (w e) of the speed it had (w = sqrt(kp)), give or
     take 1 mm."""
