@@ -290,7 +290,7 @@ class DmpServices(Node):
                                                    initializer=leave_loop_scheduling, initargs=(self.server.cpus,))
             return self._worker
 
-    def check_plausible(self, path: Path, task, tau_scale: float, name: str) -> None:
+    def check_task_file(self, path: Path, task, tau_scale: float, name: str) -> None:
         """ImplausibleTask unless the task file's rollout at tau_scale is plausible;
         checked once per version of the file."""
         info = path.stat()
@@ -373,7 +373,7 @@ class DmpServices(Node):
                                      f"(known: {[p.stem for p in sorted(s.task_dir.glob('*.json'))]})")
                 task = load_task(path)
                 tau_scale = tau_scale_for(task, float(request.tau))
-                self.check_plausible(path, task, tau_scale, request.task_name)   # a file may have been edited
+                self.check_task_file(path, task, tau_scale, request.task_name)   # a file may have been edited
                 offset = np.array([request.goal_offset.x, request.goal_offset.y, request.goal_offset.z])
                 ext = s.extensions(request.force_mode, list(request.halting_dimensions))
                 task_run = TaskRun(task, ext, request.frame_mode or "learned", tau_scale, offset,
