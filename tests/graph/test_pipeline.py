@@ -630,10 +630,11 @@ def test_a_thousand_random_commands_keep_the_tool_in_a_5_cm_ball(graph, node):
     desired force (max_force_overtravel, 20 mm) and what a hold needs to stop it, and
     within 5 cm of the hold pose.  A hold (a stop, or the stale-setpoint watchdog)
     latches the pose while the tool still moves, at most at the envelope's
-    max_tool_speed v; the critically damped hold (kp = w^2) stops it v / (w e) further
-    on, 9.2 mm at 0.5 m/s and w = 20 rad/s.  The tool's speed stays under v, give or
-    take one tick's acceleration: the limit trips at the first state past v, and one
-    tick of a saturated free force law added up to 0.06 m/s here (0.1 m/s allowed).  The contact force stays under the
+    max_tool_speed plus one tick's acceleration, v (the limit trips at the first state
+    past it; a tick of torques at the effort limits adds at most a_sat dt, 0.46 m/s
+    at the slide's start: v = 0.96 m/s, where CI once saw 0.65 m/s with random
+    selections); the critically damped hold (kp = w^2) stops it v / (w e) further on,
+    17.7 mm at w = 20 rad/s.  The tool's speed stays under v.  The contact force stays under the
     40 N limit throughout; the controller refuses the garbage with a log line, stops on
     what the motion envelope forbids, and keeps running.
 
@@ -650,9 +651,22 @@ def test_a_thousand_random_commands_keep_the_tool_in_a_5_cm_ball(graph, node):
     from dmp_hfpc_msgs.srv import SetControlMode
     from geometry_msgs.msg import WrenchStamped
     from rclpy.qos import QoSProfile, ReliabilityPolicy
-    v_max, omega = MotionEnvelope().max_tool_speed, float(np.sqrt(HybridGains().kp[0]))
-    stopping = v_max / (omega * np.e)                   # m
-    overtravel = MotionEnvelope().max_force_overtravel
+    from dmp_hfpc.robot import BaxterArm
+    from dmp_hfpc.simulation import start_configuration
+    envelope = MotionEnvelope()
+    overtravel = envelope.max_force_overtravel
+    v_max = stopping = None
+
+    def bounds(hold_p: np.ndarray) -> tuple[float, float]:
+        """(v m/s, the hold's stopping distance from v, m).  The speed limit trips at the
+        first tick past it; one tick of torques at the effort limits adds at most a_sat
+        dt (the linear rows of J M^-1, at the hold pose)."""
+        arm = BaxterArm()
+        arm.update(start_configuration(arm, hold_p), np.zeros(7))
+        accel = (arm.jacobian() @ arm.mass_matrix_inverse())[:3]
+        a_sat = float(sum(arm.effort_limit[i] * np.linalg.norm(accel[:, i]) for i in range(7)))    # m/s^2
+        v = envelope.max_tool_speed + a_sat * 1e-3
+        return v, v / (float(np.sqrt(HybridGains().kp[0])) * np.e)
     rng = np.random.default_rng(0)
     states, forces = [], []
     qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
@@ -697,7 +711,7 @@ def test_a_thousand_random_commands_keep_the_tool_in_a_5_cm_ball(graph, node):
             f"episode {len(outside)}: the tool went {outside[-1] * 1e3:.1f} mm outside the commanded ball (the "
             f"overtravel allowed along a force, {overtravel * 1e3:.0f} mm, and a hold's {stopping * 1e3:.1f} mm)")
         assert max(away) < 0.05, f"episode {len(outside)}: the tool {max(away) * 1e3:.1f} mm from the hold pose"
-        assert speeds[-1] < v_max + 0.1, f"episode {len(outside)}: the tool reached {speeds[-1]:.2f} m/s"
+        assert speeds[-1] < v_max, f"episode {len(outside)}: the tool reached {speeds[-1]:.2f} m/s"
     try:
         for _ in range(10):
             _reset_to_start(node)
@@ -705,6 +719,8 @@ def test_a_thousand_random_commands_keep_the_tool_in_a_5_cm_ball(graph, node):
             while states[-1].mode != ControllerState.MODE_HOLD:       # the limp states before have no pose
                 spin_for(1)
             held = states[-1]
+            if v_max is None:
+                v_max, stopping = bounds(position(held))
             o = held.tool_pose.orientation
             fuzz = FuzzCommands(rng, position(held), pin.Quaternion(o.w, o.x, o.y, o.z).matrix())
             start = arm(fuzz)
@@ -732,5 +748,5 @@ def test_a_thousand_random_commands_keep_the_tool_in_a_5_cm_ball(graph, node):
     print(f"fuzz: {len(kinds)} commands ({', '.join(f'{k} {kinds.count(k)}' for k in FuzzCommands.KINDS)}), "
           f"{len(outside)} episodes: the tool at most {max(farthest) * 1e3:.1f} mm from the hold pose and "
           f"{max(outside) * 1e3:.1f} mm outside the commanded ball "
-          f"(bound {(overtravel + stopping) * 1e3:.1f} mm), at most {max(speeds):.2f} m/s, |F| <= {max(forces):.1f} N, {followed} "
+          f"(bound {(overtravel + stopping) * 1e3:.1f} mm), at most {max(speeds):.2f} m/s (bound {v_max:.2f}), |F| <= {max(forces):.1f} N, {followed} "
           f"states following a command; stops: {sorted(reasons)}")
