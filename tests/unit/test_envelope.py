@@ -183,30 +183,43 @@ def test_orientation_jumps_between_setpoints_stop_and_a_turning_course_does_not(
     assert r.mode == SAFETY_STOP and "orientation jumped 15.0 mrad" in r.safety_reason
 
 
+def _in_mujoco(start: np.ndarray, setpoint, envelope: MotionEnvelope = MotionEnvelope(), ticks: int = 300,
+               every: int = 4):
+    """The supervisor in HYBRID on the MuJoCo arm, started at rest with the tool at start
+    (3,) m, base; setpoint(here) -> the HybridCommandSet sent every `every` ticks, here the
+    tool's starting pose.  (How far the tool went, m; the first stopped tick's result or
+    None; the last tick's result.)"""
+    from dmp_hfpc.simulation import start_configuration
+    from dmp_hfpc.world import World
+    world = World()
+    q0 = start_configuration(BaxterArm(), start)
+    world.reset(q0)
+    sup = ControlSupervisor(BaxterArm(), posture=q0, mode=HYBRID, envelope=envelope)
+    t, farthest, stopped, here = 0.0, 0.0, None, None
+    for k in range(ticks):
+        q, dq = world.joint_positions(), world.joint_velocities()
+        sup.arm.update(q, dq)
+        if here is None:
+            here = sup.arm.tool_pose().copy()
+        if k % every == 0:
+            sup.set_command(setpoint(here), t)
+        r = sup.tick(t, q, dq, np.zeros(6), updated=True)
+        if stopped is None and r.mode == SAFETY_STOP:
+            stopped = r
+        farthest = max(farthest, float(np.linalg.norm(sup.arm.tool_pose().translation - here.translation)))
+        world.step(r.tau)
+        t += 1e-3
+    return farthest, stopped, r
+
+
 def test_a_setpoint_turned_at_the_tool_is_stopped_before_it_throws_the_tool():
     """In MuJoCo: a first setpoint at the tool's position but turned 0.1 rad.  Rotation
     is the stiff axis (kp 2500): followed, it saturated the torques and threw the tool
     at 0.5-0.6 m/s, 13-14 mm in a few ms.  Refused, the tool is held where it stood."""
-    from dmp_hfpc.simulation import start_configuration
-    from dmp_hfpc.world import World
-    world = World()
-    arm = BaxterArm()
-    q0 = start_configuration(arm, np.array([0.62, -0.45, -0.045]))
-    world.reset(q0)
-    sup = ControlSupervisor(BaxterArm(), posture=q0, mode=HYBRID)
-    t, moved = 0.0, []
-    for k in range(300):
-        q, dq = world.joint_positions(), world.joint_velocities()
-        if k == 0:
-            sup.arm.update(q, dq)
-            here = sup.arm.tool_pose().copy()
-            sup.set_command(HybridCommandSet(pose=_turned(here, [0.1, 0.0, 0.0])), t)
-        r = sup.tick(t, q, dq, np.zeros(6))
-        moved.append(np.linalg.norm(sup.arm.tool_pose().translation - here.translation))
-        world.step(r.tau)
-        t += 1e-3
+    moved, _, r = _in_mujoco(np.array([0.62, -0.45, -0.045]),
+                             lambda here: HybridCommandSet(pose=_turned(here, [0.1, 0.0, 0.0])), every=300)
     assert r.mode == SAFETY_STOP and "turned 100.0 mrad" in r.safety_reason
-    assert max(moved) < 1e-3
+    assert moved < 1e-3
 
 
 def test_each_feedforward_limit_is_reported_with_its_value():
@@ -252,28 +265,10 @@ def test_force_overtravel_is_how_far_the_tool_is_past_the_setpoint_along_the_des
 def _force_axis_in_free_space(envelope: MotionEnvelope, force: float = 2.0, ticks: int = 1500):
     """In MuJoCo: C z up, force-controlled, F_d = force N up into the air, the setpoint
     at the start; (how far the tool went, m; the result of the first stopped tick)."""
-    from dmp_hfpc.simulation import start_configuration
-    from dmp_hfpc.world import World
-    world = World()
-    q0 = start_configuration(BaxterArm(), np.array([0.62, -0.45, 0.05]))
-    world.reset(q0)
-    sup = ControlSupervisor(BaxterArm(), posture=q0, mode=HYBRID, envelope=envelope)
-    up = np.diag([1.0, 1.0, 1.0])
     S = np.array([1, 1, 0, 1, 1, 1.0])
-    t, farthest, stopped, here = 0.0, 0.0, None, None
-    for k in range(ticks):
-        q, dq = world.joint_positions(), world.joint_velocities()
-        sup.arm.update(q, dq)
-        if here is None:
-            here = sup.arm.tool_pose().copy()
-        if k % 4 == 0:
-            sup.set_command(HybridCommandSet(pose=here, frame=up, selection=S, wrench=np.r_[0, 0, force, 0, 0, 0]), t)
-        r = sup.tick(t, q, dq, np.zeros(6), updated=True)
-        if stopped is None and r.mode == SAFETY_STOP:
-            stopped = r
-        farthest = max(farthest, float(np.linalg.norm(sup.arm.tool_pose().translation - here.translation)))
-        world.step(r.tau)
-        t += 1e-3
+    farthest, stopped, _ = _in_mujoco(
+        np.array([0.62, -0.45, 0.05]),
+        lambda here: HybridCommandSet(pose=here, selection=S, wrench=np.r_[0, 0, force, 0, 0, 0]), envelope, ticks)
     return farthest, stopped
 
 
