@@ -6,8 +6,11 @@ For each phase it prints
 - the cost model: each node's CPU time (user + system, all threads, from
   /proc/<pid>/stat) per simulated millisecond;
 - the controller's compute per state, measured in the node (ControllerState.compute_time);
-- the simulator's step period p50 / p99 / max and its steps over 1.5 ms per 10,000
-  (its /sim/timing report, every 10,000 steps; realtime mode only says much);
+- the simulator's step period and its steps over 1.5 ms per 10,000 (its /sim/timing
+  reports, each over TIMING_WINDOW steps; realtime mode only says much): the windows'
+  median p50 and p99, the worst window's p99, the longest step, and the late steps.
+  An execution's windows run to 1.5 windows after its answer, so that what the
+  server does after the run (its log) is counted;
 - each node's garbage-collector pauses in its loop (logged by the node as it stops).
 The execution phase runs a slide on sandpaper, learned in process, at each setpoint
 rate given, and the in-process loop on the same task for comparison.
@@ -35,6 +38,7 @@ NODES = ("sim", "controller", "dmp_server", "recorder")
 # one (scripts/loop.sh, dmp_hfpc_bringup) and the recorder.
 PROCESSES = {"separate": NODES, "composed": ("loop", "recorder")}
 CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
+TIMING_WINDOW = 1000        # steps per /sim/timing report
 
 
 def cpu_seconds(pid: int) -> float:
@@ -48,7 +52,8 @@ def graph(work: Path, mode: str, setpoint_rate: float | None = None, surface: st
           topology: str = "separate", scheduling: tuple[str, ...] = ()):
     """Start the graph's processes (PROCESSES[topology]) in work/; yield {process: pid};
     SIGTERM them after."""
-    extra = {"sim": ["-p", f"surface:={surface}", "-p", f"mode:={mode}", *scheduling],
+    extra = {"sim": ["-p", f"surface:={surface}", "-p", f"mode:={mode}", "-p", f"timing_window:={TIMING_WINDOW}",
+                     *scheduling],
              # Separate, the controller's process is a 1 kHz loop too: the same priority (graph.sh's rule).
              "controller": ["-p", f"sync_setpoints:={'true' if mode == 'lockstep' else 'false'}",
                             *(a for i in range(0, len(scheduling), 2) if scheduling[i + 1].startswith("realtime_priority")
@@ -145,7 +150,10 @@ def gc_report(work: Path, names) -> None:
                 print(f"   {name}: {line.split(']: ', 1)[-1]}")
 
 
-def report(title: str, probe: Probe, a: dict, b: dict, sim_seconds: float | None = None) -> None:
+def report(title: str, probe: Probe, a: dict, b: dict, sim_seconds: float | None = None,
+           timing_end: dict | None = None) -> None:
+    """CPU and the controller's compute between marks a and b; the step period over the
+    /sim/timing windows reported from a to timing_end (default b)."""
     sim = sim_seconds if sim_seconds is not None else b["sim"] - a["sim"]
     wall = b["wall"] - a["wall"]
     print(f"\n== {title}: {sim:.2f} s of sim time in {wall:.2f} s of wall, real-time factor {sim / wall:.2f}x")
@@ -155,16 +163,18 @@ def report(title: str, probe: Probe, a: dict, b: dict, sim_seconds: float | None
           + f"  (total {sum(b['cpu'][n] - a['cpu'][n] for n in names) / (sim * 1e3) * 1e6:.0f} us)")
     with probe.lock:
         c = np.array(probe.compute[a["ticks"]:b["ticks"]]) * 1e6
-        timing = probe.timing[a["timing"]:b["timing"]]
+        timing = np.array(probe.timing[a["timing"]:(timing_end or b)["timing"]]).reshape(-1, 4)
     if len(c):
         print(f"   controller compute per state (in the node, every 5th state): p50 {np.percentile(c, 50):.0f} us, "
               f"p99 {np.percentile(c, 99):.0f} us, max {c.max():.0f} us over {len(c)}")
         with probe.lock:
             stale = probe.stale[a["ticks"]:b["ticks"]]
         print(f"   states answered with a stale setpoint (held pose): {sum(stale)} of {len(stale)} reported")
-    for p50, p99, mx, missed in timing:
-        print(f"   sim step period: p50 {p50 * 1e6:.0f} us, p99 {p99 * 1e6:.0f} us, max {mx * 1e6:.0f} us, "
-              f"{missed:.0f} per 10,000 over 1.5 ms")
+    if len(timing):
+        p50, p99, mx, missed = timing.T * [[1e6], [1e6], [1e6], [1.0]]
+        print(f"   sim step period over {len(timing)} windows of {TIMING_WINDOW} steps: p50 {np.median(p50):.0f} us, "
+              f"p99 {np.median(p99):.0f} us (worst window {p99.max():.0f} us), max {mx.max():.0f} us, "
+              f"{missed.mean():.0f} per 10,000 over 1.5 ms")
 
 
 def hold(mode: str, seconds: float, topology: str, scheduling: tuple[str, ...] = ()) -> None:
@@ -228,8 +238,10 @@ def execution(mode: str, rates: list[float], topology: str, scheduling: tuple[st
                 a = probe.mark(pids)
                 r = probe.call(ExecuteTask, "/dmp_server/execute", ExecuteTask.Request(task_name="slide"))
                 b = probe.mark(pids)
+                time.sleep(1.5 * TIMING_WINDOW * 1e-3)      # the window holding the answer's last steps
+                c = probe.mark(pids)
             report(f"{mode}, {topology}{_scheduling_label(scheduling)}, execution at {rate:.0f} Hz setpoints ({r.message}; force error RMS along C z "
-                   f"{r.metrics.force_error_rms:.3f} N)", probe, a, b, r.metrics.duration + SETTLE_TIME)
+                   f"{r.metrics.force_error_rms:.3f} N)", probe, a, b, r.metrics.duration + SETTLE_TIME, c)
             gc_report(work, pids)
             start = time.perf_counter()
             outcome = execute_task(SimSession(cfg, SensorNoise(seed=0)), task,

@@ -35,13 +35,12 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from dmp_hfpc.demonstration import load_bag
 from dmp_hfpc.dmp import DMPParameters
-from dmp_hfpc.execution import metrics
 from dmp_hfpc.robot import ARM_JOINTS, BaxterArm
 from dmp_hfpc.supervisor import MODE_NAMES
 from dmp_hfpc.task import learn_task, load_task, save_task, task_file
 from dmp_hfpc.task_executor import EXTENSION_PARAMETERS, Extensions, configured_extensions, tau_scale_for
 from dmp_hfpc.task_plausibility import arm_reach, check_plausible
-from dmp_hfpc.task_run import SETPOINT_RATE, TIMEOUT_FACTOR, TaskRun
+from dmp_hfpc.task_run import SETPOINT_RATE, TIMEOUT_FACTOR, TaskRun, write_log
 from dmp_hfpc_msgs.msg import ControllerState, ExecutionMetrics, HybridCommand, PhaseInfo
 from dmp_hfpc_msgs.srv import ExecuteTask, LearnTask, ListTasks, SetControlMode
 from dmp_hfpc_ros.conversions import PHASE_TYPE_CODES, decode, fill_command, stamp_from_ns, stamp_from_seconds, stamp_ns
@@ -132,6 +131,9 @@ class DmpServer(Node):
         self.mode_client = self.create_client(SetControlMode, "/hybrid_controller/set_mode")
         self.lock = threading.Lock()
         self.run: Run | None = None
+        # The runs' arm model, built once: parsing the URDF holds the GIL ~13 ms, a stall
+        # of the composed 1 kHz loop if it were done at each execute.
+        self.arm = BaxterArm()
         self.latest_time = 0.0                    # s, the newest state's stamp
         self._pairing = StatePairing()
         self._index = None
@@ -305,11 +307,15 @@ class DmpServices(Node):
         worker = self._start_worker()
         try:
             return worker.submit(fn, *args).result()
-        except BrokenProcessPool:
+        except BrokenProcessPool:          # raised by submit or result: not fn's own
             with self._worker_lock:
                 if self._worker is worker:
                     self._worker = None
             raise OSError("the server's worker process died (killed?); the next request starts a new one") from None
+        except RuntimeError:
+            if self._worker is not worker:     # stop_worker came first (a shutdown)
+                raise OSError("the server's worker process was stopped (shutdown)") from None
+            raise
 
     def stop_worker(self) -> None:
         """Cancel what waits for the worker; a learn already running ends with it."""
@@ -377,7 +383,7 @@ class DmpServices(Node):
                 offset = np.array([request.goal_offset.x, request.goal_offset.y, request.goal_offset.z])
                 ext = s.extensions(request.force_mode, list(request.halting_dimensions))
                 task_run = TaskRun(task, ext, request.frame_mode or "learned", tau_scale, offset,
-                                   float(s.param("setpoint_rate")), float(s.param("timeout_factor")))
+                                   float(s.param("setpoint_rate")), float(s.param("timeout_factor")), arm=s.arm)
                 start = float(request.start_time)
                 if start > 0 and start <= s.latest_time:
                     raise ValueError(f"start_time {start:.3f} s has passed (the simulator is at "
@@ -400,9 +406,8 @@ class DmpServices(Node):
                 s.set_mode(ControllerState.MODE_HOLD)
             response.success = task_run.status == "done"
             response.message = task_run.message
-            if len(task_run.recorder.times) >= 2:
-                response.metrics = self._metrics(task_run)
-                response.log_path = str(self._save_log(request.task_name, task_run))
+            if len(log := task_run.log()) >= 2:
+                self._report_log(request.task_name, task_run.status, log, response)
             said = task_run.message if task_run.message.startswith(task_run.status) else (
                 f"{task_run.status}: {task_run.message}")
             s.get_logger().info(f"execute {request.task_name!r}: {said}")
@@ -411,23 +416,25 @@ class DmpServices(Node):
             with s.lock:
                 s.run = None
 
-    def _metrics(self, run: TaskRun) -> ExecutionMetrics:
-        m = metrics(run.recorder)
-        out = ExecutionMetrics(
+    def _report_log(self, name: str, status: str, log, response: ExecuteTask.Response) -> None:
+        """Replay the run's log, save it and fill the response's metrics, in the worker
+        process: in this one the replay's half second of Python would starve the
+        composed 1 kHz loop of the GIL (it measured a 0.5 s step)."""
+        path = self.server.log_dir / f"{name}_{datetime.now().strftime('%Y%m%d_%H%M%S_%f')}.npz"
+        try:
+            # At shutdown the worker is going and the loop has stopped: replay here.
+            m = self.run_in_worker(write_log, log, status, path) if running() else write_log(log, status, path)
+        except (OSError, ValueError) as exc:
+            response.message += f" (its log and metrics were not computed: {exc})"
+            return
+        response.metrics = ExecutionMetrics(
             position_error_rms=m["pose_error_rms"], position_error_max=m["pose_error_max"],
             orientation_error_rms=m["orientation_error_rms"], orientation_error_max=m["orientation_error_max"],
             force_error_rms=np.nan_to_num(m["force_error_rms"], nan=-1.0),
             peak_impact_force=m["peak_impact_force"],
             steady_state_force_error=np.nan_to_num(m["steady_state_force_error"], nan=-1.0),
-            contact_losses=m["contact_losses"], safety_stop=run.status == "safety_stop", duration=m["duration"])
-        return out
-
-    def _save_log(self, name: str, run: TaskRun) -> Path:
-        d = self.server.log_dir
-        d.mkdir(parents=True, exist_ok=True)
-        path = d / f"{name}_{datetime.now().strftime('%Y%m%d_%H%M%S_%f')}.npz"
-        np.savez_compressed(path, status=run.status, **run.recorder.arrays())
-        return path
+            contact_losses=m["contact_losses"], safety_stop=status == "safety_stop", duration=m["duration"])
+        response.log_path = str(path)
 
 
 def start_services(server: DmpServer):

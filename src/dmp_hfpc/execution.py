@@ -65,28 +65,23 @@ class ExecutionRecorder:
     phase: list = field(default_factory=list)
     phase_type: list = field(default_factory=list)
 
-    def add(self, t: float, position: np.ndarray, rotation: np.ndarray, force: np.ndarray, sp: Setpoint,
-            desired: pin.SE3 | None = None) -> None:
-        """One tick; desired: the pose the controller was given at this tick (the
-        setpoint evaluated at t), when it is not sp's own."""
+    def add(self, t: float, position: np.ndarray, rotation: np.ndarray, force: np.ndarray, desired: pin.SE3,
+            desired_force: np.ndarray, frame: np.ndarray, selection_z: float, phase: int, phase_type: str) -> None:
+        """One tick: the tool's position (3,) m and base_R_tool (3, 3), the contact force
+        (3,) N; the pose the controller was given at this tick (the setpoint evaluated at
+        t), the desired force (3,) N and base_R_C (3, 3) of the setpoint; S_z, the phase."""
         self.times.append(t)
         self.position.append(np.asarray(position, float).copy())
-        if desired is None:
-            self.desired_position.append(np.array(sp.position))
-            R_d = _matrix(sp.orientation)
-        else:
-            self.desired_position.append(desired.translation.copy())
-            R_d = desired.rotation
+        self.desired_position.append(desired.translation.copy())
         self.rotation.append(np.array(rotation, float))
-        self.rotation_error.append(float(np.linalg.norm(pin.log3(R_d @ rotation.T))))
+        self.rotation_error.append(float(np.linalg.norm(pin.log3(desired.rotation @ rotation.T))))
         self.force.append(np.asarray(force, float)[:3].copy())
-        self.desired_force.append(np.array(sp.wrench[:3]))
-        C = _matrix(sp.frame)
-        self.frame.append(C)
-        self.frame_z.append(C[:, 2].copy())
-        self.selection_z.append(sp.selection[2])
-        self.phase.append(sp.phase_index)
-        self.phase_type.append(sp.phase_type)
+        self.desired_force.append(np.array(desired_force, float))
+        self.frame.append(frame)
+        self.frame_z.append(frame[:, 2].copy())
+        self.selection_z.append(selection_z)
+        self.phase.append(phase)
+        self.phase_type.append(phase_type)
 
     def arrays(self) -> dict[str, np.ndarray]:
         return {k: np.array(v) for k, v in self.__dict__.items()}

@@ -16,22 +16,25 @@ the setpoint to send, stamped with this tick, announcing `next_time` for the nex
 Between setpoint ticks nothing is computed.  While settling, the
 setpoint holds the start pose.
 
-Every tick of the run is logged (execution.ExecutionRecorder) with the setpoint
-as the controller evaluates it at that tick (control.command_at); a tick between
-setpoints only stores its joints and reading, and the log's kinematics are computed
-when it is read (`recorder`).  Times inside
-are integers of nanoseconds, so a run computes the same at any absolute time.
+Every tick of the run is logged with the setpoint as the controller evaluates it
+at that tick (control.command_at).  A tick stores only its joints and reading, a
+setpoint its command, in preallocated arrays (`RunLog`): the log's kinematics are
+computed when it is read (`recorder`, or `replay` in another process, which is where
+the DMP server does it: the replay is half a second of Python for a 10 s run).
+Times inside are integers of nanoseconds, so a run computes the same at any
+absolute time.
 """
 from __future__ import annotations
 
 import dataclasses
 import math
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
 from .control import SETPOINT_EVALUATIONS, HybridCommandSet, command_at
-from .execution import ExecutionRecorder, command_from_setpoint
+from .execution import ExecutionRecorder, command_from_setpoint, metrics
 from .robot import BaxterArm
 from .task import Task
 from .task_executor import FORCE_MODES, Extensions, Setpoint, TaskExecutor
@@ -41,12 +44,98 @@ SETTLE_TIME = 0.3               # s of holding the start pose before a run (mu_0
 TIMEOUT_FACTOR = 3.0            # a run stops after this many times the task's duration (plus 1 s)
 # How a run ends; "aborted": its host ended it (the controller left hybrid mode, a shutdown).
 FINISHED = ("done", "timeout", "safety_stop", "error", "aborted")
-SETPOINT_FIELDS = tuple(f.name for f in dataclasses.fields(Setpoint))
 
 
 def to_ns(t: float) -> int:
     """Seconds -> integer nanoseconds, as a ROS stamp holds them."""
     return int(round(t * 1e9))
+
+
+# A logged command's columns: what control.command_at and the log take from a setpoint.
+_COMMAND_COLUMNS = {"translation": 3, "rotation": 9, "twist": 6, "accel": 6, "frame": 9, "force": 3,
+                    "selection_z": 1, "phase": 1}
+_SLICES, _at = {}, 0
+for _name, _width in _COMMAND_COLUMNS.items():
+    _SLICES[_name], _at = slice(_at, _at + _width), _at + _width
+COMMAND_WIDTH = _at
+
+
+@dataclasses.dataclass
+class RunLog:
+    """A run's running ticks as recorded, arrays only (it pickles in well under a
+    millisecond, where the same as Python objects took 0.2 s): per tick (n,) the time
+    since running (s), the stamp (ns), joints q (n, 7) rad, F/T reading (n, 6) sensor
+    axes, and which command (row of `commands`) the controller had and its stamp
+    (ns); per command (m, COMMAND_WIDTH) its pose (base), twist, accel, base_R_C,
+    desired force (3,) N, S_z and phase index; phase_types by phase index."""
+
+    elapsed: np.ndarray
+    t_ns: np.ndarray
+    q: np.ndarray
+    reading: np.ndarray
+    command: np.ndarray
+    command_ns: np.ndarray
+    commands: np.ndarray
+    phase_types: tuple
+    evaluation: str
+
+    def __len__(self) -> int:
+        return len(self.t_ns)
+
+
+def replay(log: RunLog, arm: BaxterArm, into: ExecutionRecorder | None = None, start: int = 0) -> ExecutionRecorder:
+    """The log's ticks from `start` on, with their kinematics (the tool pose and contact
+    wrench from each tick's joints and reading on `arm`, and the command as the
+    controller evaluated it there), added to `into` (a new recorder by default)."""
+    recorder = ExecutionRecorder() if into is None else into
+    row = -1
+    cmd = frame = force = None
+    elapsed, t_ns, command, command_ns = (a[start:].tolist() for a in (log.elapsed, log.t_ns, log.command,
+                                                                        log.command_ns))
+    for k in range(len(t_ns)):
+        if command[k] != row:
+            row = command[k]
+            c = log.commands[row]
+            frame = c[_SLICES["frame"]].reshape(3, 3).copy()
+            force = c[_SLICES["force"]]
+            cmd = HybridCommandSet(pin.SE3(c[_SLICES["rotation"]].reshape(3, 3), c[_SLICES["translation"]]),
+                                   c[_SLICES["twist"]], c[_SLICES["accel"]], frame)
+            selection_z, phase = float(c[_SLICES["selection_z"]][0]), int(c[_SLICES["phase"]][0])
+        arm.place(log.q[start + k])
+        tool = arm.tool_pose()
+        desired = command_at(cmd, (t_ns[k] - command_ns[k]) * 1e-9, log.evaluation)
+        recorder.add(elapsed[k], tool.translation, tool.rotation, arm.contact_wrench(log.reading[start + k]),
+                     desired.pose, force, frame, selection_z, phase, log.phase_types[phase])
+    return recorder
+
+
+def write_log(log: RunLog, status: str, path: Path) -> dict[str, float]:
+    """Replay the log on a new arm model, save it as `path` (npz: the status and the
+    recorder's arrays) and return its execution.metrics; for a host that does this in
+    another process than its loop."""
+    recorder = replay(log, BaxterArm())
+    m = metrics(recorder)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(path, status=status, **recorder.arrays())
+    return m
+
+
+class _Rows:
+    """Rows appended to preallocated arrays (one per column), doubled when full."""
+
+    def __init__(self, columns: dict[str, tuple], capacity: int = 4096) -> None:
+        self.columns = {name: np.empty((capacity, *shape), dtype) for name, (shape, dtype) in columns.items()}
+        self.n = 0
+
+    def next(self) -> int:
+        """The index of a new row, to be filled by the caller."""
+        if self.n == len(next(iter(self.columns.values()))):
+            self.columns = {k: np.concatenate([v, np.empty_like(v)]) for k, v in self.columns.items()}
+        self.n += 1
+        return self.n - 1
+
+    def view(self, name: str) -> np.ndarray:
+        return self.columns[name][:self.n]
 
 
 class TaskRun:
@@ -74,12 +163,12 @@ class TaskRun:
         self.settle_ns = to_ns(settle_time)
         self.arm = arm or BaxterArm()
         self._recorder = ExecutionRecorder()
-        # Ticks logged but not yet computed (see recorder), one list per field, and each
-        # setpoint as a row of plain values (_row, made in _send): a tuple per tick, or a
-        # Setpoint and its command kept per setpoint, would be objects for the garbage
-        # collector to scan in the loop (a row of floats, strings and arrays it stops tracking).
-        self._pending: dict[str, list] = {k: [] for k in ("elapsed", "t_ns", "q", "reading", "row", "cmd_ns")}
-        self._row: tuple | None = None
+        self._replayed = 0                            # ticks of the log already in _recorder
+        # Arrays, not Python objects: nothing for the garbage collector to scan in the loop.
+        self._ticks = _Rows({"elapsed": ((), float), "t_ns": ((), np.int64), "q": ((7,), float),
+                             "reading": ((6,), float), "command": ((), np.int64), "command_ns": ((), np.int64)})
+        self._commands = _Rows({"row": ((COMMAND_WIDTH,), float)}, capacity=1024)
+        self._phase_types: dict[int, str] = {}
         self.executor: TaskExecutor | None = None
         self.status, self.message = "settling", ""
         self.free_space: list[float] = []             # |F| (N) while settling
@@ -152,9 +241,11 @@ class TaskRun:
         """Log the tick (its kinematics are computed when the log is read: `recorder`)
         and end the run when the task is done or the time is up."""
         elapsed = (t_ns - self._run_ns) * 1e-9
-        for key, value in (("elapsed", elapsed), ("t_ns", t_ns), ("q", np.array(q, float)),
-                           ("reading", np.array(reading, float)), ("row", self._row), ("cmd_ns", self._cmd_ns)):
-            self._pending[key].append(value)
+        ticks = self._ticks
+        k = ticks.next()
+        c = ticks.columns
+        c["elapsed"][k], c["t_ns"][k], c["q"][k], c["reading"][k] = elapsed, t_ns, q, reading
+        c["command"][k], c["command_ns"][k] = self._commands.n - 1, self._cmd_ns
         if self._sp.done:
             self.status = "done"
             self.message = f"finished {len(self.task.phases)} phase(s) in {elapsed:.2f} s"
@@ -165,24 +256,21 @@ class TaskRun:
 
     @property
     def recorder(self) -> ExecutionRecorder:
-        """The log of every running tick so far (execution.ExecutionRecorder): the tool
-        pose and contact wrench from each tick's joints and reading, and the setpoint as
-        the controller evaluated it there.  Computed here, when read, so that the 1 kHz
-        ticks between setpoints do no kinematics."""
-        arm = self.arm
-        row = sp = cmd = None
-        for elapsed, t_ns, q, reading, this_row, cmd_ns in zip(*self._pending.values()):
-            if this_row is not row:
-                row = this_row
-                sp = Setpoint(*row[0])
-                cmd = HybridCommandSet(pin.SE3(row[1][1], row[1][0]), row[1][2], row[1][3])
-            arm.place(q)
-            tool = arm.tool_pose()
-            desired = command_at(cmd, (t_ns - cmd_ns) * 1e-9, self.evaluation)
-            self._recorder.add(elapsed, tool.translation, tool.rotation, arm.contact_wrench(reading), sp, desired.pose)
-        for column in self._pending.values():
-            column.clear()
+        """The log of every running tick so far (execution.ExecutionRecorder), replayed
+        (`replay`) on this run's arm model when read."""
+        log = self.log()
+        replay(log, self.arm, self._recorder, self._replayed)
+        self._replayed = len(log)
         return self._recorder
+
+    def log(self) -> RunLog:
+        """The running ticks so far as recorded (views of the run's arrays: copy them to
+        keep them past the next tick)."""
+        t, c = self._ticks, self._commands
+        return RunLog(t.view("elapsed"), t.view("t_ns"), t.view("q"), t.view("reading"), t.view("command"),
+                      t.view("command_ns"), c.view("row"),
+                      tuple(self._phase_types.get(i, "") for i in range(max(self._phase_types, default=-1) + 1)),
+                      self.evaluation)
 
     @property
     def command(self) -> HybridCommandSet | None:
@@ -191,8 +279,14 @@ class TaskRun:
 
     def _send(self, sp: Setpoint, t_ns: int) -> Setpoint:
         self._sp, self._cmd, self._cmd_ns = sp, command_from_setpoint(sp), t_ns
-        pose = self._cmd.pose
-        # What the log needs: the setpoint's fields, and the command's pose, twist and accel.
-        self._row = (tuple(getattr(sp, name) for name in SETPOINT_FIELDS),
-                     (pose.translation.copy(), pose.rotation.copy(), self._cmd.twist, self._cmd.accel))
+        cmd = self._cmd
+        k = self._commands.next()
+        row = self._commands.columns["row"][k]
+        row[_SLICES["translation"]] = cmd.pose.translation
+        row[_SLICES["rotation"]] = cmd.pose.rotation.ravel()
+        row[_SLICES["twist"]], row[_SLICES["accel"]] = cmd.twist, cmd.accel
+        row[_SLICES["frame"]] = cmd.frame.ravel()
+        row[_SLICES["force"]] = sp.wrench[:3]
+        row[_SLICES["selection_z"]], row[_SLICES["phase"]] = sp.selection[2], sp.phase_index
+        self._phase_types[sp.phase_index] = sp.phase_type
         return sp

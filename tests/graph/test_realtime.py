@@ -4,7 +4,9 @@ The execution finishes; its force error RMS along C z is within 1.5x of the same
 task's lockstep run (the in-process loop: test_lockstep shows the two are one).
 Under 3 % of the execution's steps miss 1.5 ms (the simulator's /sim/timing, every
 1,000 steps): a loose bound, as it measures the host as much as the code; the tight
-figures live in the benchmark (benchmarks/bench_graph.py --mode realtime).  As the
+figures live in the benchmark (benchmarks/bench_graph.py --mode realtime).  No step
+from the run's start to its answer takes LONGEST_STEP (100 periods): what the server
+does around a run (building it, replaying its log) must not hold the loop's GIL.  As the
 realtime demo does, the loop asks for SCHED_FIFO and polling idle CPUs where the
 machine grants them (dmp_hfpc_ros.scheduling.permitted_realtime_arguments)."""
 from __future__ import annotations
@@ -23,6 +25,7 @@ pytestmark = pytest.mark.graph
 ROOT = __import__("pathlib").Path(__file__).resolve().parents[2]
 TIMING_WINDOW = 1000           # steps per /sim/timing report
 LATE_SHARE = 0.03              # of the execution's steps over 1.5 ms, at most
+LONGEST_STEP = 0.1             # s of wall
 HOLD = 2.0                     # s of sim time from the reset to the run's start, in the graph and in process
 
 
@@ -49,6 +52,7 @@ def _sim_time(node, state: dict, until: float, wall_limit: float = 120.0) -> Non
 
 @pytest.mark.timeout(600)
 def test_the_realtime_pipeline_records_learns_and_executes(graph, rclpy_node):
+    import rclpy
     from std_msgs.msg import Float64MultiArray
     from std_srvs.srv import Trigger
 
@@ -93,7 +97,11 @@ def test_the_realtime_pipeline_records_learns_and_executes(graph, rclpy_node):
     start = reset.stamp.sec + reset.stamp.nanosec * 1e-9 + HOLD     # both runs start HOLD s after their reset
     r = call(node, ExecuteTask, "/dmp_server/execute", ExecuteTask.Request(task_name="slide", start_time=start),
              timeout=300)
-    during = timing[windows:]                         # the windows reported while it ran
+    answered = len(timing)
+    end = time.monotonic() + 10.0
+    while len(timing) < answered + 2 and time.monotonic() < end:    # the window that holds the answer's steps
+        rclpy.spin_once(node, timeout_sec=0.05)
+    during = timing[windows:]                         # the windows reported while it ran and answered
     assert r.success, r.message                       # finished: no safety stop
     for name, n in nodes.items():
         assert n.alive(), f"{name} died:\n{n.output()[-3000:]}"
@@ -118,4 +126,8 @@ def test_the_realtime_pipeline_records_learns_and_executes(graph, rclpy_node):
           f"steps over 1.5 ms per 10,000, per 1,000-step window, executing: {late}, recording and learning: "
           f"{before}; phases {[round(p.end_time - p.start_time, 2) for p in learned.phases]} s")
     assert len(late) >= 5, f"only {len(late)} /sim/timing window(s) reported during a 10 s execution"
+    longest = max(w[2] for w in during)
+    print(f"realtime: the longest step while executing and answering {longest * 1e3:.1f} ms, while recording and "
+          f"learning {max(w[2] for w in timing[:windows]) * 1e3:.1f} ms")
+    assert longest < LONGEST_STEP, f"a step of the loop took {longest * 1e3:.0f} ms while the run went or answered"
     assert np.mean(late) / 10_000 < LATE_SHARE, f"{np.mean(late) / 100:.1f} % of the execution's steps over 1.5 ms"

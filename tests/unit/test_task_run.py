@@ -210,3 +210,38 @@ def test_the_log_holds_each_ticks_contact_force_between_setpoints_too(task, free
     expected = np.array([arm.contact_wrench(free + push(k))[:3] for k in range(300, 300 + len(log["times"]))])
     np.testing.assert_allclose(log["force"], expected, atol=1e-12)
     assert np.ptp(log["force"][:, 2]) > 1.0 or np.ptp(np.linalg.norm(log["force"], axis=1)) > 1.0
+
+
+def test_the_log_is_arrays_that_replay_to_the_recorder_in_another_process(task, free, tmp_path):
+    """The recorded log (RunLog) pickles as arrays and replays on a new arm model to what
+    the run's own recorder holds, whether that was read once or along the way; write_log
+    saves it and gives the metrics of the same recorder.  5.3 s at 250 Hz outgrow the
+    log's first arrays (4096 ticks, 1024 commands)."""
+    import pickle
+
+    from dmp_hfpc.execution import metrics
+    from dmp_hfpc.task_run import RunLog, replay, write_log
+    run = TaskRun(task, FORCE_MODES["open_loop"], setpoint_rate=250.0)
+    push = lambda k: free + np.array([0.0, 0.0, -2e-3 * (k % 1000), 0.0, 0.0, 0.0])
+    times = np.arange(5600) * 1e-3
+    _feed(run, times[:3000], push)
+    early = len(run.recorder.times)                           # read along the way
+    _feed(run, times[3000:], lambda k: push(k + 3000))
+    log = run.log()
+    assert len(log) == 5600 - 300 and len(log.commands) > 1024 and early == 2700
+    sent = pickle.dumps(log)
+    assert len(sent) < 1.2 * sum(v.nbytes for v in vars(log).values() if isinstance(v, np.ndarray)) + 1000
+    assert all(isinstance(v, (np.ndarray, tuple, str)) for v in vars(log).values())
+    there = replay(pickle.loads(sent), BaxterArm()).arrays()
+    here = run.recorder.arrays()
+    assert set(there) == set(here)
+    for key in here:
+        np.testing.assert_array_equal(there[key], here[key], err_msg=key)
+    assert np.ptp(here["force"][:, 2]) > 1.0 and np.ptp(here["desired_position"][:, 0]) > 1e-3
+    assert isinstance(log, RunLog) and log.phase_types == tuple(p.type for p in task.phases[:len(log.phase_types)])
+    m = write_log(log, "done", tmp_path / "logs" / "run.npz")
+    np.testing.assert_equal(m, metrics(run.recorder))            # NaN where nothing touched, in both
+    saved = np.load(tmp_path / "logs" / "run.npz")
+    assert str(saved["status"]) == "done"
+    for key in here:
+        np.testing.assert_array_equal(saved[key], here[key], err_msg=key)
