@@ -11,7 +11,9 @@ For each phase it prints
   median p50 and p99, the worst window's p99, the longest step, and the late steps.
   An execution's windows run to 1.5 windows after its answer, so that what the
   server does after the run (its log) is counted;
-- each node's garbage-collector pauses in its loop (logged by the node as it stops).
+- each node's garbage-collector pauses in its loop (logged by the node as it stops);
+- the CPU time the hypervisor gave to other guests (/proc/stat's steal): the host's
+  load, which the late steps follow.
 The execution phase runs a slide on sandpaper, learned in process, at each setpoint
 rate given, and the in-process loop on the same task for comparison.
 
@@ -39,6 +41,11 @@ NODES = ("sim", "controller", "dmp_server", "recorder")
 PROCESSES = {"separate": NODES, "composed": ("loop", "recorder")}
 CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
 TIMING_WINDOW = 1000        # steps per /sim/timing report
+
+
+def steal_seconds() -> float:
+    """CPU time (s, all CPUs) the hypervisor gave to other guests (/proc/stat's steal)."""
+    return int(Path("/proc/stat").read_text().split("\n", 1)[0].split()[8]) / CLOCK_TICKS
 
 
 def cpu_seconds(pid: int) -> float:
@@ -131,7 +138,7 @@ class Probe:
     def mark(self, pids: dict[str, int]) -> dict:
         with self.lock:
             return {"wall": time.monotonic(), "sim": self.stamps[-1] if self.stamps else 0.0,
-                    "ticks": len(self.compute), "timing": len(self.timing),
+                    "ticks": len(self.compute), "timing": len(self.timing), "steal": steal_seconds(),
                     "cpu": {n: cpu_seconds(p) for n, p in pids.items()}}
 
     def close(self) -> None:
@@ -160,7 +167,8 @@ def report(title: str, probe: Probe, a: dict, b: dict, sim_seconds: float | None
     names = list(a["cpu"])
     print("   CPU per simulated ms:  " + "  ".join(
         f"{n} {(b['cpu'][n] - a['cpu'][n]) / (sim * 1e3) * 1e6:.0f} us" for n in names)
-          + f"  (total {sum(b['cpu'][n] - a['cpu'][n] for n in names) / (sim * 1e3) * 1e6:.0f} us)")
+          + f"  (total {sum(b['cpu'][n] - a['cpu'][n] for n in names) / (sim * 1e3) * 1e6:.0f} us); the host "
+          f"stole {(b['steal'] - a['steal']) / (wall * os.cpu_count()) * 100:.1f} % of the CPUs' time")
     with probe.lock:
         c = np.array(probe.compute[a["ticks"]:b["ticks"]]) * 1e6
         timing = np.array(probe.timing[a["timing"]:(timing_end or b)["timing"]]).reshape(-1, 4)
