@@ -20,6 +20,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 import threading
+import time
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
@@ -251,6 +252,7 @@ class DmpServer(Node):
 
 
 WORKER_START_TIMEOUT = 30.0    # s
+ANSWER_LINGER = 0.2          # s a shutdown waits, after an aborted run's answer was sent, for DDS to deliver it
 
 
 class DmpServices(Node):
@@ -460,6 +462,10 @@ def start_services(server: DmpServer):
         if owed := services.answers.wait_sent(timeout=1.0):
             services.get_logger().error(f"shutdown: {owed} request(s) still unanswered after 1 s (a learn "
                                         "running?): their callers get no answer")
+        elif run is not None:
+            # Sent is not delivered: a reliable response still unacknowledged goes with its
+            # writer, and the aborted run's caller would get no answer.
+            time.sleep(ANSWER_LINGER)
         thread.join(timeout=1.0)
         service_executor.shutdown(timeout_sec=0.0)
         services.destroy_node()
