@@ -47,11 +47,11 @@ def main(args: list[str] | None = None) -> None:
     server = DmpServer(local=True)
     server.setpoint_sink = controller.set_setpoint
 
-    def answer(t_ns: int, state: SimState) -> np.ndarray:
+    def answer(t_ns: int, state: SimState) -> tuple[np.ndarray, int]:
         server.tick_state(t_ns, state.positions, state.wrench)
         result = controller.answer_state(t_ns, state.positions, state.velocities, state.wrench)
         server.controller_mode(result.mode, result.safety_reason)
-        return result.tau
+        return result.tau, result.mode
 
     sim = SimBridge(local_answer=answer)
     executor = EventsExecutor()

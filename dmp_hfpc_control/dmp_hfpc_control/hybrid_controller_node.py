@@ -10,7 +10,8 @@ answered) and /hybrid_controller/state (ControllerState, every
 
 The law, the modes, the setpoint's evaluation between setpoints, the motion envelope
 (`max_position_error`, `max_setpoint_step`, `max_setpoint_angular_step`,
-`max_tool_speed`, the feedforward limits) and the setpoint
+`max_tool_speed`, `max_tool_angular_speed`, `max_joint_speed_ratio`, the feedforward
+limits, and what a stop does: `stop_*`) and the setpoint
 watchdog are dmp_hfpc.supervisor's; this node converts messages and times things.
 With `sync_setpoints` (lockstep), a state is answered once the F/T reading of the
 same step and, on a setpoint tick (the last setpoint's next_stamp), the setpoint
@@ -221,6 +222,7 @@ class HybridControllerNode(Node):
             e.header.stamp = stamp
             e.state_stamp = stamp
             e.effort = result.tau.tolist()
+            e.mode = result.mode
             self.pub_effort.publish(e)
         self._ticks += 1
         if self._ticks % self.decimation == 0 and self.pub_state.get_subscription_count():
@@ -279,6 +281,7 @@ class HybridControllerNode(Node):
             self._stale_logged = True
             self.get_logger().error(f"no joint state for {age:.2f} s: sending gravity compensation only")
             self._effort.effort = self.arm.holding_torque(self._last_q).tolist()
+            self._effort.mode = ControllerState.MODE_GRAVITY_COMPENSATION
             self.pub_effort.publish(self._effort)
 
     def _on_set_mode(self, request: SetControlMode.Request, response: SetControlMode.Response):

@@ -6,3 +6,4 @@ std_msgs/Header header
 builtin_interfaces/Time state_stamp
 string[] name
 float64[] effort   # N m, one per name
+uint8 mode         # the controller's mode when it computed this (ControllerState.MODE_*)

@@ -14,7 +14,10 @@ steps /sim/timing (the step period's statistics).  A topic that nobody subscribe
 not published.
 Subscribes /hybrid_controller/effort_command (dmp_hfpc_msgs/JointEffortCommand).
 Services: /sim/reset_scene (ResetScene), /sim/run_demonstration (RunDemonstration),
-  /ft_sensor/tare (std_srvs/Trigger).
+  /ft_sensor/tare (std_srvs/Trigger).  reset_scene is refused while the controller
+  answering the arm is in hybrid mode (a run's setpoints drive it), run_demonstration
+  unless it is in gravity compensation: the controller's mode comes with each of its
+  commands (JointEffortCommand.mode), or from the composed controller.
 
 Modes (parameter `mode`):
 - lockstep: after publishing the state stamped t, wait for the command whose
@@ -51,6 +54,7 @@ from dmp_hfpc.demonstrator import DemoScript
 from dmp_hfpc.ft_sensor import SensorNoise
 from dmp_hfpc.robot import ARM_JOINTS
 from dmp_hfpc.simulation import SimSession
+from dmp_hfpc.supervisor import GRAVITY_COMPENSATION, HYBRID, MODE_NAMES
 from dmp_hfpc.world import SceneConfig
 from dmp_hfpc_msgs.msg import ArmState, JointEffortCommand
 from dmp_hfpc_msgs.srv import ResetScene, RunDemonstration
@@ -74,8 +78,8 @@ PUBLISH_DEPTH = 1000        # messages of history per published topic (1 s at 1 
 class SimBridge(Node):
     def __init__(self, local_answer=None) -> None:
         """local_answer: composed with the controller (dmp_hfpc_bringup.loop), a callable
-        (step stamp ns, SimState) -> torques (7,) that answers each state in process;
-        the effort topic is then not taken."""
+        (step stamp ns, SimState) -> (torques (7,), the controller's mode) that answers
+        each state in process; the effort topic is then not taken."""
         super().__init__("sim_bridge")
         self.local_answer = local_answer
         p = self.declare_parameter
@@ -142,6 +146,7 @@ class SimBridge(Node):
 
         self._command = None            # the newest JointEffortCommand, decoded
         self._command_wall = 0.0
+        self._controller_mode: int | None = None    # of the newest answer (supervisor's codes)
         self._index = {name: i for i, name in enumerate(ARM_JOINTS)}
         self.watchdog_trips = 0
         self._epoch = 0             # bumped by every service that replaces the world's state
@@ -169,6 +174,7 @@ class SimBridge(Node):
     def _on_command(self, data: bytes) -> None:
         self._command = decode(data, JointEffortCommand)
         self._command_wall = time.monotonic()
+        self._controller_mode = int(self._command.mode)
 
     def _torques(self, msg) -> np.ndarray | None:
         return None if msg is None else efforts_in_order(msg.name, msg.effort, self._index, len(ARM_JOINTS))
@@ -266,7 +272,7 @@ class SimBridge(Node):
             if self.local_answer is not None:
                 # Composed: the controller answers this state now, in process; lockstep
                 # then steps at once, realtime at the next tick of wall time.
-                tau = self.local_answer(step_ns, state)
+                tau, self._controller_mode = self.local_answer(step_ns, state)
                 if self.mode == "realtime":
                     wait_for_tick()
                 elif self._steps % LOCAL_SPIN_EVERY == 0:
@@ -347,6 +353,10 @@ class SimBridge(Node):
                 changes["surface"] = request.surface
             if request.table_height:
                 changes["table_height"] = float(request.table_height)
+            if self._controller_answering() and self._controller_mode == HYBRID:
+                raise ValueError("the controller is in hybrid mode: an execute's run (or another setpoint stream) "
+                                 "drives the arm, and a reset would teleport the arm under its setpoints; let the "
+                                 "run end, or set the mode to hold, first")
             new_cfg = cfg.with_updates(**changes) if changes else cfg
             joints = np.array(request.initial_joint_positions, float) if len(request.initial_joint_positions) else None
             pose = request.start_pose or ("bowl" if new_cfg.scene == "bowl" else str(self._param("start_pose")))
@@ -384,6 +394,10 @@ class SimBridge(Node):
                 raise ValueError("no controller is answering the arm's states yet, so the safe hold "
                                  "holds the arm; start the hybrid controller in gravity compensation "
                                  "and call again once its commands arrive")
+            if self._controller_mode != GRAVITY_COMPENSATION:
+                raise ValueError(f"the controller is in {MODE_NAMES.get(self._controller_mode, self._controller_mode)} "
+                                 "mode, which would resist the demonstrator's hand (and in hybrid mode an execute's "
+                                 "run drives the arm); set the mode to gravity_compensation first")
             response.duration = float(self.session.start_demonstration(request.task, float(request.duration)))
             self._replaced()
             response.start = stamp_from_seconds(self.session.world.time)
