@@ -44,15 +44,18 @@ hybrid_controller:
     # which with KI = 70 drives the force loop into oscillation (see dmp_hfpc.simulation.execute_task).
     wrench_topic: /ft_sensor/wrench
     # The motion envelope (dmp_hfpc/envelope.py), checked every tick in hybrid mode; a
-    # violation is a safety stop that holds the measured pose and ends the run:
+    # violation is a safety stop (below) that ends the run:
     # the setpoint's distance from the tool along the position-controlled axes (m),
     max_position_error: 0.05
     # how far the setpoint may move in one tick (m; the first, from the tool),
     max_setpoint_step: 0.005
     # how far a new setpoint's orientation may jump from the last one's (rad; the first, from the tool's),
     max_setpoint_angular_step: 0.01
-    # the tool's linear speed (m/s),
+    # the tool's linear speed (m/s) and angular speed (rad/s),
     max_tool_speed: 0.5
+    max_tool_angular_speed: 2.0
+    # each joint's speed, as a fraction of its velocity limit in the URDF,
+    max_joint_speed_ratio: 1.0
     # how far the tool may pass the setpoint along the desired force (m: free space, nothing pushing back),
     max_force_overtravel: 0.02
     # and each setpoint's feedforward: linear speed (m/s) and acceleration (m/s^2),
@@ -61,6 +64,12 @@ hybrid_controller:
     max_setpoint_acceleration: 20.0
     max_setpoint_angular_speed: 2.0
     max_setpoint_angular_acceleration: 50.0
+    # A stop (any of these, or the force limit) brakes the joints with this damping
+    # (N m s/rad, gravity compensated) until each is slower than stop_rest_speed (rad/s),
+    # then holds them there with stop_stiffness (N m/rad).
+    stop_damping: 400.0
+    stop_rest_speed: 0.01
+    stop_stiffness: 100.0
     # Mode at start: gravity_compensation, hold or hybrid.
     initial_mode: gravity_compensation
     # Lockstep (true): answer each state once the F/T reading of the same step and, on

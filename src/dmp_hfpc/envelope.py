@@ -17,7 +17,13 @@ libfranka's limit and discontinuity checks.
   setpoint 0.1 rad off at the tool's position saturated the torques and threw the tool
   at 0.5-0.6 m/s, 13 mm in 5 ms; 0.01 rad moves it 2 mm at 0.04 m/s, about what a
   5 mm position step does.
-- max_tool_speed (m/s): the tool's measured linear speed.
+- max_tool_speed (m/s), max_tool_angular_speed (rad/s): the tool's measured linear
+  and angular speed.  Nothing else bounds a rotation under force control: a
+  selection with rotational force axes leaves the orientation to eq. 4.
+- max_joint_speed_ratio: each joint's measured speed as a fraction of its velocity
+  limit in the robot description.  The tool's speed does not see the null space: a
+  free-space torque axis swung Baxter's elbow to 7.5 rad/s (its limit: 1.5) while the
+  tool moved at 0.6 m/s, and from there the saturated hold of the stop did not hold.
 - max_force_overtravel (m): how far the tool may pass the setpoint along the desired
   force on a force-controlled axis, (1 - S_i) max(0, sign(F_d,i) (p - p_d)_i) in C's
   axes.  Pressing on a surface the tool stays short of the setpoint (the epsilon push
@@ -30,6 +36,16 @@ libfranka's limit and discontinuity checks.
   passes the acceleration straight to the torques: a setpoint at the tool with a huge
   acceleration is within every other limit, and its one tick of saturated torques threw
   the tool past 0.6 m/s before the speed limit could see it.
+
+What a stop does (the supervisor's SAFETY_STOP, for a violation and for the force limit
+alike): it brakes the joints, with gravity compensated and `stop_damping` (N m s/rad)
+taken implicitly (robot.BaxterArm.braking_torque), until every joint is slower than
+`stop_rest_speed` (rad/s), then holds the joints where they came to rest with
+`stop_stiffness` (N m/rad) on top.  The damping saturates the torques at speed: the
+stop brakes at the effort limits.  A joint-space stop is passive anywhere; the
+Cartesian hold it replaces, stiff in rotation and saturated, threw the arm across its
+workspace (1.3-1.7 m) after stops at 1.5 rad/s of one joint near a joint limit, and
+stopped the tool 2-9 mm later than this one from free-space force pushes.
 
 The defaults are a margin over what the paper's experiments reach here (every
 condition of dmp_hfpc.experiments, seed 0): a position-controlled error of at most
@@ -55,6 +71,11 @@ class MotionEnvelope:
     max_position_error: float = 0.05      # m
     max_setpoint_step: float = 0.005      # m per tick (5 m/s at 1 kHz)
     max_tool_speed: float = 0.5           # m/s
+    max_tool_angular_speed: float = 2.0   # rad/s
+    max_joint_speed_ratio: float = 1.0    # of each joint's velocity limit
+    stop_damping: float = 400.0           # N m s/rad
+    stop_stiffness: float = 100.0         # N m/rad
+    stop_rest_speed: float = 0.01         # rad/s
     max_force_overtravel: float = 0.02    # m
     max_setpoint_angular_step: float = 0.01   # rad between setpoints
     max_setpoint_speed: float = 0.6       # m/s
@@ -78,13 +99,14 @@ class MotionEnvelope:
         return cls(**{k: float(v) for k, v in params.items()})
 
     def violation(self, position_error: float, setpoint_step: float, tool_speed: float, ticks: int = 1,
-                  angular_step: float = 0.0, starting: str = "", force_overtravel: float = 0.0) -> str:
+                  angular_step: float = 0.0, starting: str = "", force_overtravel: float = 0.0,
+                  tool_angular_speed: float = 0.0) -> str:
         """'' when within the envelope, else which limit was passed, with the value: the
         position-controlled error (m), the setpoint's step since the last tick checked (m),
         `ticks` of the control period ago, the tool's linear speed (m/s), the setpoint's
         orientation jump (rad); starting: if not '', the steps are from the measured
         tool, and this says since when ("hybrid mode started"); how far the tool is
-        past the setpoint along the desired force (m)."""
+        past the setpoint along the desired force (m); the tool's angular speed (rad/s)."""
         if not position_error <= self.max_position_error:       # NaN fails too
             return (f"motion envelope: setpoint {position_error * 1e3:.1f} mm from the tool along the "
                     f"position-controlled axes (limit {self.max_position_error * 1e3:.1f} mm)")
@@ -104,9 +126,23 @@ class MotionEnvelope:
                     f"(limit {self.max_setpoint_angular_step * 1e3:.1f} mrad)")
         if not tool_speed <= self.max_tool_speed:
             return f"motion envelope: tool at {tool_speed:.2f} m/s (limit {self.max_tool_speed:.2f} m/s)"
+        if not tool_angular_speed <= self.max_tool_angular_speed:
+            return (f"motion envelope: tool turning at {tool_angular_speed:.2f} rad/s "
+                    f"(limit {self.max_tool_angular_speed:.2f} rad/s)")
         if not force_overtravel <= self.max_force_overtravel:
             return (f"motion envelope: tool {force_overtravel * 1e3:.1f} mm past the setpoint along the desired "
                     f"force, nothing pushing back (limit {self.max_force_overtravel * 1e3:.1f} mm)")
+        return ""
+
+    def joint_speed_violation(self, dq, velocity_limit, names) -> str:
+        """'' when every joint's speed |dq| (rad/s) is within max_joint_speed_ratio of its
+        velocity_limit (rad/s), else the fastest joint relative to its limit, by name."""
+        ratios = [abs(v) / limit for v, limit in zip(dq, velocity_limit)]
+        k = max(range(len(ratios)), key=ratios.__getitem__)
+        if not ratios[k] <= self.max_joint_speed_ratio:           # NaN fails too
+            return (f"motion envelope: joint {names[k]} at {abs(dq[k]):.2f} rad/s (limit "
+                    f"{self.max_joint_speed_ratio * velocity_limit[k]:.2f} rad/s: {self.max_joint_speed_ratio:g} "
+                    f"of the robot description's {velocity_limit[k]:g})")
         return ""
 
     def feedforward_violation(self, twist, accel) -> str:

@@ -157,6 +157,7 @@ class BaxterArm:
         self._q = pin.neutral(self.model)                       # update()'s
         self._lower = np.tril_indices(self.model.nq, -1)      # Pinocchio fills the upper triangles
         self.effort_limit = self.model.effortLimit.copy()
+        self.velocity_limit = self.model.velocityLimit.copy()        # rad/s, the URDF's
         self.lower, self.upper = self.model.lowerPositionLimit.copy(), self.model.upperPositionLimit.copy()
 
     @property
@@ -220,6 +221,16 @@ class BaxterArm:
     def holding_torque(self, q: np.ndarray) -> np.ndarray:
         """(7,) motor torque that holds the arm still at q: g(q) minus the spring."""
         return pin.computeGeneralizedGravity(self.model, self.data, q) - self.spring_torque(q)
+
+    def braking_torque(self, q: np.ndarray, dq: np.ndarray, damping: float, dt: float) -> np.ndarray:
+        """(7,) N m: the holding torque at q plus joint damping `damping` (N m s/rad) taken
+        implicitly over a step of dt s, -C v+ with v+ = (I + dt M^-1 C)^-1 dq, after
+        update(q, dq).  Stable at any damping, where the explicit -C dq is not once
+        C dt exceeds twice a joint's inertia (~1e-3 kg m^2 at the wrist roll); passive
+        anywhere, near a singularity or a joint limit too."""
+        C = damping * np.eye(self.nq)
+        v_next = np.linalg.solve(np.eye(self.nq) + dt * self.mass_matrix_inverse() @ C, dq)
+        return self.holding_torque(q) - C @ v_next
 
     def coriolis_gravity_torque(self, q: np.ndarray) -> np.ndarray:
         """(7,) N m: C(q, dq) dq + g(q) less the spring, after update(q, dq)."""

@@ -202,15 +202,10 @@ class SimSession:
 
     def safe_hold(self, damping: float) -> np.ndarray:
         """Torques (7,) that hold the arm: gravity less the spring, plus joint damping
-        `damping` (N m s/rad) taken implicitly over the step, tau_d = -C v+ with
-        v+ = (I + dt M^-1 C)^-1 v, which is stable at any damping; the explicit -C v
-        is not once C dt exceeds twice a joint's inertia (~1e-3 kg m^2 at the wrist roll)."""
+        `damping` (N m s/rad) taken implicitly over the step (BaxterArm.braking_torque)."""
         q, dq = self.world.joint_positions(), self.world.joint_velocities()
         self.arm.update(q, dq)
-        C = damping * np.eye(self.arm.nq)
-        dt = 1.0 / self.rate
-        v_next = np.linalg.solve(np.eye(self.arm.nq) + dt * self.arm.mass_matrix_inverse() @ C, dq)
-        return self.arm.holding_torque(q) - C @ v_next
+        return self.arm.braking_torque(q, dq, damping, 1.0 / self.rate)
 
     def step(self, tau: np.ndarray) -> None:
         """One physics step with torques (7,); the demonstrator pushes while it runs."""

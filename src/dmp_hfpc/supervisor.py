@@ -6,7 +6,8 @@ Modes (the ControllerState constants):
 - HOLD: position control of the pose latched when the mode was entered.
 - HYBRID: follow the latest setpoint (control.HybridCommandSet).
 - SAFETY_STOP: entered from HYBRID when the contact force exceeds the gains'
-  force_limit; holds the pose at that moment until a mode is set again.
+  force_limit, or the motion envelope is left; brakes the joints to rest, then holds
+  them there (envelope.MotionEnvelope's stop_*), until a mode is set again.
 
 Setpoints come at their own rate (the DMP server's setpoint_rate); each tick
 evaluates the latest one at the tick's time (control.command_at: "extrapolate"
@@ -17,7 +18,7 @@ same tick however late its request arrives.
 
 Motion envelope (envelope.MotionEnvelope): in HYBRID each tick's setpoint and the
 measured tool are checked against its limits; a violation stops as the force limit does
-(SAFETY_STOP, with the reason, holding the pose of that tick).
+(SAFETY_STOP, with the reason).
 
 Watchdog: in HYBRID a setpoint older than `command_timeout` (s of the state's
 clock) switches to holding the current pose (reported as command_stale) until
@@ -36,7 +37,7 @@ import pinocchio as pin
 from .control import SETPOINT_EVALUATIONS, ControlOutput, HybridCommandSet, HybridController, HybridGains, command_at
 from .control_kernel import CompiledHybridController
 from .envelope import MotionEnvelope
-from .robot import BaxterArm
+from .robot import ARM_JOINTS, BaxterArm
 
 GRAVITY_COMPENSATION, HOLD, HYBRID, SAFETY_STOP = 0, 1, 2, 3
 MODE_NAMES = {GRAVITY_COMPENSATION: "gravity_compensation", HOLD: "hold", HYBRID: "hybrid",
@@ -94,6 +95,7 @@ class ControlSupervisor:
         self._feedforward_violation = ""                # the envelope's verdict on the setpoint's twist, accel
         self.mode = mode
         self._hold: HybridCommandSet | None = None
+        self._rest_q: np.ndarray | None = None       # SAFETY_STOP: the joints held once at rest
         self._command: HybridCommandSet | None = None
         self._command_time = -np.inf
         self._next_setpoint: float | None = None    # s; None: no setpoint since the mode was set
@@ -145,7 +147,7 @@ class ControlSupervisor:
         self._pending_mode = None
         self.mode = SAFETY_STOP
         self.safety_reason = reason
-        self._hold = None
+        self._rest_q = None
         self._next_setpoint = None
         self.controller.reset_integral()
 
@@ -189,6 +191,7 @@ class ControlSupervisor:
             # where the arm now is, not where it was (that pull flung it across the room).
             self._hold = None
             self._stale_hold = None
+            self._rest_q = None
             self._last_setpoint = None
             self._followed, self._since = None, "the joints jumped (a simulator reset?)"
             self.controller.reset_integral()
@@ -200,6 +203,8 @@ class ControlSupervisor:
         age = 0.0
         if self.mode == GRAVITY_COMPENSATION:
             return TickResult(self.arm.holding_torque(q), None, None, self.mode, False, "")
+        if self.mode == SAFETY_STOP:
+            return self._stopping(q, dq)
         if self.mode == HYBRID:
             if self._command is None or t - self._command_time > self.command_timeout:
                 stale = True
@@ -225,14 +230,30 @@ class ControlSupervisor:
                 reason = (f"contact force {self.controller.mean_contact_force:.1f} N (mean over "
                           f"{gains.force_limit_window * 1e3:.0f} ms) above the limit {gains.force_limit:.1f} N")
             elif not stale:
-                reason = self._feedforward_violation or self._envelope_violation(out, cmd, t)
+                reason = (self._feedforward_violation or self._envelope_violation(out, cmd, t)
+                          or self.envelope.joint_speed_violation(dq, self.arm.velocity_limit, ARM_JOINTS))
             if reason:
                 self.mode = SAFETY_STOP
                 self.safety_reason = reason
-                self._hold = cmd = self._pose_here()
+                self._rest_q = None
                 self.controller.reset_integral()
-                out = self.controller.compute(q, dq, self._hold, wrench, update=False)
+                return self._stopping(q, dq)
         return TickResult(out.tau, out, cmd, self.mode, stale, self.safety_reason)
+
+    def _stopping(self, q: np.ndarray, dq: np.ndarray) -> TickResult:
+        """SAFETY_STOP's torques: brake the joints until every one is slower than
+        stop_rest_speed, then hold them there (module docstring of envelope)."""
+        env, arm = self.envelope, self.arm
+        if self._rest_q is None and np.abs(dq).max() <= env.stop_rest_speed:
+            self._rest_q = q.copy()
+        tau = arm.braking_torque(q, dq, env.stop_damping, self.dt)
+        if self._rest_q is not None:
+            tau += env.stop_stiffness * (self._rest_q - q)
+        clipped = np.minimum(np.maximum(tau, -arm.effort_limit), arm.effort_limit)
+        tool = arm.tool_pose().translation.copy()
+        out = ControlOutput(clipped, np.zeros(6), np.zeros(6), bool((clipped != tau).any()), False,
+                            arm.tool_twist(), tool, np.zeros(3))
+        return TickResult(clipped, out, None, self.mode, False, self.safety_reason)
 
     def _envelope_violation(self, out: ControlOutput, cmd: HybridCommandSet, t: float) -> str:
         """The motion envelope's verdict on this tick's setpoint cmd (stamped
@@ -259,4 +280,4 @@ class ControlSupervisor:
             self._followed, self._followed_t = cmd, self._command_time
         return self.envelope.violation(float(np.linalg.norm(out.controlled_error)), step,
                                        float(np.linalg.norm(out.tool_twist[:3])), ticks, turn, starting,
-                                       force_overtravel(out.error[:3], cmd))
+                                       force_overtravel(out.error[:3], cmd), float(np.linalg.norm(out.tool_twist[3:])))

@@ -252,10 +252,15 @@ def test_learning_from_the_demonstrations_start_leaves_out_the_bag_before_it(dem
 
 
 def _reset_to_start(node):
-    """Teleport to the demonstration's start with the controller limp, then hold there."""
+    """Teleport to the demonstration's start with the controller limp, then hold there.
+    The simulator knows the controller's mode from its answers: straight after hybrid
+    mode, the reset is refused until the first answer in the new mode has come."""
     from dmp_hfpc_msgs.srv import ResetScene, SetControlMode
     assert call(node, SetControlMode, "/hybrid_controller/set_mode", SetControlMode.Request(mode=0)).success
-    assert call(node, ResetScene, "/sim/reset_scene", ResetScene.Request(start_pose="slide")).success
+    end = time.monotonic() + 2.0
+    while not (reset := call(node, ResetScene, "/sim/reset_scene", ResetScene.Request(start_pose="slide"))).success:
+        assert "the controller is in hybrid mode" in reset.message and time.monotonic() < end, reset.message
+        time.sleep(0.01)
     assert call(node, SetControlMode, "/hybrid_controller/set_mode", SetControlMode.Request(mode=1)).success
 
 
@@ -365,26 +370,33 @@ def test_second_execute_is_refused_while_one_runs(learned, node):
 
 
 @pytest.mark.timeout(ONE_RUN + 100)
-def test_a_reset_during_an_execute_ends_the_run_in_the_motion_envelope(graph, learned, node):
-    """reset_scene teleports the arm mid-slide (before, the old trajectory then drove it
-    into the table at 100 N): the setpoint is now far from the tool along the
-    position-controlled axes, the controller stops and holds, and the execute answers
-    failure with the envelope's reason."""
+def test_a_reset_or_a_demonstration_during_an_execute_is_refused_and_the_run_goes_on(graph, learned, node):
+    """reset_scene mid-slide once teleported the arm, and the old trajectory drove it
+    into the table at 100 N (issue 12). The simulator now refuses it while the
+    controller is in hybrid mode, and run_demonstration unless it is in gravity
+    compensation; the run goes on and finishes, in contact throughout."""
     import rclpy
-    from dmp_hfpc_msgs.srv import ExecuteTask, ResetScene
+    from dmp_hfpc_msgs.srv import ExecuteTask, ResetScene, RunDemonstration
     _reset_to_start(node)
     client = node.create_client(ExecuteTask, "/dmp_server/execute")
     assert client.wait_for_service(timeout_sec=20)
     run = client.call_async(ExecuteTask.Request(task_name=TASK))
     _sim_time(node, 6.0)                                      # in contact, sliding
-    assert call(node, ResetScene, "/sim/reset_scene", ResetScene.Request(start_pose="slide")).success
+    reset = call(node, ResetScene, "/sim/reset_scene", ResetScene.Request(start_pose="slide"))
+    assert not reset.success and reset.message.startswith(
+        "reset_scene refused: the controller is in hybrid mode: an execute's run"), reset.message
+    demo = call(node, RunDemonstration, "/sim/run_demonstration", RunDemonstration.Request(task="slide"))
+    assert not demo.success and demo.message.startswith(
+        "run_demonstration refused: the controller is in hybrid mode"), demo.message
     rclpy.spin_until_future_complete(node, run, timeout_sec=ONE_RUN)
     assert run.done(), "no answer"
     r = run.result()
-    assert not r.success and r.metrics.safety_stop and "motion envelope" in r.message, r.message
+    assert r.success and not r.metrics.safety_stop and r.metrics.contact_losses == 0, r.message
     log = np.load(graph.work / r.log_path)                   # the server's path, from its directory
-    assert np.linalg.norm(log["force"], axis=1).max() < 40.0                # no push into the table
+    assert np.linalg.norm(log["force"], axis=1).max() < 40.0
     node.destroy_client(client)
+    hold = call(node, RunDemonstration, "/sim/run_demonstration", RunDemonstration.Request(task="slide"))
+    assert not hold.success and "the controller is in hold mode" in hold.message, hold.message
 
 
 @pytest.mark.timeout(2 * ONE_RUN)
@@ -633,8 +645,11 @@ def test_a_thousand_random_commands_keep_the_tool_in_a_5_cm_ball(graph, node):
     max_tool_speed plus one tick's acceleration, v (the limit trips at the first state
     past it; a tick of torques at the effort limits adds at most a_sat dt, 0.46 m/s
     at the slide's start: v = 0.96 m/s, where CI once saw 0.65 m/s with random
-    selections); the critically damped hold (kp = w^2) stops it v / (w e) further on,
-    17.7 mm at w = 20 rad/s.  The tool's speed stays under v.  The contact force stays under the
+    selections); the stop then brakes the joints at its damping, the torques saturated,
+    and stops the tool within its braking distance from v, which the test measures on
+    the in-process model (MuJoCo and the supervisor) at the hold pose, along each axis
+    in turn, the joints moving as J^+ v (the null space at rest).  The tool's speed
+    stays under v.  The contact force stays under the
     40 N limit throughout; the controller refuses the garbage with a log line, stops on
     what the motion envelope forbids, and keeps running.
 
@@ -645,7 +660,6 @@ def test_a_thousand_random_commands_keep_the_tool_in_a_5_cm_ball(graph, node):
     and 72 mm from where an episode was armed in a CI run (all axes position-controlled)."""
     import pinocchio as pin
     import rclpy
-    from dmp_hfpc.control import HybridGains
     from dmp_hfpc.envelope import MotionEnvelope
     from dmp_hfpc_msgs.msg import ControllerState, HybridCommand
     from dmp_hfpc_msgs.srv import SetControlMode
@@ -658,15 +672,36 @@ def test_a_thousand_random_commands_keep_the_tool_in_a_5_cm_ball(graph, node):
     v_max = stopping = None
 
     def bounds(hold_p: np.ndarray) -> tuple[float, float]:
-        """(v m/s, the hold's stopping distance from v, m).  The speed limit trips at the
+        """(v m/s, the stop's braking distance from v, m).  The speed limit trips at the
         first tick past it; one tick of torques at the effort limits adds at most a_sat
-        dt (the linear rows of J M^-1, at the hold pose)."""
+        dt (the linear rows of J M^-1, at the hold pose).  The braking distance: the
+        longest of the six in MuJoCo, from the hold pose moving at v along +-x, y, z."""
+        from dmp_hfpc.supervisor import HYBRID, SAFETY_STOP, ControlSupervisor
+        from dmp_hfpc.world import World
         arm = BaxterArm()
-        arm.update(start_configuration(arm, hold_p), np.zeros(7))
+        q0 = start_configuration(arm, hold_p)
+        arm.update(q0, np.zeros(7))
         accel = (arm.jacobian() @ arm.mass_matrix_inverse())[:3]
         a_sat = float(sum(arm.effort_limit[i] * np.linalg.norm(accel[:, i]) for i in range(7)))    # m/s^2
         v = envelope.max_tool_speed + a_sat * 1e-3
-        return v, v / (float(np.sqrt(HybridGains().kp[0])) * np.e)
+        braking = 0.0
+        for direction in np.vstack([np.eye(3), -np.eye(3)]):
+            world, sup = World(), ControlSupervisor(BaxterArm(), posture=q0, envelope=envelope)
+            world.reset(q0, np.linalg.pinv(arm.jacobian()[:3]) @ (v * direction))
+            start = None
+            for k in range(500):
+                q, dq = world.joint_positions(), world.joint_velocities()
+                if k == 0:
+                    sup.tick(0.0, q, dq, np.zeros(6))          # a state, then the stop
+                    sup.set_mode(HYBRID)
+                    sup.fault("braking distance")
+                r = sup.tick(k * 1e-3, q, dq, np.zeros(6))
+                assert r.mode == SAFETY_STOP
+                p = sup.arm.tool_pose().translation
+                start = p.copy() if start is None else start
+                braking = max(braking, float(np.linalg.norm(p - start)))
+                world.step(r.tau)
+        return v, braking
     rng = np.random.default_rng(0)
     states, forces = [], []
     qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
@@ -725,7 +760,9 @@ def test_a_thousand_random_commands_keep_the_tool_in_a_5_cm_ball(graph, node):
             fuzz = FuzzCommands(rng, position(held), pin.Quaternion(o.w, o.x, o.y, o.z).matrix())
             start = arm(fuzz)
             for _ in range(100):                  # every 5 ms of wall, stamped with the newest state
-                if states[-1].safety_stop:
+                # A stop among the states since the arming: the last one before it is still the
+                # old stop's, and waiting on it would leave the controller waiting for a setpoint.
+                if len(states) > start and states[-1].safety_stop:
                     spin_for(40)                      # 0.2 s of sim time (states every 5th)
                     episode_end(start, fuzz.hold_p)
                     start = arm(fuzz)

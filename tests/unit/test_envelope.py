@@ -49,6 +49,7 @@ def test_each_limit_is_reported_with_its_value():
     assert env.violation(0.0, 0.006, 0.0, ticks=2) == ""
     assert "moved 16.0 mm in 3 ticks (limit 5.0 mm a tick)" in env.violation(0.0, 0.016, 0.0, ticks=3)
     assert "tool at 0.80 m/s (limit 0.50 m/s)" in env.violation(0.0, 0.0, 0.8)
+    assert "tool turning at 2.50 rad/s (limit 2.00 rad/s)" in env.violation(0.0, 0.0, 0.0, tool_angular_speed=2.5)
     assert env.violation(float("nan"), 0.0, 0.0).startswith("motion envelope: setpoint nan mm")
 
 
@@ -62,7 +63,7 @@ def _walk(sup, here, offsets, S=np.ones(6), t0=0.0):
     return results
 
 
-def test_a_setpoint_far_from_the_tool_stops_and_holds_the_measured_pose(sup):
+def test_a_setpoint_far_from_the_tool_stops_and_holds_the_joints(sup):
     here = _here(sup.arm)
     walked = _walk(sup, here, [[0.0, 0.0, 0.002 * k] for k in range(6)])       # 2 mm a tick, to 10 mm
     assert [r.mode for r in walked] == [HYBRID] * 6, walked[-1].safety_reason       # 10 mm: inside
@@ -70,8 +71,8 @@ def test_a_setpoint_far_from_the_tool_stops_and_holds_the_measured_pose(sup):
     stopped = sup.tick(0.006, Q, ZERO, np.zeros(6))
     assert stopped.mode == SAFETY_STOP
     assert stopped.safety_reason.startswith("motion envelope: setpoint 1000.0 mm from the tool")
-    # The hold: the measured pose, every axis position-controlled, only the holding torque.
-    np.testing.assert_allclose(stopped.command.pose.translation, here.translation, atol=1e-12)
+    # The stop, the arm at rest: the joints held where they are, with only the holding torque.
+    assert stopped.command is None
     np.testing.assert_allclose(stopped.tau, sup.arm.holding_torque(Q), atol=1e-9)
 
 
@@ -118,6 +119,15 @@ def test_a_tool_faster_than_the_limit_stops(sup):
     dq = np.linalg.pinv(J) @ np.array([0.6, 0.0, 0.0, 0.0, 0.0, 0.0])   # 0.6 m/s along x
     r = sup.tick(0.0, Q, dq, np.zeros(6))
     assert r.mode == SAFETY_STOP and "tool at 0.60 m/s" in r.safety_reason
+
+
+def test_a_tool_turning_faster_than_the_limit_stops(sup):
+    here = _here(sup.arm)
+    sup.set_command(HybridCommandSet(pose=here), 0.0)
+    sup.arm.update(Q, ZERO)
+    dq = np.linalg.pinv(sup.arm.jacobian()) @ np.array([0.0, 0.0, 0.0, 0.0, 0.0, 2.5])   # 2.5 rad/s about z
+    r = sup.tick(0.0, Q, dq, np.zeros(6))
+    assert r.mode == SAFETY_STOP and "tool turning at 2.50 rad/s" in r.safety_reason
 
 
 def test_a_stale_setpoints_hold_steps_from_the_setpoint_followed_before_it(sup):
@@ -188,14 +198,15 @@ def _in_mujoco(start: np.ndarray, setpoint, envelope: MotionEnvelope = MotionEnv
     """The supervisor in HYBRID on the MuJoCo arm, started at rest with the tool at start
     (3,) m, base; setpoint(here) -> the HybridCommandSet sent every `every` ticks, here the
     tool's starting pose.  (How far the tool went, m; the first stopped tick's result or
-    None; the last tick's result.)"""
+    None; the last tick's result; at the first stopped tick, the joints' (q, dq) and how
+    far the tool had gone, or None.)"""
     from dmp_hfpc.simulation import start_configuration
     from dmp_hfpc.world import World
     world = World()
     q0 = start_configuration(BaxterArm(), start)
     world.reset(q0)
     sup = ControlSupervisor(BaxterArm(), posture=q0, mode=HYBRID, envelope=envelope)
-    t, farthest, stopped, here = 0.0, 0.0, None, None
+    t, farthest, stopped, here, at_stop = 0.0, 0.0, None, None, None
     for k in range(ticks):
         q, dq = world.joint_positions(), world.joint_velocities()
         sup.arm.update(q, dq)
@@ -204,19 +215,30 @@ def _in_mujoco(start: np.ndarray, setpoint, envelope: MotionEnvelope = MotionEnv
         if k % every == 0:
             sup.set_command(setpoint(here), t)
         r = sup.tick(t, q, dq, np.zeros(6), updated=True)
-        if stopped is None and r.mode == SAFETY_STOP:
-            stopped = r
         farthest = max(farthest, float(np.linalg.norm(sup.arm.tool_pose().translation - here.translation)))
+        if stopped is None and r.mode == SAFETY_STOP:
+            stopped, at_stop = r, (q.copy(), dq.copy(), farthest)
         world.step(r.tau)
         t += 1e-3
-    return farthest, stopped, r
+    return farthest, stopped, r, at_stop
+
+
+def _braking_distance(envelope: MotionEnvelope, q: np.ndarray, dq: np.ndarray) -> float:
+    """m: how far the stop's braking can carry the tool from joints (q, dq).  Gravity
+    compensated, M dq/dt = -D dq (Coriolis and clipping neglected): dq(t) = exp(-D M^-1 t)
+    dq(0), whose norm decays at least as exp(-D t / lambda_max(M)); so the tool's
+    travel is at most |J_lin| |dq(0)| lambda_max(M) / D."""
+    arm = BaxterArm()
+    arm.update(q, dq)
+    slowest = np.linalg.eigvalsh(arm.mass_matrix()).max()
+    return np.linalg.norm(arm.jacobian()[:3], 2) * np.linalg.norm(dq) * slowest / envelope.stop_damping
 
 
 def test_a_setpoint_turned_at_the_tool_is_stopped_before_it_throws_the_tool():
     """In MuJoCo: a first setpoint at the tool's position but turned 0.1 rad.  Rotation
     is the stiff axis (kp 2500): followed, it saturated the torques and threw the tool
     at 0.5-0.6 m/s, 13-14 mm in a few ms.  Refused, the tool is held where it stood."""
-    moved, _, r = _in_mujoco(np.array([0.62, -0.45, -0.045]),
+    moved, _, r, _ = _in_mujoco(np.array([0.62, -0.45, -0.045]),
                              lambda here: HybridCommandSet(pose=_turned(here, [0.1, 0.0, 0.0])), every=300)
     assert r.mode == SAFETY_STOP and "turned 100.0 mrad" in r.safety_reason
     assert moved < 1e-3
@@ -266,27 +288,25 @@ def _force_axis_in_free_space(envelope: MotionEnvelope, force: float = 2.0, tick
     """In MuJoCo: C z up, force-controlled, F_d = force N up into the air, the setpoint
     at the start; (how far the tool went, m; the result of the first stopped tick)."""
     S = np.array([1, 1, 0, 1, 1, 1.0])
-    farthest, stopped, _ = _in_mujoco(
+    farthest, stopped, _, at_stop = _in_mujoco(
         np.array([0.62, -0.45, 0.05]),
         lambda here: HybridCommandSet(pose=here, selection=S, wrench=np.r_[0, 0, force, 0, 0, 0]), envelope, ticks)
-    return farthest, stopped
+    return farthest, stopped, at_stop
 
 
 def test_a_force_axis_in_free_space_stops_once_past_the_setpoint():
     """Nothing pushes back, eq. 4's integral winds up: without max_force_overtravel a
     2 N push carried the tool 92 mm before the speed limit stopped it.  With
-    it the tool stops 20 mm past the setpoint, and the hold brings it to rest within the
-    critically damped distance v / (w e) of the speed it had (w = sqrt(kp)), give or
-    take 1 mm."""
-    from dmp_hfpc.control import HybridGains
-    unlimited, _ = _force_axis_in_free_space(MotionEnvelope(max_force_overtravel=10.0))
+    it the tool stops 20 mm past the setpoint, and the stop brings it to rest within the
+    braking distance of the joints' speed it had (_braking_distance), give or take 1 mm."""
+    unlimited, _, _ = _force_axis_in_free_space(MotionEnvelope(max_force_overtravel=10.0))
     assert unlimited > 3 * MotionEnvelope().max_force_overtravel
     envelope = MotionEnvelope()
-    farthest, stopped = _force_axis_in_free_space(envelope)
+    farthest, stopped, (q, dq, _) = _force_axis_in_free_space(envelope)
     assert stopped is not None and "past the setpoint along the desired force" in stopped.safety_reason
     v = float(np.linalg.norm(stopped.output.tool_twist[:3]))
     assert 0.05 < v < envelope.max_tool_speed
-    braking = v / (np.sqrt(HybridGains().kp[0]) * np.e)
+    braking = _braking_distance(envelope, q, dq)
     assert farthest < envelope.max_force_overtravel + braking + 1e-3, (farthest, braking)
 
 
@@ -302,3 +322,38 @@ def test_after_a_joint_jump_the_setpoint_steps_from_where_the_arm_now_is(sup):
     assert r.mode == SAFETY_STOP
     assert r.safety_reason.startswith("motion envelope: the first setpoint since the joints jumped (a simulator "
                                       "reset?) is "), r.safety_reason
+
+
+def test_a_torque_axis_in_free_space_stops_at_the_angular_speed_limit():
+    """In MuJoCo: rotation about z force-controlled (S = 0 there), 0.05 N m desired about
+    z and nothing to push against: eq. 4 spins the tool up, and only the angular speed
+    limit bounds it.  Unlimited (and the joint speeds unlimited too), it passes twice
+    the limit within 1.5 s; limited, it stops there, and the stop brings it to rest."""
+    S = np.array([1, 1, 1, 1, 1, 0.0])
+    spin = lambda here: HybridCommandSet(pose=here, selection=S, wrench=np.r_[0, 0, 0, 0, 0, 0.05])
+    start = np.array([0.62, -0.45, 0.05])
+    _, stopped, last, _ = _in_mujoco(start, spin, MotionEnvelope(max_tool_angular_speed=100.0,
+                                                                 max_joint_speed_ratio=100.0), ticks=1500)
+    assert stopped is None and np.linalg.norm(last.output.tool_twist[3:]) > 2 * MotionEnvelope().max_tool_angular_speed
+    envelope = MotionEnvelope()
+    _, stopped, last, _ = _in_mujoco(start, spin, envelope, ticks=1500)
+    assert stopped is not None and "motion envelope: tool turning at" in stopped.safety_reason
+    w = float(np.linalg.norm(stopped.output.tool_twist[3:]))
+    assert envelope.max_tool_angular_speed < w < 1.1 * envelope.max_tool_angular_speed
+    assert last.mode == SAFETY_STOP and np.linalg.norm(last.output.tool_twist[3:]) < envelope.stop_rest_speed
+
+
+def test_a_stop_brakes_the_joints_to_rest_where_the_cartesian_hold_threw_the_arm():
+    """In MuJoCo: 0.1 N m desired about x in free space.  The arm tilts the tool and
+    swings its shoulder until a joint reaches its velocity limit (right_s0, 1.5 rad/s),
+    near w1's joint limit; there the Cartesian hold that stops used to be (stiff in
+    rotation, saturated) threw the tool 1.68 m, still spinning at 23 rad/s 1.5 s
+    later.  The joint-space stop brakes within its braking distance and holds."""
+    S = np.array([1, 1, 1, 0, 1, 1.0])
+    envelope = MotionEnvelope()
+    farthest, stopped, last, (q, dq, gone) = _in_mujoco(
+        np.array([0.62, -0.45, 0.05]), lambda here: HybridCommandSet(pose=here, selection=S,
+                                                                     wrench=np.r_[0, 0, 0, 0.1, 0, 0]), envelope, 2500)
+    assert stopped is not None and "motion envelope: joint right_s0 at 1.50 rad/s" in stopped.safety_reason
+    assert last.mode == SAFETY_STOP and np.linalg.norm(last.output.tool_twist) < envelope.stop_rest_speed
+    assert farthest < gone + _braking_distance(envelope, q, dq) + 1e-3, (farthest, gone)

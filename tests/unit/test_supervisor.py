@@ -99,7 +99,7 @@ def _stop(sup, push):
     return [sup.tick(k * 1e-3, Q, ZERO, push) for k in range(15)]
 
 
-def test_force_limit_stops_and_holds_the_pose_of_the_stop(sup):
+def test_force_limit_stops_and_holds_the_joints_of_the_stop(sup):
     push = np.array([0.0, 0.0, -60.0, 0.0, 0.0, 0.0])
     results = _stop(sup, push)
     window = round(sup.controller.gains.force_limit_window / 1e-3)
@@ -109,12 +109,15 @@ def test_force_limit_stops_and_holds_the_pose_of_the_stop(sup):
     assert results[modes.index(SAFETY_STOP)].safety_reason == \
         "contact force 42.0 N (mean over 10 ms) above the limit 40.0 N"
     stopped = results[-1]
-    # The hold is the pose at the stop, position-controlled on all six axes: no error,
-    # no force command, and the torque that only holds the arm up.
-    np.testing.assert_allclose(stopped.command.pose.translation, _pose(sup.arm, Q).translation, atol=1e-12)
-    np.testing.assert_array_equal(stopped.command.selection, np.ones(6))
-    assert np.abs(stopped.output.error).max() < 1e-9
+    # At rest, the stop holds the joints where they were: no setpoint, no force command,
+    # the torque that only holds the arm up, and a joint pushed off pulled back with
+    # stop_stiffness.
+    assert stopped.command is None
     np.testing.assert_allclose(stopped.tau, sup.arm.holding_torque(Q), atol=1e-9)
+    off = Q + np.array([0.0, 0.0, 0.0, 0.01, 0.0, 0.0, 0.0])
+    pushed = sup.tick(0.018, off, ZERO, push)
+    np.testing.assert_allclose(pushed.tau, sup.arm.holding_torque(off) + sup.envelope.stop_stiffness * (Q - off),
+                               atol=1e-9)
     assert sup.tick(0.02, Q, ZERO, push).mode == SAFETY_STOP
     # A new setpoint does not leave the stop: only setting a mode does.
     sup.set_command(HybridCommandSet(pose=_pose(sup.arm, Q + 0.01)), 0.02)
@@ -216,7 +219,7 @@ def test_the_held_pose_becomes_the_null_space_posture(sup):
     np.testing.assert_array_equal(sup.controller.posture, q1)
 
 
-def test_a_watchdog_fault_stops_a_run_with_its_reason_and_holds_the_next_pose(sup):
+def test_a_watchdog_fault_stops_a_run_with_its_reason_and_holds_the_next_joints(sup):
     """A setpoint that never came (the host's sync watchdog): due or running, HYBRID
     ends in SAFETY_STOP naming it, so the DMP server ends the run with the reason
     (before: HOLD, which the server could not tell from a hold before its first tick, and
@@ -232,7 +235,8 @@ def test_a_watchdog_fault_stops_a_run_with_its_reason_and_holds_the_next_pose(su
     q = Q + 0.01
     r = sup.tick(0.005, q, ZERO, np.zeros(6))
     assert r.mode == SAFETY_STOP and r.safety_reason.startswith("watchdog fault: the state at t = 0.005 s")
-    np.testing.assert_allclose(r.command.pose.translation, _pose(sup.arm, q).translation, atol=1e-12)
+    assert r.command is None                                    # the joints of the stop, held
+    np.testing.assert_allclose(r.tau, sup.arm.holding_torque(q), atol=1e-9)
     assert sup.tick(0.006, q, ZERO, np.zeros(6)).mode == SAFETY_STOP      # until a mode is set
     sup.set_mode(HYBRID)
     sup.fault("watchdog fault: mid-run")
