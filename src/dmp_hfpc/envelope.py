@@ -50,14 +50,14 @@ stopped the tool 2-9 mm later than this one from free-space force pushes.
 The defaults are a margin over what the paper's experiments reach here (every
 condition of dmp_hfpc.experiments, seed 0): a position-controlled error of at most
 15.5 mm (the slide, the high table), setpoint steps of at most 0.3 mm per tick, the tool
-at most 0.29 m/s (the high table's PI baseline, bouncing), orientation jumps between
+at most 0.29 m/s (the high table's PI baseline, bouncing) and turning at most 0.66 rad/s, the
+joints at most 0.49 of their velocity limits (the bowl; seeds 0-2), orientation jumps between
 setpoints of at most 0.05 mrad (1.6 mrad were the setpoints held, not extrapolated: 0.39
 rad/s at 250 Hz), first setpoints exactly at the tool, the tool at most 7.5 mm past the setpoint along
 the desired force (the bowl in the world frame; seeds 0-2), setpoints at most 0.26 m/s,
 2.4 m/s^2, 0.39 rad/s and 6.3 rad/s^2 (the bowl), which the fastest tau allowed
 (task_executor.TAU_SCALE_RANGE, half the demonstrated time) doubles and quadruples.  A violation is a reason string; the supervisor then stops as for the force
-limit (SAFETY_STOP, holding the measured pose), and the DMP server ends the run with
-it.
+limit (SAFETY_STOP: the stop above), and the DMP server ends the run with it.
 """
 from __future__ import annotations
 
