@@ -320,11 +320,15 @@ class DmpServices(Node):
             raise
 
     def stop_worker(self) -> None:
-        """Cancel what waits for the worker; a learn already running ends with it."""
+        """Cancel what waits for the worker and end the worker process (a learn already
+        running ends with it).  Left to exit on its own, the worker's interpreter
+        teardown, which Python's exit waits for, took 2.5-3 s with the cores busy."""
         with self._worker_lock:
             if self._worker is not None:
                 self._worker.shutdown(wait=False, cancel_futures=True)
                 self._worker = None
+                for child in multiprocessing.active_children():      # the worker is our only child
+                    child.terminate()
 
     def _task_path(self, name: str) -> Path:
         return task_file(self.server.task_dir, name)
