@@ -168,7 +168,6 @@ class TaskRun:
         self._ticks = _Rows({"elapsed": ((), float), "t_ns": ((), np.int64), "q": ((7,), float),
                              "reading": ((6,), float), "command": ((), np.int64), "command_ns": ((), np.int64)})
         self._commands = _Rows({"row": ((COMMAND_WIDTH,), float)}, capacity=1024)
-        self._phase_types: dict[int, str] = {}
         self.executor: TaskExecutor | None = None
         self.status, self.message = "settling", ""
         self.free_space: list[float] = []             # |F| (N) while settling
@@ -268,8 +267,7 @@ class TaskRun:
         keep them past the next tick)."""
         t, c = self._ticks, self._commands
         return RunLog(t.view("elapsed"), t.view("t_ns"), t.view("q"), t.view("reading"), t.view("command"),
-                      t.view("command_ns"), c.view("row"),
-                      tuple(self._phase_types.get(i, "") for i in range(max(self._phase_types, default=-1) + 1)),
+                      t.view("command_ns"), c.view("row"), tuple(p.type for p in self.task.phases),
                       self.evaluation)
 
     @property
@@ -288,5 +286,4 @@ class TaskRun:
         row[_SLICES["frame"]] = cmd.frame.ravel()
         row[_SLICES["force"]] = sp.wrench[:3]
         row[_SLICES["selection_z"]], row[_SLICES["phase"]] = sp.selection[2], sp.phase_index
-        self._phase_types[sp.phase_index] = sp.phase_type
         return sp
