@@ -22,7 +22,7 @@ pytestmark = pytest.mark.graph
 
 ROOT = __import__("pathlib").Path(__file__).resolve().parents[2]
 ONE_RUN = 400                 # s of wall: a 6.5 s task at 0.2x real time under load, and CI's slower cores
-HOLD = 2.0                    # s of sim time from the reset to the run's start (the request must arrive before)
+HOLD = 4.0                    # s of sim time from the reset to the run's start (the request must arrive before)
 # A bias-free sensor, so that no tare (which averages what it read before) enters.
 SIM = ["-p", "surface:=sandpaper", "-p", "start_pose:=slide", "-p", "bias:=[0.0, 0.0, 0.0, 0.0, 0.0, 0.0]"]
 
