@@ -307,7 +307,11 @@ class World:
 
     def reset(self, q: np.ndarray, dq: np.ndarray | None = None) -> None:
         """Put the arm at rest at q (7,) rad.  Time keeps running (ROS sim time must not
-        jump back, and a command for an old state must never match a new one)."""
+        jump back, and a command for an old state must never match a new one).
+
+        The sensor then reads the arm held still (qacc = 0: the tool's weight): the torques
+        of the first step are not known yet, and mj_forward without them reads the tool
+        falling (0.6 N sideways and a third of its weight at the slide's start)."""
         q = np.asarray(q, dtype=float)
         if q.shape != (7,) or not np.all(np.isfinite(q)):
             raise ValueError(f"initial configuration must be 7 finite joint angles, got {q}")
@@ -318,6 +322,9 @@ class World:
         if dq is not None:
             self.data.qvel[self._vadr] = dq
         mujoco.mj_forward(self.model, self.data)
+        self.data.qacc[:] = 0.0
+        mujoco.mj_rnePostConstraint(self.model, self.data)
+        mujoco.mj_sensorAcc(self.model, self.data)
         self._contact_force[:] = 0.0
 
     def step(self, tau: np.ndarray, wrist_wrench: np.ndarray | None = None) -> None:

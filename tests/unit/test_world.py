@@ -61,6 +61,16 @@ def test_free_space_reading_is_minus_the_tools_weight(arm, world):
     np.testing.assert_allclose(contact_wrench(reading, world.sensor_rotation(), mass, com), 0.0, atol=1e-6)
 
 
+def test_a_reset_reads_the_arm_held_still(arm, world):
+    """Before any step, the sensor reads the tool's weight at the new pose, not the tool
+    falling under zero torques (0.6 N sideways and -0.38 N of -1.05 N at the slide's start)."""
+    rng = np.random.default_rng(5)
+    for q in [start_configuration(arm, np.array([0.7, -0.35, world.cfg.surface_z + 0.05]))] + \
+             [rng.uniform(arm.lower, arm.upper) for _ in range(5)]:
+        world.reset(q)
+        np.testing.assert_allclose(world.sensor_reading(), world.free_space_reading(), atol=1e-9)
+
+
 def _hold(world, arm, steps, wrench=None):
     for _ in range(steps):
         arm.update(world.joint_positions(), world.joint_velocities())
