@@ -71,6 +71,27 @@ def _ns(stamp) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
+MAX_GAP_PERIODS = 20      # a longer gap between paired samples, in median sample periods, is lost data
+
+
+def _check_continuous(bag, stamps: np.ndarray, start_ns: int | None) -> None:
+    """ValueError when the paired samples (stamps, ns, sorted) have a gap of more than
+    MAX_GAP_PERIODS sample periods, or begin that long after start_ns: data the
+    demonstration produced is not in the bag, and learning from the rest would shift or
+    join its phases."""
+    period = float(np.median(np.diff(stamps)))
+    limit = MAX_GAP_PERIODS * period
+    if start_ns is not None and stamps[0] - start_ns > limit:
+        raise ValueError(f"bag {bag}: its samples begin {(stamps[0] - start_ns) * 1e-9:.3f} s after start_time: "
+                         "the demonstration's start was not recorded (was the recorder receiving when it began?)")
+    gaps = np.diff(stamps)
+    k = int(np.argmax(gaps))
+    if gaps[k] > limit:
+        raise ValueError(f"bag {bag}: no paired joint state and wrench for {gaps[k] * 1e-9:.3f} s from "
+                         f"t = {(stamps[k] - stamps[0]) * 1e-9:.3f} s ({MAX_GAP_PERIODS} sample periods of "
+                         f"{period * 1e-6:.1f} ms at most): messages were lost")
+
+
 def load_bag(bag, joint_topic: str = "/joint_states", wrench_topic: str = "/ft_sensor/wrench",
              arm: BaxterArm | None = None, start_time: float = 0.0) -> Demonstration:
     """A Demonstration from a recorded bag: joint states and raw F/T readings paired
@@ -78,8 +99,9 @@ def load_bag(bag, joint_topic: str = "/joint_states", wrench_topic: str = "/ft_s
     clock; 0: the bag's start), which is then t = 0.  What a bag holds before the
     demonstration (the arm at rest while the recorder started) would otherwise lengthen
     the first phase by however long that took.  BagError for unreadable bags,
-    ValueError for missing topics, joints or NaN, or a start_time that is negative,
-    not finite or after the bag's end (each message names the problem)."""
+    ValueError for missing topics, joints or NaN, a start_time that is negative, not
+    finite or after the bag's end, or lost data (_check_continuous; each message names
+    the problem)."""
     if not (math.isfinite(start_time) and start_time >= 0.0):
         raise ValueError(f"start_time must be finite and non-negative, got {start_time}")
     start_ns = round(start_time * 1e9)
@@ -107,6 +129,7 @@ def load_bag(bag, joint_topic: str = "/joint_states", wrench_topic: str = "/ft_s
     if len(stamps) < 10:
         raise ValueError(f"bag {bag}: only {len(stamps)} samples have both a joint state and a wrench "
                          "with the same stamp")
+    _check_continuous(bag, np.array(stamps), start_ns if start_time > 0 else None)
     w = np.array([wrenches[s] for s in stamps])
     bad = ~np.all(np.isfinite(w), axis=1)
     if bad.any():
