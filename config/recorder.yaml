@@ -16,6 +16,12 @@ recorder:
     queue_depth: 1000
     # How often to look for topics that were not advertised yet (s).
     discovery_period: 0.1
-    # start waits up to this long (s, wall) for every recorded topic's publishers to
-    # match the new subscriptions: what is published before that is never received.
-    match_timeout: 2.0
+    # start answers once every recorded topic's publishers have matched the new
+    # subscriptions and each of ready_topics (those a demonstration needs) has delivered
+    # a message: a subscription sees its publisher before the publisher sees it, and
+    # what is published in between is never received.  At most ready_timeout s (wall);
+    # then the answer names what is still unmatched or silent.
+    ready_topics:
+      - /joint_states
+      - /ft_sensor/wrench
+    ready_timeout: 2.0

@@ -33,6 +33,9 @@ from dmp_hfpc_ros.service_guard import guarded
 from dmp_hfpc_ros.spinning import init, spin_events
 
 
+DISCOVERY_POLL = 0.02     # s between graph queries while start waits for its topics
+
+
 class Recorder(Node):
     def __init__(self) -> None:
         super().__init__("recorder")
@@ -41,7 +44,8 @@ class Recorder(Node):
         self.declare_parameter("output_dir", "bags")
         self.declare_parameter("queue_depth", 1000)
         self.declare_parameter("discovery_period", 0.1)
-        self.declare_parameter("match_timeout", 2.0)
+        self.declare_parameter("ready_topics", ["/joint_states", "/ft_sensor/wrench"])
+        self.declare_parameter("ready_timeout", 2.0)
         self._depth = int(self.get_parameter("queue_depth").value)
         self._typestore = make_typestore()
         self._bag: BagWriter | None = None
@@ -83,33 +87,50 @@ class Recorder(Node):
         sim_time = self.count_publishers("/clock") > 0
         if sim_time:
             self._clock_sub = self.create_subscription(Clock, "/clock", self._on_clock, 10)
-        self._discover()
-        unmatched = self._wait_for_matches(float(self.get_parameter("match_timeout").value))
+        unmatched, silent = self._wait_until_ready(float(self.get_parameter("ready_timeout").value))
         pending = [t for t in topics if t not in self._recorded]
         response.success = True
         response.bag_path = str(path)
         response.message = f"recording {len(topics)} topic(s) into {path}, " + (
             "log times from /clock" if sim_time else "log times from the wall clock (no /clock)") + (
             f"; waiting for {', '.join(pending)} to appear" if pending else "") + (
-            f"; not yet matched by every publisher: {', '.join(unmatched)}" if unmatched else "")
-        self.get_logger().info(response.message)
+            f"; not yet matched by every publisher: {', '.join(unmatched)}" if unmatched else "") + (
+            f"; no message yet from {', '.join(silent)}: what they publish until their publishers match "
+            "this recorder is not in the bag" if silent else "")
+        (self.get_logger().warning if unmatched or silent else self.get_logger().info)(response.message)
         return response
 
-    def _wait_for_matches(self, timeout: float) -> list[str]:
-        """Wait until each recording subscription (and /clock's) has matched every
-        publisher the graph knows on its topic, at most timeout s (wall); returns the
-        topics still unmatched.  A message published before its subscription matched
-        never reaches it: without the wait, a demonstration started as soon as start
-        answered lost its first second under load."""
-        subs = {t: sub for t, sub in self._recorded.items() if sub is not None}
-        if self._clock_sub is not None:
-            subs["/clock"] = self._clock_sub
+    def _wait_until_ready(self, timeout: float) -> tuple[list[str], list[str]]:
+        """Wait, at most timeout s (wall), until each recording subscription (and /clock's)
+        has matched every publisher the graph knows on its topic, and each of the
+        ready_topics recorded has been advertised (a recorder just started may not have
+        discovered it yet) and has delivered a message; returns the topics unmatched and
+        the ready topics still silent.
+
+        A subscription sees its publisher before the publisher sees it, and what is
+        published in between never arrives (a demonstration started on start's answer
+        lost its first 0.4 s under load, after the subscriptions had matched): only a
+        message received proves the publisher's side.  The callbacks cannot run while
+        this one waits, so it takes what arrives itself and hands it to them: nothing is
+        lost or reordered, and the executor finds those messages taken."""
+        silent = {t for t in self.get_parameter("ready_topics").value if t in self._wanted}
         end = time.monotonic() + timeout
+        discovered = 0.0
         while True:
+            if time.monotonic() - discovered > DISCOVERY_POLL:     # a ready topic not yet advertised may appear
+                self._discover()
+                discovered = time.monotonic()
+            subs = {t: sub for t, sub in self._recorded.items() if sub is not None}
+            if self._clock_sub is not None:
+                subs["/clock"] = self._clock_sub
+            for topic, sub in subs.items():
+                while (taken := _take(sub)) is not None:
+                    sub.callback(taken)
+                    silent.discard(topic)
             unmatched = [t for t, sub in subs.items() if sub.get_publisher_count() < self.count_publishers(t)]
-            if not unmatched or time.monotonic() > end:
-                return unmatched
-            time.sleep(0.01)
+            if not (unmatched or silent) or time.monotonic() > end:
+                return unmatched, sorted(silent)
+            time.sleep(0.001)
 
     def _on_stop(self, request: StopRecording.Request, response: StopRecording.Response):
         if self._bag is None:
@@ -218,6 +239,14 @@ class Recorder(Node):
         if self._bag is not None:
             bag = self._finish()
             print(f"[recorder] finished {bag.path} on shutdown: {bag.counts}", flush=True)
+
+
+def _take(sub):
+    """The subscription's next message (raw bytes for a raw one), or None, as rclpy's
+    executors take it."""
+    with sub.handle:
+        taken = sub.handle.take_message(sub.msg_type, sub.raw)
+    return None if taken is None else taken[0]
 
 
 def _import_message(msgtype: str):

@@ -59,6 +59,53 @@ def test_records_every_message_at_1khz(start_node, rclpy_node, tmp_path):
     assert recorder.alive()
 
 
+def _advertised(rclpy_node, topics, wall_limit=30.0):
+    deadline = time.monotonic() + wall_limit
+    while not set(topics) <= {name for name, _ in rclpy_node.get_topic_names_and_types()}:
+        assert time.monotonic() < deadline, f"{topics} were not advertised"
+        time.sleep(0.05)
+
+
+def test_start_answers_once_the_stream_reaches_the_bag(start_node, rclpy_node, tmp_path):
+    """A publisher that streams before anyone listens (a simulator): the bag holds a
+    message logged before start answered, so a demonstration begun on the answer is
+    recorded from its first step; and from there on nothing is lost or reordered,
+    although the start took the first messages itself while it waited."""
+    from dmp_hfpc_msgs.srv import StartRecording, StopRecording
+    start_node([sys.executable, str(HELPERS / "publish_burst.py"), "0", "1000", "--forever", "--at-once"], "pub")
+    _advertised(rclpy_node, TOPICS)
+    _start_recorder(start_node, tmp_path, "rec_ready")
+    bag = tmp_path / "ready"
+    started = call(rclpy_node, StartRecording, "/rec_ready/start", StartRecording.Request(bag_path=str(bag), topics=TOPICS))
+    answered_ns = time.time_ns()               # the recorder logs by the system clock here
+    assert started.success and "no message yet" not in started.message, started.message
+    time.sleep(0.5)
+    assert call(rclpy_node, StopRecording, "/rec_ready/stop", StopRecording.Request()).success
+    with AnyReader([bag]) as reader:
+        logged = {t: [(stamp, reader.deserialize(raw, c.msgtype)) for c, stamp, raw in reader.messages()
+                      if c.topic == t] for t in TOPICS}
+    for topic, messages in logged.items():
+        assert messages[0][0] < answered_ns, f"{topic}: the bag starts after start answered"
+    forces = [m.wrench.force.z for _, m in logged["/ft_sensor/wrench"]]
+    assert forces == [float(k) for k in range(int(forces[0]), int(forces[0]) + len(forces))], "lost or reordered"
+    assert len(forces) > 300
+
+
+def test_start_names_a_ready_topic_that_sends_nothing(start_node, rclpy_node, tmp_path):
+    from dmp_hfpc_msgs.srv import StartRecording, StopRecording
+    start_node([sys.executable, str(HELPERS / "publish_burst.py"), "0", "1000", "--silent"], "pub")
+    _advertised(rclpy_node, TOPICS)
+    start_node(["ros2", "run", "dmp_hfpc_learning", "recorder", "--ros-args", "-r", "__node:=rec_silent",
+                "-p", "ready_timeout:=0.5"], "rec_silent", cwd=tmp_path)
+    t0 = time.monotonic()
+    started = call(rclpy_node, StartRecording, "/rec_silent/start",
+                   StartRecording.Request(bag_path=str(tmp_path / "silent"), topics=TOPICS))
+    assert time.monotonic() - t0 >= 0.5
+    assert started.success, started.message           # it records: the messages may still come
+    assert "no message yet from /ft_sensor/wrench, /joint_states" in started.message, started.message
+    assert call(rclpy_node, StopRecording, "/rec_silent/stop", StopRecording.Request()).success
+
+
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_signal_mid_recording_leaves_a_readable_bag(start_node, rclpy_node, tmp_path, sig):
     recorder, bag = _recording_a_stream(start_node, rclpy_node, tmp_path, f"rec_sig{int(sig)}", "killed")

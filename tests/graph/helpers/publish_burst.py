@@ -1,8 +1,10 @@
 """Publish N JointState and N WrenchStamped messages at a fixed rate, then exit.
 
 Waits until every topic has a subscriber, so that a recorder that subscribes on
-discovery sees the whole burst.  Prints the number sent per topic.
-usage: publish_burst.py COUNT RATE_HZ [--forever]
+discovery sees the whole burst; --at-once starts without waiting, as a simulator
+does, and --silent advertises the topics and publishes nothing until killed.  Prints
+the number sent per topic.
+usage: publish_burst.py COUNT RATE_HZ [--forever] [--at-once] [--silent]
 """
 import sys
 import time
@@ -23,8 +25,11 @@ def main() -> None:
     qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
     pubs = {"/joint_states": node.create_publisher(JointState, "/joint_states", qos),
             "/ft_sensor/wrench": node.create_publisher(WrenchStamped, "/ft_sensor/wrench", qos)}
+    if "--silent" in sys.argv:
+        while True:
+            time.sleep(1.0)
     deadline = time.monotonic() + 30
-    while any(p.get_subscription_count() == 0 for p in pubs.values()):
+    while "--at-once" not in sys.argv and any(p.get_subscription_count() == 0 for p in pubs.values()):
         if time.monotonic() > deadline:
             sys.exit("no subscriber appeared in 30 s")
         time.sleep(0.01)
