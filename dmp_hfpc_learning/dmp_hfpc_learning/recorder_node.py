@@ -97,7 +97,10 @@ class Recorder(Node):
             f"; not yet matched by every publisher: {', '.join(unmatched)}" if unmatched else "") + (
             f"; no message yet from {', '.join(silent)}: what they publish until their publishers match "
             "this recorder is not in the bag" if silent else "")
-        (self.get_logger().warning if unmatched or silent else self.get_logger().info)(response.message)
+        if unmatched or silent:
+            self.get_logger().warning(response.message)
+        else:
+            self.get_logger().info(response.message)
         return response
 
     def _wait_until_ready(self, timeout: float) -> tuple[list[str], list[str]]:
