@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from dmp_hfpc.experiments.catalogue import EXPERIMENTS
+from dmp_hfpc.experiments.catalogue import ANGLED_REACHED, EXPERIMENTS
 from dmp_hfpc.experiments.runner import Perturbation, Runner
 
 pytestmark = pytest.mark.experiment
@@ -81,10 +81,11 @@ def test_angled_z_only_halting_reaches_the_goal_where_all_dims_does_not(runner):
     z_only = _run(runner, "angled", "table_0.86", "z only")
     all_dims = _run(runner, "angled", "table_0.86", "all dims")
     # Where the making-contact phase hands over: z-only halting lets x, y run on to the
-    # goal (the phase ends once they are within FREE_GOAL_REACHED, 1 mm, plus the 0.1-mm
-    # scale noise of the DMP state); halting through the phase stops x, y at the
-    # touch-down point, ~5 cm short on this 9 cm higher table (measured 54 mm).
-    assert z_only.metrics["making_contact_xy_error"] < 0.005
-    assert all_dims.metrics["making_contact_xy_error"] >= 0.005
+    # goal (within ANGLED_REACHED: the phase's 1 mm and the learned contact direction's
+    # noise, see the catalogue); halting through the phase stops x, y at the touch-down
+    # point, short of it on this 9 cm higher table (measured 22.7-38.9 mm over eight
+    # demonstration seeds, and 5.5 mm against 24.9 mm with this one).
+    assert z_only.metrics["making_contact_xy_error"] < ANGLED_REACHED
+    assert all_dims.metrics["making_contact_xy_error"] >= 2 * ANGLED_REACHED
     # z made contact in both.
     assert z_only.metrics["in_contact_at_end"] == all_dims.metrics["in_contact_at_end"] == 1.0

@@ -118,6 +118,17 @@ def _high_steady(s, st):
             "reached it)"), _verdict(all(ok), any(ok))
 
 
+# m: x, y from the goal within which the making-contact phase "reaches" it at the
+# handover.  The phase ends once the DMP is within FREE_GOAL_REACHED (1 mm) of its goal
+# across the learned contact direction, which comes from the first WINDOW (20) raw
+# samples of contact: at the ~0.6 N onset force with 0.1 N of noise per axis it is
+# good to ~0.037 rad per axis (0.1 / (0.6 sqrt 20)), and the handover is 9 cm above the
+# demonstrated contact, so x, y land 0.09 x 0.037 x sqrt 2 = 4.7 mm off (one sigma)
+# from the goal.  Twice that plus the 1 mm: 10 mm.  Measured over eight demonstration
+# noise seeds: 1.1-7.3 mm halting z only; 22.7-38.9 mm halting all dims.
+ANGLED_REACHED = 0.010
+
+
 def _angled(s, st):
     z = _m(s, "table_0.86", "z only", "making_contact_xy_error")
     a = _m(s, "table_0.86", "all dims", "making_contact_xy_error")
@@ -125,7 +136,7 @@ def _angled(s, st):
     af = _m(s, "table_0.86", "all dims", "goal_xy_error")
     return (f"x, y from the goal when the making-contact phase hands over: z only {z * 1e3:.1f} mm, all dims "
             f"(through the phase) {a * 1e3:.1f} mm; after the in-contact phase, which carries x, y to its own "
-            f"goal in both: {zf * 1e3:.1f} vs {af * 1e3:.1f} mm"), _verdict(z < 0.005 <= a, z < 0.005)
+            f"goal in both: {zf * 1e3:.1f} vs {af * 1e3:.1f} mm"), _verdict(z < ANGLED_REACHED <= a, z < ANGLED_REACHED)
 
 
 EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
@@ -156,5 +167,6 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
                {"table_0.86": Setup(ANGLED, NOMINAL, SceneConfig(table_height=0.86))},
                (Condition("all dims", force_mode="phase_halting", halting=("x", "y", "z")),
                 Condition("z only", halting=("z",))),
-               (Claim("Halting z only reaches the x, y goal (within 5 mm); halting all dims does not", _angled),)),
+               (Claim(f"Halting z only reaches the x, y goal (within {ANGLED_REACHED * 1e3:.0f} mm); halting all dims does not",
+                      _angled),)),
 )}
