@@ -58,6 +58,14 @@ hybrid_controller:
     max_joint_speed_ratio: 1.0
     # how far the tool may pass the setpoint along the desired force (m: free space, nothing pushing back),
     max_force_overtravel: 0.02
+    # the workspace: a box about the scene's support surface (the table top), from
+    # workspace_margin beyond its edges and workspace_depth below it to
+    # workspace_height above it (m).  The surface comes from /sim/workspace, or, on a
+    # robot, from support_surface: [x_min, y_min, z_min, x_max, y_max, z_max] (m, base);
+    # with neither, there is no box.
+    workspace_margin: 0.05
+    workspace_depth: 0.02
+    workspace_height: 0.6
     # and each setpoint's feedforward: linear speed (m/s) and acceleration (m/s^2),
     # angular speed (rad/s) and acceleration (rad/s^2).
     max_setpoint_speed: 0.6

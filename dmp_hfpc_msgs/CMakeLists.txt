@@ -14,6 +14,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ControllerState.msg"
   "msg/PhaseInfo.msg"
   "msg/ExecutionMetrics.msg"
+  "msg/Workspace.msg"
   "srv/ResetScene.srv"
   "srv/StartRecording.srv"
   "srv/StopRecording.srv"

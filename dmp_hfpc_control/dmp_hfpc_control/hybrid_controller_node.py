@@ -3,7 +3,10 @@
 Takes its 1 kHz input per `state_input` (dmp_hfpc_ros.pairing): "arm_state"
 (/arm_state, dmp_hfpc_msgs/ArmState: joint state and F/T reading in one message)
 or "joint_states" (/joint_states paired with the F/T wrench on `wrench_topic`).
-Subscribes /hybrid_controller/command (dmp_hfpc_msgs/HybridCommand).  Publishes
+Subscribes /hybrid_controller/command (dmp_hfpc_msgs/HybridCommand) and, unless the
+parameter `support_surface` gives it (a robot: [x_min, y_min, z_min, x_max, y_max,
+z_max], m, base), /sim/workspace (the scene's support surface, for the envelope's
+workspace box; without either there is no box).  Publishes
 /hybrid_controller/effort_command (JointEffortCommand, state_stamp = the state
 answered) and /hybrid_controller/state (ControllerState, every
 `state_decimation` ticks).  Service /hybrid_controller/set_mode (SetControlMode).
@@ -11,7 +14,7 @@ answered) and /hybrid_controller/state (ControllerState, every
 The law, the modes, the setpoint's evaluation between setpoints, the motion envelope
 (`max_position_error`, `max_setpoint_step`, `max_setpoint_angular_step`,
 `max_tool_speed`, `max_tool_angular_speed`, `max_joint_speed_ratio`, the feedforward
-limits, and what a stop does: `stop_*`) and the setpoint
+limits, the workspace box `workspace_*`, and what a stop does: `stop_*`) and the setpoint
 watchdog are dmp_hfpc.supervisor's; this node converts messages and times things.
 With `sync_setpoints` (lockstep), a state is answered once the F/T reading of the
 same step and, on a setpoint tick (the last setpoint's next_stamp), the setpoint
@@ -31,13 +34,14 @@ import numpy as np
 import pinocchio as pin
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from dmp_hfpc.control import GAIN_NAMES, SETPOINT_EVALUATIONS, HybridCommandSet, HybridGains
 from dmp_hfpc.envelope import ENVELOPE_NAMES, MotionEnvelope
 from dmp_hfpc.robot import ARM_JOINTS, BaxterArm
 from dmp_hfpc.supervisor import SETTABLE_MODES, ControlSupervisor, TickResult
-from dmp_hfpc_msgs.msg import ControllerState, HybridCommand, JointEffortCommand
+from dmp_hfpc_msgs.msg import ControllerState, HybridCommand, JointEffortCommand, Workspace
 from dmp_hfpc_msgs.srv import SetControlMode
 from dmp_hfpc_ros.conversions import command_from_msg, decode, set_wrench, stamp_from_ns, stamp_ns
 from dmp_hfpc_ros.liveliness import announcing
@@ -71,6 +75,7 @@ class HybridControllerNode(Node):
         self.declare_parameter("sync_setpoints", True)
         self.declare_parameter("sync_timeout", 2.0)
         self.declare_parameter("setpoint_evaluation", "extrapolate")
+        self.declare_parameter("support_surface", Parameter.Type.DOUBLE_ARRAY)
         if not local:                  # composed, the process is the simulator's to schedule
             declare_scheduling(self)
         gains = HybridGains.from_parameters({n: self.get_parameter(n).value for n in GAIN_NAMES})
@@ -85,6 +90,16 @@ class HybridControllerNode(Node):
         self.supervisor = ControlSupervisor(self.arm, gains, command_timeout=float(
             self.get_parameter("command_timeout").value), mode=SETTABLE_MODES[initial], evaluation=evaluation,
             envelope=envelope)
+        support = self.get_parameter_or("support_surface", None).value
+        if support is not None and len(support):
+            if len(support) != 6:
+                raise ValueError(f"support_surface needs 6 values [x_min, y_min, z_min, x_max, y_max, z_max] "
+                                 f"(m, base), got {list(support)}")
+            self.supervisor.set_support_surface(support[:3], support[3:])
+            self.get_logger().info(f"workspace about the support surface {list(support)} (parameter)")
+        else:
+            self.create_subscription(Workspace, "/sim/workspace", self._on_workspace, QoSProfile(
+                depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
         self.state_timeout = float(self.get_parameter("state_timeout").value)
         self.decimation = max(1, int(self.get_parameter("state_decimation").value))
         qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
@@ -121,6 +136,16 @@ class HybridControllerNode(Node):
         self.get_logger().info(f"hybrid controller up, mode {initial}, Kf {gains.kf[2]}, KI {gains.ki[2]}, "
                                f"setpoints {evaluation}, " + ("in sync with the simulator's steps" if self.sync
                                                               else "answering at once"))
+
+    def _on_workspace(self, msg: Workspace) -> None:
+        lo, hi = msg.support_min, msg.support_max
+        try:
+            self.supervisor.set_support_surface([lo.x, lo.y, lo.z], [hi.x, hi.y, hi.z])
+        except ValueError as exc:
+            self.get_logger().error(f"/sim/workspace ignored: {exc}")
+            return
+        self.get_logger().info(f"workspace about the {msg.scene} scene's support surface "
+                               f"[{lo.x:.3f}, {lo.y:.3f}, {lo.z:.3f}]-[{hi.x:.3f}, {hi.y:.3f}, {hi.z:.3f}] m")
 
     def _keep_finite(self, reading: np.ndarray) -> np.ndarray:
         """The reading, or the last finite one if it holds a NaN or inf (logged)."""

@@ -11,7 +11,9 @@ and, for monitoring, every `monitor_decimation` steps: /ft_sensor/wrench_filtere
   frame base, ground truth force on the scene);
 once a second /sim/real_time_factor (std_msgs/Float64), and every `timing_window`
 steps /sim/timing (the step period's statistics).  A topic that nobody subscribes is
-not published.
+not published.  /sim/workspace (dmp_hfpc_msgs/Workspace, transient local): the
+scene's support surface, at start-up and after each reset_scene, for the controller's
+workspace box.
 Subscribes /hybrid_controller/effort_command (dmp_hfpc_msgs/JointEffortCommand).
 Services: /sim/reset_scene (ResetScene), /sim/run_demonstration (RunDemonstration),
   /ft_sensor/tare (std_srvs/Trigger).  reset_scene is refused while the controller
@@ -44,7 +46,7 @@ import rclpy
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
@@ -56,7 +58,7 @@ from dmp_hfpc.robot import ARM_JOINTS
 from dmp_hfpc.simulation import SimSession
 from dmp_hfpc.supervisor import GRAVITY_COMPENSATION, HYBRID, MODE_NAMES
 from dmp_hfpc.world import SceneConfig
-from dmp_hfpc_msgs.msg import ArmState, JointEffortCommand
+from dmp_hfpc_msgs.msg import ArmState, JointEffortCommand, Workspace
 from dmp_hfpc_msgs.srv import ResetScene, RunDemonstration
 from dmp_hfpc_ros.conversions import decode, efforts_in_order, set_wrench, stamp_from_seconds, stamp_ns
 from dmp_hfpc_ros.pairing import ARM_STATE_TOPIC
@@ -134,6 +136,8 @@ class SimBridge(Node):
         self.pub_contact = self.create_publisher(WrenchStamped, "/sim/contact_wrench", qos)
         self.pub_rtf = self.create_publisher(Float64, "/sim/real_time_factor", qos)
         self.pub_timing = self.create_publisher(Float64MultiArray, "/sim/timing", qos)
+        self.pub_workspace = self.create_publisher(Workspace, "/sim/workspace", QoSProfile(
+            depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
         self.command_topic = "/hybrid_controller/effort_command"
         # Lockstep takes every command in order; realtime only the newest: a backlog of
         # old ones would drive the arm with torques for where it was.
@@ -153,8 +157,21 @@ class SimBridge(Node):
         self._msgs = self._preallocate()
         if scheduled := apply_scheduling(self):
             self.get_logger().info(f"process scheduling: {scheduled}")
+        self._publish_workspace()
         self.get_logger().info(f"simulating {cfg.scene} ({cfg.surface}, table {cfg.table_height} m) in "
                                f"{self.mode} mode at {self.rate:.0f} Hz")
+
+    def _publish_workspace(self) -> None:
+        """The scene's support surface on /sim/workspace (latched), for the controller's box."""
+        cfg = self.session.cfg
+        msg = Workspace()
+        msg.header.stamp = stamp_from_seconds(self.session.world.time)
+        msg.header.frame_id = "base"
+        msg.scene = cfg.scene
+        lower, upper = cfg.support_surface
+        msg.support_min.x, msg.support_min.y, msg.support_min.z = (float(v) for v in lower)
+        msg.support_max.x, msg.support_max.y, msg.support_max.z = (float(v) for v in upper)
+        self.pub_workspace.publish(msg)
 
     def _param(self, name: str):
         return self.get_parameter(name).value
@@ -362,6 +379,7 @@ class SimBridge(Node):
             pose = request.start_pose or ("bowl" if new_cfg.scene == "bowl" else str(self._param("start_pose")))
             self.session.reset(new_cfg, pose, joints)
             self._replaced()
+            self._publish_workspace()
         except (ValueError, TypeError) as exc:
             response.success, response.message = False, f"reset_scene refused: {exc}"
             return response

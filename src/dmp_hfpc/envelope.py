@@ -37,6 +37,14 @@ libfranka's limit and discontinuity checks.
   acceleration is within every other limit, and its one tick of saturated torques threw
   the tool past 0.6 m/s before the speed limit could see it.
 
+- workspace_margin, workspace_depth, workspace_height (m): a box about the scene's
+  support surface (world.SceneConfig.support_surface: the table top, which the bowl
+  stands on), from workspace_margin beyond its edges and workspace_depth below it to
+  workspace_height above it, that the tool must stay in.  The host gives the surface
+  (the simulator's /sim/workspace, or a robot's parameter); without one there is no box.
+  The other limits bound steps and rates: a setpoint that walks slowly off the table's
+  edge passes all of them.
+
 What a stop does (the supervisor's SAFETY_STOP, for a violation and for the force limit
 alike): it brakes the joints, with gravity compensated and `stop_damping` (N m s/rad)
 taken implicitly (robot.BaxterArm.braking_torque), until every joint is slower than
@@ -77,6 +85,9 @@ class MotionEnvelope:
     stop_stiffness: float = 100.0         # N m/rad
     stop_rest_speed: float = 0.01         # rad/s
     max_force_overtravel: float = 0.02    # m
+    workspace_margin: float = 0.05        # m beyond the support surface's edges (x, y)
+    workspace_depth: float = 0.02         # m below it
+    workspace_height: float = 0.6         # m above it
     max_setpoint_angular_step: float = 0.01   # rad between setpoints
     max_setpoint_speed: float = 0.6       # m/s
     max_setpoint_acceleration: float = 20.0          # m/s^2
@@ -132,6 +143,21 @@ class MotionEnvelope:
         if not force_overtravel <= self.max_force_overtravel:
             return (f"motion envelope: tool {force_overtravel * 1e3:.1f} mm past the setpoint along the desired "
                     f"force, nothing pushing back (limit {self.max_force_overtravel * 1e3:.1f} mm)")
+        return ""
+
+    def workspace_violation(self, tool_position, support) -> str:
+        """'' when the tool's position (3,), base (m), is inside the workspace box about
+        the support surface `support` (its lower and upper corners (3,), base, m; None:
+        no box), else the axis and the value that left it."""
+        if support is None:
+            return ""
+        lower, upper = support
+        low = (lower[0] - self.workspace_margin, lower[1] - self.workspace_margin, lower[2] - self.workspace_depth)
+        high = (upper[0] + self.workspace_margin, upper[1] + self.workspace_margin, upper[2] + self.workspace_height)
+        for axis, p, a, b in zip("xyz", tool_position, low, high):
+            if not a <= p <= b:                                  # NaN fails too
+                return (f"motion envelope: tool at {axis} = {p:.3f} m, outside the workspace "
+                        f"[{a:.3f}, {b:.3f}] m about the support surface")
         return ""
 
     def joint_speed_violation(self, dq, velocity_limit, names) -> str:

@@ -275,6 +275,7 @@ def execute_task(session: SimSession, task: Task, extensions: Extensions | None 
     session.reset(joint_positions=q0)
     supervisor = ControlSupervisor(arm, gains or HybridGains(), DT, command_timeout, mode=HOLD,
                                    evaluation=evaluation, envelope=envelope)
+    supervisor.set_support_surface(*session.cfg.support_surface)
 
     def tick(on_state=None) -> None:
         st = session.state()

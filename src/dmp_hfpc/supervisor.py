@@ -84,6 +84,7 @@ class ControlSupervisor:
         self.controller = (HybridController if reference_law else CompiledHybridController)(arm, gains, dt, posture)
         self.command_timeout = command_timeout
         self.envelope = envelope
+        self._support: tuple[np.ndarray, np.ndarray] | None = None    # the workspace box's surface (set_support_surface)
         self._last_setpoint: np.ndarray | None = None   # the last HYBRID tick's setpoint position (m)
         self._last_setpoint_t = 0.0                     # s, that tick's time
         # The setpoint followed last in HYBRID and its stamp (s); None: none since the
@@ -231,7 +232,8 @@ class ControlSupervisor:
                           f"{gains.force_limit_window * 1e3:.0f} ms) above the limit {gains.force_limit:.1f} N")
             elif not stale:
                 reason = (self._feedforward_violation or self._envelope_violation(out, cmd, t)
-                          or self.envelope.joint_speed_violation(dq, self.arm.velocity_limit, ARM_JOINTS))
+                          or self.envelope.joint_speed_violation(dq, self.arm.velocity_limit, ARM_JOINTS)
+                          or self.envelope.workspace_violation(self.arm.tool_pose().translation, self._support))
             if reason:
                 self.mode = SAFETY_STOP
                 self.safety_reason = reason
@@ -239,6 +241,21 @@ class ControlSupervisor:
                 self.controller.reset_integral()
                 return self._stopping(q, dq)
         return TickResult(out.tau, out, cmd, self.mode, stale, self.safety_reason)
+
+    def set_support_surface(self, lower, upper) -> None:
+        """The scene's support surface, its lower and upper corners (3,), base (m), about
+        which the envelope keeps its workspace box (envelope.MotionEnvelope.workspace_*);
+        ValueError unless both are finite and lower <= upper."""
+        lower, upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
+        if lower.shape != (3,) or upper.shape != (3,) or not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper))):
+            raise ValueError(f"a support surface needs two finite corners (3,), got {lower} and {upper}")
+        if np.any(lower > upper):
+            raise ValueError(f"the support surface's lower corner {lower} is above its upper corner {upper} on some axis")
+        self._support = (lower.copy(), upper.copy())
+
+    @property
+    def support_surface(self) -> tuple[np.ndarray, np.ndarray] | None:
+        return self._support
 
     def _stopping(self, q: np.ndarray, dq: np.ndarray) -> TickResult:
         """SAFETY_STOP's torques: brake the joints until every one is slower than

@@ -88,6 +88,14 @@ class SceneConfig:
         return self.table_height - BASE_HEIGHT
 
     @property
+    def support_surface(self) -> tuple[np.ndarray, np.ndarray]:
+        """The table top, where every scene's work happens (the bowl stands on it): its
+        lower and upper corners (3,), base frame (m); both at the top's height."""
+        (cx, cy), (sx, sy) = self.table_center, self.table_size
+        return (np.array([cx - sx / 2, cy - sy / 2, self.surface_z]),
+                np.array([cx + sx / 2, cy + sy / 2, self.surface_z]))
+
+    @property
     def bowl_sphere(self) -> tuple[np.ndarray, float]:
         """The bowl's sphere: centre (3,) in base and the radius of its inner surface (m).
 

@@ -176,13 +176,13 @@ def _command(stamp_ns: int, position, quaternion=(0.0, 0.0, 0.0, 1.0), selection
     return m
 
 
-def _hybrid_with_a_publisher(start_node, sim, rclpy_node):
+def _hybrid_with_a_publisher(start_node, sim, rclpy_node, *params):
     """A controller in hybrid mode answering at once, the tool pose at Q and a command
     publisher: (controller, base_T_tool, the tool's quaternion (x, y, z, w), publisher)."""
     import pinocchio as pin
     from dmp_hfpc_msgs.msg import HybridCommand
     from rclpy.qos import QoSProfile, ReliabilityPolicy
-    ctl = _controller(start_node, "initial_mode:=hybrid", "sync_setpoints:=false", "command_timeout:=100.0")
+    ctl = _controller(start_node, "initial_mode:=hybrid", "sync_setpoints:=false", "command_timeout:=100.0", *params)
     _wait_for_controller(sim)
     arm = BaxterArm()
     arm.update(Q, np.zeros(7))
@@ -244,6 +244,61 @@ def test_a_setpoint_a_metre_away_is_a_safety_stop_that_holds_the_measured_pose(s
     finally:
         rclpy_node.destroy_publisher(pub)
     assert ctl.alive()
+
+
+def _stops_outside_the_workspace(sim, ctl, pub, here, tool_xyzw) -> str:
+    """Command the tool's own pose and step until the safety stop; its reason."""
+    from dmp_hfpc_msgs.msg import ControllerState
+    pub.publish(_command(sim.k * 1_000_000, here.translation, tool_xyzw))
+    sim.spin_until(lambda: sim.states[sim.step()].mode == ControllerState.MODE_SAFETY_STOP, "the safety stop")
+    return sim.states[max(sim.states)].safety_reason
+
+
+def test_the_workspace_comes_from_the_simulators_scene(start_node, sim, rclpy_node):
+    """Following the tool's own pose, the controller runs on until /sim/workspace gives
+    it a support surface whose box leaves the tool outside; then it stops, naming the axis."""
+    from dmp_hfpc_msgs.msg import ControllerState, Workspace
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    ctl, here, tool_xyzw, pub = _hybrid_with_a_publisher(start_node, sim, rclpy_node)
+    scene = rclpy_node.create_publisher(Workspace, "/sim/workspace", QoSProfile(
+        depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    try:
+        pub.publish(_command(sim.k * 1_000_000, here.translation, tool_xyzw))
+        sim.spin_until(lambda: sim.states[sim.step()].position_error.z == 0.0, "the controller following")
+        for _ in range(50):
+            assert sim.states[sim.step()].mode == ControllerState.MODE_HYBRID
+        msg = Workspace(scene="table")
+        p = here.translation
+        msg.support_min.x, msg.support_min.y, msg.support_min.z = p[0] - 0.2, p[1] - 0.2, p[2] + 0.1   # above the tool
+        msg.support_max.x, msg.support_max.y, msg.support_max.z = p[0] + 0.2, p[1] + 0.2, p[2] + 0.1
+        scene.publish(msg)
+        reason = _stops_outside_the_workspace(sim, ctl, pub, here, tool_xyzw)
+        assert reason == (f"motion envelope: tool at z = {p[2]:.3f} m, outside the workspace "
+                          f"[{p[2] + 0.08:.3f}, {p[2] + 0.7:.3f}] m about the support surface"), reason
+        assert "workspace about the table scene's support surface" in ctl.output()
+    finally:
+        rclpy_node.destroy_publisher(pub)
+        rclpy_node.destroy_publisher(scene)
+    assert ctl.alive()
+
+
+def test_a_robots_workspace_is_a_parameter(start_node, sim, rclpy_node):
+    arm = BaxterArm()
+    arm.update(Q, np.zeros(7))
+    p = arm.tool_pose().translation
+    surface = [p[0] + 0.1, p[1] - 0.2, p[2] - 0.1, p[0] + 0.5, p[1] + 0.2, p[2] - 0.1]    # the tool 5 cm short in x
+    ctl, here, tool_xyzw, pub = _hybrid_with_a_publisher(
+        start_node, sim, rclpy_node, f"support_surface:=[{', '.join(f'{v:.6f}' for v in surface)}]")
+    try:
+        reason = _stops_outside_the_workspace(sim, ctl, pub, here, tool_xyzw)
+        assert reason.startswith(f"motion envelope: tool at x = {p[0]:.3f} m, outside the workspace"), reason
+    finally:
+        rclpy_node.destroy_publisher(pub)
+    assert ctl.alive()
+    bad = start_node(["ros2", "run", "dmp_hfpc_control", "hybrid_controller", "--ros-args", "-r",
+                      "__node:=bad_controller", "-p", "support_surface:=[0.0, 1.0]"], "bad_controller")
+    assert bad.proc.wait(timeout=60) != 0
+    assert "support_surface needs 6 values" in bad.output()
 
 
 def test_a_silent_simulator_trips_the_state_watchdog(start_node, sim):

@@ -194,18 +194,20 @@ def test_orientation_jumps_between_setpoints_stop_and_a_turning_course_does_not(
 
 
 def _in_mujoco(start: np.ndarray, setpoint, envelope: MotionEnvelope = MotionEnvelope(), ticks: int = 300,
-               every: int = 4):
+               every: int = 4, support=None):
     """The supervisor in HYBRID on the MuJoCo arm, started at rest with the tool at start
     (3,) m, base; setpoint(here) -> the HybridCommandSet sent every `every` ticks, here the
-    tool's starting pose.  (How far the tool went, m; the first stopped tick's result or
-    None; the last tick's result; at the first stopped tick, the joints' (q, dq) and how
-    far the tool had gone, or None.)"""
+    tool's starting pose; support: the workspace's support surface, or none.  (How far
+    the tool went, m; the first stopped tick's result or None; the last tick's result;
+    at the first stopped tick, the joints' (q, dq) and how far the tool had gone, or None.)"""
     from dmp_hfpc.simulation import start_configuration
     from dmp_hfpc.world import World
     world = World()
     q0 = start_configuration(BaxterArm(), start)
     world.reset(q0)
     sup = ControlSupervisor(BaxterArm(), posture=q0, mode=HYBRID, envelope=envelope)
+    if support is not None:
+        sup.set_support_surface(*support)
     t, farthest, stopped, here, at_stop = 0.0, 0.0, None, None, None
     for k in range(ticks):
         q, dq = world.joint_positions(), world.joint_velocities()
@@ -357,3 +359,51 @@ def test_a_stop_brakes_the_joints_to_rest_where_the_cartesian_hold_threw_the_arm
     assert stopped is not None and "motion envelope: joint right_s0 at 1.50 rad/s" in stopped.safety_reason
     assert last.mode == SAFETY_STOP and np.linalg.norm(last.output.tool_twist) < envelope.stop_rest_speed
     assert farthest < gone + _braking_distance(envelope, q, dq) + 1e-3, (farthest, gone)
+
+
+def test_the_workspace_is_a_box_about_the_support_surface():
+    env = MotionEnvelope()
+    support = (np.array([0.35, -0.80, -0.16]), np.array([1.05, 0.10, -0.16]))
+    assert env.workspace_violation([0.7, -0.35, 0.0], None) == ""
+    assert env.workspace_violation([0.7, -0.35, -0.16 - 0.019], support) == ""
+    assert env.workspace_violation([0.35 - 0.049, 0.10 + 0.049, -0.16 + 0.599], support) == ""
+    for p, axis, value, low, high in (([0.7, -0.35, -0.181], "z", -0.181, -0.18, 0.44),
+                                      ([0.7, -0.35, 0.441], "z", 0.441, -0.18, 0.44),
+                                      ([0.299, -0.35, 0.0], "x", 0.299, 0.30, 1.10),
+                                      ([0.7, 0.151, 0.0], "y", 0.151, -0.85, 0.15)):
+        assert env.workspace_violation(p, support) == (
+            f"motion envelope: tool at {axis} = {value:.3f} m, outside the workspace [{low:.3f}, {high:.3f}] m "
+            "about the support surface")
+    assert "outside the workspace" in env.workspace_violation([np.nan, -0.35, 0.0], support)
+    sup = ControlSupervisor(BaxterArm())
+    with pytest.raises(ValueError, match="lower corner .* above its upper corner"):
+        sup.set_support_surface([0.0, 0.0, 0.0], [1.0, -1.0, 0.0])
+    with pytest.raises(ValueError, match="two finite corners"):
+        sup.set_support_surface([0.0, np.nan, 0.0], [1.0, 1.0, 0.0])
+
+
+def test_a_setpoint_walking_off_the_tables_edge_stops_at_the_workspace():
+    """In MuJoCo: the setpoint walks at 0.1 m/s along +y, 0.2 m above the table, past
+    its edge (y = 0.10 m) to y = 0.18 m.  Every other limit bounds steps and rates,
+    which this walk keeps: without the box it never stops.  With it, it stops as the
+    tool crosses y = 0.15 m (workspace_margin), and the brake holds the tool within
+    1 cm of there."""
+    from dmp_hfpc.world import SceneConfig
+    cfg = SceneConfig()
+    lower, upper = cfg.support_surface
+    face = upper[1] + MotionEnvelope().workspace_margin
+    start = np.array([0.7, -0.1, cfg.surface_z + 0.2])
+    ticks = [0]
+
+    def walking(here):
+        ticks[0] += 4
+        return HybridCommandSet(pose=_moved(here, [0.0, min(1e-4 * ticks[0], 0.18 - start[1]), 0.0]))
+
+    free = _in_mujoco(start, walking, ticks=3600)
+    assert free[1] is None, free[1].safety_reason
+    assert free[0] > face - start[1] + 0.025                                  # it went on, to 0.18
+    ticks[0] = 0
+    farthest, stopped, last, at_stop = _in_mujoco(start, walking, ticks=3600, support=(lower, upper))
+    assert stopped is not None and "tool at y = 0.150 m, outside the workspace" in stopped.safety_reason
+    assert last.mode == SAFETY_STOP
+    assert farthest < face - start[1] + 0.01
