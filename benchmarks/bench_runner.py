@@ -2,16 +2,20 @@
 1 kHz tick's time goes (state, the run, kinematics, wrench, supervisor and control
 law, physics), timed inside simulation.execute_task.  Prints figures; asserts nothing.
 
-usage (repository root, after source scripts/env.sh): python -m benchmarks.bench_runner
+usage (repository root, after source scripts/env.sh): python -m benchmarks.bench_runner [--workers N]
+(--workers: also a sweep's wall time serial and in N processes)
 """
 from __future__ import annotations
 
+import argparse
+import os
 import time
 from collections import defaultdict
 
 from dmp_hfpc import simulation, supervisor, task_run
 from dmp_hfpc.experiments.catalogue import EXPERIMENTS
 from dmp_hfpc.experiments.runner import Runner
+from dmp_hfpc.experiments.sweep import run_experiments
 from dmp_hfpc.robot import BaxterArm
 
 # The loop's parts as simulation.execute_task calls them, timed in place (no copy of the loop).
@@ -46,7 +50,27 @@ def tick_breakdown(runner: Runner) -> tuple[dict[str, float], int]:
     return {k: v / ticks * 1e6 for k, v in spent.items()}, ticks
 
 
+def sweep_speedup(workers: int) -> None:
+    """The high table's nine conditions, seed 0, serial and in `workers` processes: wall
+    times in one run and their ratio (the processes' start and imports included)."""
+    experiments = [EXPERIMENTS["high_table"]]
+    walls = {}
+    for n in (1, workers):
+        runner = Runner()
+        for setup in experiments[0].setups.values():
+            runner.learned(setup)               # learning is not the sweep's to time
+        t0 = time.perf_counter()
+        sweeps = run_experiments(experiments, seeds=1, runner=runner, workers=n, progress=False)
+        walls[n] = time.perf_counter() - t0
+        print(f"sweep of {len(sweeps[0].trials)} trials with {n} worker(s): {walls[n]:.1f} s wall")
+    print(f"speed-up with {workers} workers: {walls[1] / walls[workers]:.2f}x on {os.cpu_count()} cores")
+
+
 def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--workers", type=int, default=0,
+                        help="also time a sweep serial against this many worker processes")
+    args = parser.parse_args()
     runner = Runner()
     for name, setup, cond in (("slide", "sandpaper", "learned"), ("high_table", "table_0.80", "ours tau=4"),
                               ("bowl", "bowl", "learned")):
@@ -61,6 +85,8 @@ def main() -> None:
           "kinematics and wrench, which are also counted on their lines):")
     for k, v in parts.items():
         print(f"  {k:28s} {v:7.1f}")
+    if args.workers > 1:
+        sweep_speedup(args.workers)
 
 
 if __name__ == "__main__":

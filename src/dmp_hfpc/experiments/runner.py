@@ -159,6 +159,19 @@ class Runner:
             raise ValueError(f"setpoint evaluation must be one of {SETPOINT_EVALUATIONS}, got {self.evaluation!r}")
         self.arm = BaxterArm()
         self._learned: dict = {}
+        self._settings = {"config_dir": config_dir, "setpoint_rate": setpoint_rate, "evaluation": evaluation}
+
+    def settings(self) -> dict:
+        """The arguments that build a Runner like this one (for worker processes)."""
+        return dict(self._settings)
+
+    def learned_tasks(self) -> dict:
+        """What learned() has cached: {(script, demo scene): (task, demonstration)}."""
+        return dict(self._learned)
+
+    def adopt(self, learned: dict) -> None:
+        """Take demonstrations and tasks learned by another Runner (learned_tasks())."""
+        self._learned.update(learned)
 
     def learned(self, setup: Setup) -> tuple[Task, Demonstration]:
         key = (setup.script, setup.demo_scene)

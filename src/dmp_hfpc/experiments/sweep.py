@@ -1,18 +1,48 @@
-"""An experiment over seeds: every setup x condition x seed, with a progress bar.
+"""Experiments over seeds: every setup x condition x seed, with a progress bar, in
+this process or in worker processes (run_experiments' workers).
 
 Seed 0 is the nominal trial; seeds 1.. perturb the start pose, table height,
-friction and sensor noise (runner.Perturbation).  The summary keeps the mean
-and standard deviation over seeds of every metric.
+friction and sensor noise (runner.Perturbation).  The summary keeps, of every
+metric over seeds, the mean, the standard deviation and the mean's 95 % interval
+(Stat).
 """
 from __future__ import annotations
 
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
+from scipy import stats
 from tqdm import tqdm
 
 from .catalogue import Experiment
 from .runner import Perturbation, Runner, TrialResult
+
+
+class Stat(NamedTuple):
+    """A metric over seeds: mean, standard deviation (ddof 1), and the mean's 95 %
+    interval from Student's t (nan with fewer than two finite values), of n values."""
+
+    mean: float
+    std: float
+    low: float
+    high: float
+    n: int
+
+    @classmethod
+    def of(cls, values) -> "Stat":
+        v = np.asarray(values, dtype=float)
+        v = v[np.isfinite(v)]
+        if not len(v):
+            return cls(float("nan"), float("nan"), float("nan"), float("nan"), 0)
+        mean = float(v.mean())
+        if len(v) < 2:
+            return cls(mean, float("nan"), float("nan"), float("nan"), 1)
+        std = float(v.std(ddof=1))
+        half = float(stats.t.ppf(0.975, len(v) - 1)) * std / np.sqrt(len(v))
+        return cls(mean, std, mean - half, mean + half, len(v))
 
 
 @dataclass
@@ -21,14 +51,11 @@ class SweepResult:
     trials: list[TrialResult]
 
     def summary(self) -> dict:
-        """{setup: {condition: {metric: (mean, std)}}} over seeds (nan-aware)."""
+        """{setup: {condition: {metric: Stat}}} over seeds (the finite values)."""
         out: dict = {}
         for setup, cond, trials in self._groups():
             keys = trials[0].metrics.keys()
-            out.setdefault(setup, {})[cond] = {
-                k: (float(np.nanmean(v)) if np.any(np.isfinite(v)) else float("nan"),
-                    float(np.nanstd(v)) if np.any(np.isfinite(v)) else float("nan"))
-                for k in keys for v in [np.array([t.metrics[k] for t in trials], dtype=float)]}
+            out.setdefault(setup, {})[cond] = {k: Stat.of([t.metrics[k] for t in trials]) for k in keys}
         return out
 
     def statuses(self) -> dict:
@@ -48,16 +75,62 @@ class SweepResult:
             yield setup, cond, trials
 
 
-def run_experiment(experiment: Experiment, seeds: int = 3, runner: Runner | None = None,
-                   progress: bool = True) -> SweepResult:
+def _jobs(experiments: list[Experiment], seeds: int) -> list[tuple]:
+    """(experiment name, setup name, setup, condition, seed) of every trial, in report order."""
+    return [(e.name, name, setup, cond, seed) for e in experiments for name, setup in e.setups.items()
+            for cond in e.conditions for seed in range(seeds)]
+
+
+_worker_runner: Runner | None = None
+
+
+def _start_worker(settings: dict, learned: dict) -> None:
+    global _worker_runner
+    _worker_runner = Runner(**settings)
+    _worker_runner.adopt(learned)
+
+
+def _trial(runner: Runner, job: tuple) -> TrialResult:
+    _, name, setup, condition, seed = job
+    result = runner.run(setup, condition, Perturbation.draw(seed))
+    result.setup = name
+    return result
+
+
+def _worker_trial(job: tuple) -> TrialResult:
+    return _trial(_worker_runner, job)
+
+
+def run_experiments(experiments: list[Experiment], seeds: int = 3, runner: Runner | None = None,
+                    workers: int = 1, progress: bool = True) -> list[SweepResult]:
+    """Every trial of the experiments, over seeds 0..seeds-1, with a progress bar (trials
+    done, ETA).  workers > 1 runs the trials in that many processes, each with a Runner
+    of the same settings and the demonstrations and tasks learned here first, so a
+    trial computes what it would in this process: the results are --workers 1's."""
     runner = runner or Runner()
-    jobs = [(name, setup, cond, seed) for name, setup in experiment.setups.items()
-            for cond in experiment.conditions for seed in range(seeds)]
-    trials = []
-    bar = tqdm(jobs, desc=experiment.name, unit="run", disable=not progress)
-    for name, setup, cond, seed in bar:
-        bar.set_postfix_str(f"{name} / {cond.label} / seed {seed}")
-        result = runner.run(setup, cond, Perturbation.draw(seed))
-        result.setup = name
-        trials.append(result)
-    return SweepResult(experiment, trials)
+    if workers < 1:
+        raise ValueError(f"workers must be at least 1, got {workers}")
+    jobs = _jobs(experiments, seeds)
+    bar = tqdm(total=len(jobs), desc="trials", unit="trial", disable=not progress)
+    if workers == 1:
+        trials = []
+        for job in jobs:
+            bar.set_postfix_str(f"{job[0]} / {job[1]} / {job[3].label} / seed {job[4]}")
+            trials.append(_trial(runner, job))
+            bar.update()
+    else:
+        for e in experiments:                      # learned once, here; the workers adopt them
+            for setup in e.setups.values():
+                runner.learned(setup)
+        context = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(workers, mp_context=context, initializer=_start_worker,
+                                 initargs=(runner.settings(), runner.learned_tasks())) as pool:
+            futures = [pool.submit(_worker_trial, job) for job in jobs]
+            for _ in as_completed(futures):
+                bar.update()
+            trials = [f.result() for f in futures]
+    bar.close()
+    by_experiment: dict[str, list[TrialResult]] = {e.name: [] for e in experiments}
+    for job, trial in zip(jobs, trials):
+        by_experiment[job[0]].append(trial)
+    return [SweepResult(e, by_experiment[e.name]) for e in experiments]
