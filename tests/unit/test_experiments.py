@@ -93,3 +93,15 @@ def test_the_runner_reads_the_controllers_gains():
 def test_scene_friction_scale_is_validated():
     with pytest.raises(ValueError, match="friction_scale"):
         SceneConfig(friction_scale=-1.0)
+
+
+def test_a_stat_is_the_mean_with_students_95_percent_interval():
+    from dmp_hfpc.experiments.sweep import Stat
+    s = Stat.of([1.0, 2.0, 3.0, 4.0, float("nan")])          # the finite values: n 4, mean 2.5, s 1.291
+    assert (s.mean, s.n) == (2.5, 4)
+    assert s.std == pytest.approx(np.sqrt(5 / 3), rel=1e-12)
+    half = 3.182446305284263 * np.sqrt(5 / 3) / 2            # t(0.975, 3) s / sqrt 4
+    assert (s.low, s.high) == (pytest.approx(2.5 - half, rel=1e-12), pytest.approx(2.5 + half, rel=1e-12))
+    one = Stat.of([7.0])
+    assert one.mean == 7.0 and one.n == 1 and np.isnan(one.std) and np.isnan(one.low)
+    assert Stat.of([float("nan")]).n == 0 and np.isnan(Stat.of([]).mean)

@@ -26,7 +26,8 @@ STRAIGHT_DOWN = DemoScript("straight_down", push_force=2.0, drop_height=0.10)
 ANGLED = DemoScript("angled", approach_time=8.0)
 TAUS = (2.0, 4.0, 6.0)
 
-# Summary: {setup: {condition: {metric: (mean, std)}}}; plus {setup: {condition: [status]}}.
+# Summary: {setup: {condition: {metric: sweep.Stat (mean, std, 95 % interval)}}}; plus
+# {setup: {condition: [status]}}.
 Summary = dict
 
 

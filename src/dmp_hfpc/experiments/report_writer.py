@@ -1,5 +1,6 @@
 """The report folder: report.md (a section per experiment, metric tables with
-mean +- std over seeds, the verdict table) and its PNG figures."""
+mean +- std and the mean's 95 % interval over seeds, the verdict table) and its PNG
+figures."""
 from __future__ import annotations
 
 import platform
@@ -10,7 +11,7 @@ import numpy as np
 
 from .. import report as plots
 from .measures import frame_forces
-from .sweep import SweepResult
+from .sweep import Stat, SweepResult
 
 TABLE = [("pose_error_rms", "pose error RMS (mm)", 1e3), ("pose_error_max", "pose error max (mm)", 1e3),
          ("orientation_error_rms", "orientation error RMS (deg)", 180 / np.pi),
@@ -35,8 +36,9 @@ def _table(summary: dict, statuses: dict) -> str:
         for key, label, scale in TABLE:
             cells = []
             for n in names:
-                mean, std = conds[n].get(key, (float("nan"), float("nan")))
-                cells.append("n/a" if not np.isfinite(mean) else f"{mean * scale:.2f} ± {std * scale:.2f}")
+                st = conds[n].get(key, Stat.of([]))
+                cells.append("n/a" if not np.isfinite(st.mean) else f"{st.mean * scale:.2f}" if st.n < 2 else
+                             f"{st.mean * scale:.2f} ± {st.std * scale:.2f} [{st.low * scale:.2f}, {st.high * scale:.2f}]")
             lines.append(f"| {label} | " + " | ".join(cells) + " |")
         lines.append("| runs (status) | " + " | ".join(
             ", ".join(f"{s} x{statuses[setup][n].count(s)}" for s in sorted(set(statuses[setup][n])))
@@ -90,7 +92,8 @@ def write_report(sweeps: list[SweepResult], out: str | Path, seeds: int, schedul
             f"Generated {time.strftime('%Y-%m-%d %H:%M:%S')} on {platform.node()} by "
             f"`python -m dmp_hfpc.experiments`, {seeds} seed(s) per condition (seed 0 nominal; "
             "the others perturb the start pose by 3 mm, the table height by 2 mm, the friction by 5 % "
-            "and reseed the sensor noise). Values are mean ± std over seeds."
+            "and reseed the sensor noise). Values are mean ± standard deviation over seeds, with the "
+            "mean's 95 % interval (Student's t) in brackets; the verdicts read the means."
             + (f" {schedule}." if schedule else ""), "",
             "## Verdicts", ""] + verdicts + [""] + sections
     path = out / "report.md"
