@@ -141,10 +141,9 @@ def test_bag_opens_with_rosbags_and_counts_match(demo_bag):
     assert counts["/joint_states"] == len(stamps)
 
 
-@pytest.mark.xfail(strict=False, reason="known limit: /recorder/start waits until its subscriptions have "
-                   "matched the publishers it sees, but cannot see whether each publisher has matched them "
-                   "(before the wait: seen 1.05 s into the demonstration under load)")
 def test_the_bag_starts_before_the_demonstration(demo_bag):
+    """/recorder/start answers once the joint states and the wrench have reached the bag
+    (with matched subscriptions alone: seen 1.05 s into the demonstration under load)."""
     bag, _, demo = demo_bag
     with AnyReader([bag]) as reader:
         first = next(reader.deserialize(raw, c.msgtype).header.stamp for c, _, raw in reader.messages()
