@@ -51,8 +51,8 @@ def tick_breakdown(runner: Runner) -> tuple[dict[str, float], int]:
 
 
 def sweep_speedup(workers: int) -> None:
-    """The high table's nine conditions, seed 0, serial and in `workers` processes: wall
-    times in one run and their ratio (the processes' start and imports included)."""
+    """The high table's nine conditions, seeds 0-2, serial and in `workers` processes:
+    wall times in one run and their ratio (the processes' start and imports included)."""
     experiments = [EXPERIMENTS["high_table"]]
     walls = {}
     for n in (1, workers):
@@ -60,7 +60,7 @@ def sweep_speedup(workers: int) -> None:
         for setup in experiments[0].setups.values():
             runner.learned(setup)               # learning is not the sweep's to time
         t0 = time.perf_counter()
-        sweeps = run_experiments(experiments, seeds=1, runner=runner, workers=n, progress=False)
+        sweeps = run_experiments(experiments, seeds=3, runner=runner, workers=n, progress=False)
         walls[n] = time.perf_counter() - t0
         print(f"sweep of {len(sweeps[0].trials)} trials with {n} worker(s): {walls[n]:.1f} s wall")
     print(f"speed-up with {workers} workers: {walls[1] / walls[workers]:.2f}x on {os.cpu_count()} cores")
