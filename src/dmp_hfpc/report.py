@@ -147,3 +147,26 @@ def plot_frame_forces(forces: dict[str, np.ndarray], times: np.ndarray, path: st
         ax.legend(loc="upper right", fontsize=8, ncol=3)
     np.atleast_1d(axes)[-1].set_xlabel("time (s)")
     return _save(fig, path, title)
+
+
+def plot_robustness_map(offsets, taus, success: dict[str, np.ndarray], impact: dict[str, np.ndarray],
+                        names: dict[str, str], path: str | Path) -> Path:
+    """Heatmaps over table offset (m, rows) and tau (s, columns), one column of plots per
+    method (names: key -> title): the success rate (top) and the filtered impact (N,
+    bottom; one colour scale for all methods), each (len(offsets), len(taus))."""
+    path = _new_file(path)
+    fig, axes = plt.subplots(2, len(names), figsize=(4 * len(names), 6.5), squeeze=False)
+    finite = [v[np.isfinite(v)] for v in impact.values()]
+    peak = max([float(v.max()) for v in finite if len(v)] or [1.0])
+    for k, (key, name) in enumerate(names.items()):
+        for row, (data, label, vmax, cmap) in enumerate(((success[key], "success rate", 1.0, "RdYlGn"),
+                                                         (impact[key], "filtered impact (N)", peak, "magma"))):
+            ax = axes[row, k]
+            im = ax.imshow(data, origin="lower", aspect="auto", vmin=0.0, vmax=vmax, cmap=cmap)
+            ax.set_xticks(range(len(taus)), [f"{t:g}" for t in taus])
+            ax.set_yticks(range(len(offsets)), [f"{o * 100:+.0f}" for o in offsets])
+            ax.set_xlabel("tau (s)")
+            ax.set_ylabel("table offset (cm)")
+            ax.set_title(f"{name}: {label}")
+            fig.colorbar(im, ax=ax)
+    return _save(fig, path, "robustness: table offset against tau")

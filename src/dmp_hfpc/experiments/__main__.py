@@ -1,17 +1,33 @@
-"""python -m dmp_hfpc.experiments [--seeds N] [--only NAME ...] [--out DIR] [--workers N] [--setpoint-rate HZ]
-[--evaluation E]"""
+"""python -m dmp_hfpc.experiments [--seeds N] [--only NAME ...] [--out DIR] [--workers N] [--map]
+[--map-seeds N] [--setpoint-rate HZ] [--evaluation E]"""
 from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from ..control import SETPOINT_EVALUATIONS
 from .catalogue import EXPERIMENTS
 from .report_writer import write_report
 from .runner import Runner
+from .robustness import OFFSETS, STEADY_TOLERANCE, TAUS, map_cells, map_experiment, plot_map, read_map
 from .sweep import run_experiments
 
 SEEDS = 10       # per condition: the mean's 95 % interval is then +-0.72 std (t 2.26 / sqrt 10)
+
+
+def robustness_section(runner: Runner, seeds: int, workers: int, out: Path) -> list[str]:
+    """Run the robustness map and return its report section (markdown lines; the figure
+    is written into out)."""
+    sweep = run_experiments([map_experiment()], seeds, runner, workers)[0]
+    cells = map_cells(sweep)
+    figure = plot_map(cells, out / "robustness_map.png")
+    return ["## Robustness map (beyond the paper)", "",
+            f"The straight-down contact task, demonstrated on the 0.77 m table, executed with the table moved "
+            f"{min(OFFSETS) * 100:+.0f} to {max(OFFSETS) * 100:+.0f} cm, at tau {', '.join(f'{t:g}' for t in TAUS)} s, "
+            f"{seeds} seed(s) per cell. A run succeeds when it made contact, ended without a safety stop and "
+            f"held the force within {STEADY_TOLERANCE} N in steady state.", "", read_map(cells), "",
+            f"![{figure.name}]({figure.name})", ""]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -22,6 +38,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default="report", help="folder for report.md and the figures")
     parser.add_argument("--workers", type=int, default=1,
                         help="processes that run trials (e.g. the machine's cores); the results are --workers 1's")
+    parser.add_argument("--map", action="store_true",
+                        help="also the robustness map: table offset against tau for ours, PI+IES and PI")
+    parser.add_argument("--map-seeds", type=int, default=3, help="runs per cell of the map")
     parser.add_argument("--setpoint-rate", type=float, default=None,
                         help="setpoints per second of sim time (default: config/dmp_server.yaml's)")
     parser.add_argument("--evaluation", choices=SETPOINT_EVALUATIONS, default=None,
@@ -35,13 +54,16 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--seeds must be at least 1")
     if args.workers < 1:
         parser.error("--workers must be at least 1")
+    if args.map_seeds < 1:
+        parser.error("--map-seeds must be at least 1")
     try:
         runner = Runner(setpoint_rate=args.setpoint_rate, evaluation=args.evaluation)
     except ValueError as exc:
         parser.error(str(exc))
     sweeps = run_experiments([EXPERIMENTS[n] for n in names], args.seeds, runner, args.workers)
+    appendix = robustness_section(runner, args.map_seeds, args.workers, Path(args.out)) if args.map else []
     path = write_report(sweeps, args.out, args.seeds, f"Setpoints at {runner.setpoint_rate:g} Hz of sim time, "
-                        f"evaluated by the 1 kHz controller with {runner.evaluation!r}")
+                        f"evaluated by the 1 kHz controller with {runner.evaluation!r}", appendix)
     print(f"report: {path}")
     return 0
 

@@ -68,8 +68,10 @@ def _figures(sweep: SweepResult, out: Path) -> list[str]:
     return made
 
 
-def write_report(sweeps: list[SweepResult], out: str | Path, seeds: int, schedule: str = "") -> Path:
-    """Write report.md and figures into `out`; returns the report's path."""
+def write_report(sweeps: list[SweepResult], out: str | Path, seeds: int, schedule: str = "",
+                 appendix: list[str] = ()) -> Path:
+    """Write report.md and figures into `out`, with the markdown lines of `appendix` at
+    its end; returns the report's path."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     verdicts = ["| experiment | the paper's claim | measured here | verdict |", "|---|---|---|---|"]
@@ -95,7 +97,7 @@ def write_report(sweeps: list[SweepResult], out: str | Path, seeds: int, schedul
             "and reseed the sensor noise). Values are mean ± standard deviation over seeds, with the "
             "mean's 95 % interval (Student's t) in brackets; the verdicts read the means."
             + (f" {schedule}." if schedule else ""), "",
-            "## Verdicts", ""] + verdicts + [""] + sections
+            "## Verdicts", ""] + verdicts + [""] + sections + list(appendix)
     path = out / "report.md"
     path.write_text("\n".join(text))
     return path
