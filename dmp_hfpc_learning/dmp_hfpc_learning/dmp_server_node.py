@@ -320,15 +320,18 @@ class DmpServices(Node):
             raise
 
     def stop_worker(self) -> None:
-        """Cancel what waits for the worker and end the worker process (a learn already
-        running ends with it).  Left to exit on its own, the worker's interpreter
-        teardown, which Python's exit waits for, took 2.5-3 s with the cores busy."""
+        """End the worker process (a learn already running ends with it), then shut the
+        pool down, cancelling what waits for it.  Left to exit on its own, the worker's
+        interpreter teardown, which Python's exit waits for, took 2.5-3 s with the cores
+        busy.  The shutdown waits for the pool's manager thread, which finds its process
+        gone at once: a thread still closing its wake-up pipe while Python's exit hook
+        wrote to it raised "Bad file descriptor" at exit (once in a CI run)."""
         with self._worker_lock:
             if self._worker is not None:
-                self._worker.shutdown(wait=False, cancel_futures=True)
-                self._worker = None
                 for child in multiprocessing.active_children():      # the worker is our only child
                     child.terminate()
+                self._worker.shutdown(wait=True, cancel_futures=True)
+                self._worker = None
 
     def _task_path(self, name: str) -> Path:
         return task_file(self.server.task_dir, name)
