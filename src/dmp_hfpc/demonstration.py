@@ -79,12 +79,12 @@ def _check_continuous(bag, stamps: np.ndarray, start_ns: int | None) -> None:
     MAX_GAP_PERIODS sample periods, or begin that long after start_ns: data the
     demonstration produced is not in the bag, and learning from the rest would shift or
     join its phases."""
-    period = float(np.median(np.diff(stamps)))
+    gaps = np.diff(stamps)
+    period = float(np.median(gaps))
     limit = MAX_GAP_PERIODS * period
     if start_ns is not None and stamps[0] - start_ns > limit:
         raise ValueError(f"bag {bag}: its samples begin {(stamps[0] - start_ns) * 1e-9:.3f} s after start_time: "
                          "the demonstration's start was not recorded (was the recorder receiving when it began?)")
-    gaps = np.diff(stamps)
     k = int(np.argmax(gaps))
     if gaps[k] > limit:
         raise ValueError(f"bag {bag}: no paired joint state and wrench for {gaps[k] * 1e-9:.3f} s from "

@@ -253,10 +253,6 @@ class ControlSupervisor:
             raise ValueError(f"the support surface's lower corner {lower} is above its upper corner {upper} on some axis")
         self._support = (lower.copy(), upper.copy())
 
-    @property
-    def support_surface(self) -> tuple[np.ndarray, np.ndarray] | None:
-        return self._support
-
     def _stopping(self, q: np.ndarray, dq: np.ndarray) -> TickResult:
         """SAFETY_STOP's torques: brake the joints until every one is slower than
         stop_rest_speed, then hold them there (module docstring of envelope)."""
