@@ -7,10 +7,10 @@ import sys
 from pathlib import Path
 
 from ..control import SETPOINT_EVALUATIONS
-from .catalogue import EXPERIMENTS
+from .catalogue import EXPERIMENTS, STEADY_TOLERANCE
 from .report_writer import write_report
 from .runner import Runner
-from .robustness import OFFSETS, STEADY_TOLERANCE, TAUS, map_cells, map_experiment, plot_map, read_map
+from .robustness import OFFSETS, TAUS, map_cells, map_experiment, plot_map, read_map
 from .sweep import run_experiments
 
 SEEDS = 10       # per condition: the mean's 95 % interval is then +-0.72 std (t 2.26 / sqrt 10)

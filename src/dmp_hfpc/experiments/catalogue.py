@@ -25,6 +25,10 @@ STRAIGHT_DOWN = DemoScript("straight_down", push_force=2.0, drop_height=0.10)
 # 2.5 s the table 9 cm higher is hit at 0.2 m/s, an elastic impact of ~100 N.
 ANGLED = DemoScript("angled", approach_time=8.0)
 TAUS = (2.0, 4.0, 6.0)
+STEADY_TOLERANCE = 0.3      # N: the paper's steady-state force tracking
+# The epsilon push moves at alpha_v eps / (beta_v tau) ~ 1 mm/s: a table centimetres
+# below the demonstrated one takes tens of seconds to reach.
+PUSH_TIMEOUT_FACTOR = 12.0
 
 # Summary: {setup: {condition: {metric: sweep.Stat (mean, std, 95 % interval)}}}; plus
 # {setup: {condition: [status]}}.
@@ -112,7 +116,7 @@ def _high_steady(s, st):
     ies = [_m(s, "table_0.80", f"pi_ies tau={t:g}", "steady_state_force_error") for t in TAUS]
     stops = [_stops(st, "table_0.80", f"ours tau={t:g}") for t in TAUS]
     # A run stopped for safety never reaches a steady state: it fails the claim at that tau.
-    ok = [np.isfinite(e) and e < 0.3 and stop == 0 for e, stop in zip(errs, stops)]
+    ok = [np.isfinite(e) and e < STEADY_TOLERANCE and stop == 0 for e, stop in zip(errs, stops)]
     return ("steady-state error ours " + ", ".join(f"{e:.2f}" + (f" ({stop:.0%} stopped)" if stop else "")
                                                    for e, stop in zip(errs, stops))
             + " N; PI+IES " + ", ".join(f"{e:.2f}" for e in ies) + " N (tau 2, 4, 6; over the runs that "
@@ -154,8 +158,7 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
     Experiment("low_table", "Contact with the table 3 cm lower (0.74 m; demonstrated at 0.77 m)",
                {"table_0.74": Setup(STRAIGHT_DOWN, NOMINAL, SceneConfig(table_height=0.74))},
                (Condition("open_loop", force_mode="open_loop"),
-                # The push moves at alpha_v eps / (beta_v tau) ~ 1 mm/s: 3 cm take ~30 s.
-                Condition("ours", timeout_factor=12.0)),
+                Condition("ours", timeout_factor=PUSH_TIMEOUT_FACTOR)),       # 3 cm: ~30 s
                (Claim("Open loop hovers ~3 cm above; the epsilon push makes contact and tracks ~2 N", _low),)),
     Experiment("high_table", "Contact with the table 3 cm higher (0.80 m), tau in {2, 4, 6}",
                {"table_0.80": Setup(STRAIGHT_DOWN, NOMINAL, SceneConfig(table_height=0.80))},
@@ -163,7 +166,8 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
                      for t in TAUS for mode in ("pi", "pi_ies", "ours")),
                (Claim("PI alone goes unstable / is stopped for safety at every speed", _high_pi),
                 Claim("Ours has a lower impact force than PI+IES at every tau", _high_impact),
-                Claim("Ours reaches steady-state force tracking (error < 0.3 N) at every tau", _high_steady))),
+                Claim(f"Ours reaches steady-state force tracking (error < {STEADY_TOLERANCE:g} N) at every tau",
+                      _high_steady))),
     Experiment("angled", "Angled approach onto a table 9 cm higher (0.86 m): halting all dims vs z only",
                {"table_0.86": Setup(ANGLED, NOMINAL, SceneConfig(table_height=0.86))},
                (Condition("all dims", force_mode="phase_halting", halting=("x", "y", "z")),

@@ -17,16 +17,13 @@ from pathlib import Path
 import numpy as np
 
 from .. import report as plots
-from .catalogue import NOMINAL, STRAIGHT_DOWN, Experiment
+from .catalogue import NOMINAL, PUSH_TIMEOUT_FACTOR, STEADY_TOLERANCE, STRAIGHT_DOWN, Experiment
 from .runner import Condition, Setup
 from .sweep import SweepResult
 
 OFFSETS = (-0.04, -0.02, 0.0, 0.01, 0.03, 0.05, 0.07, 0.09)   # m, the table against the demonstrated 0.77 m
 TAUS = (2.0, 3.0, 4.0, 5.0, 6.0)                               # s
 METHODS = {"ours": "ours", "pi_ies": "PI+IES", "pi": "PI"}     # force mode: its name in the report
-STEADY_TOLERANCE = 0.3      # N, the paper's steady-state claim
-# The epsilon push moves at ~1 mm/s: 4 cm below the demonstrated table take ~40 s.
-TIMEOUT_FACTOR = 12.0
 
 
 def _setup_name(offset: float) -> str:
@@ -46,7 +43,7 @@ def map_experiment(offsets=OFFSETS, taus=TAUS, methods=tuple(METHODS)) -> Experi
         raise ValueError(f"unknown method(s) {unknown}; known: {list(METHODS)}")
     setups = {_setup_name(o): Setup(STRAIGHT_DOWN, NOMINAL, NOMINAL.with_updates(table_height=NOMINAL.table_height + o))
               for o in offsets}
-    conditions = tuple(Condition(_condition_label(m, t), force_mode=m, tau=t, timeout_factor=TIMEOUT_FACTOR)
+    conditions = tuple(Condition(_condition_label(m, t), force_mode=m, tau=t, timeout_factor=PUSH_TIMEOUT_FACTOR)
                        for m in methods for t in taus)
     return Experiment("robustness", "Robustness map: table offset against tau", setups, conditions)
 
@@ -98,12 +95,12 @@ def read_map(cells: MapCells) -> str:
         parts.append(f"{name} succeeds in {int(works.sum())} of {works.size} cells"
                      + (f", at every tau for table offsets {', '.join(rows)}" if rows else "")
                      + (f", at every offset for tau {', '.join(taus)} s" if taus else "")
-                     + (f"; its failure nearest the nominal cell is at {_first_failure(cells, s)}"
+                     + (f"; its failure nearest the nominal cell is at {_nearest_failure(cells, s)}"
                         if not works.all() else ""))
     return "; ".join(parts) + "."
 
 
-def _first_failure(cells: MapCells, s: np.ndarray) -> str:
+def _nearest_failure(cells: MapCells, s: np.ndarray) -> str:
     """The failing cell nearest the nominal one (offset 0, the middle tau), in grid steps."""
     i0 = int(np.argmin(np.abs(np.array(cells.offsets))))
     j0 = len(cells.taus) // 2
