@@ -149,11 +149,18 @@ def command_at(cmd: HybridCommandSet, dt: float, evaluation: str = "extrapolate"
     if evaluation == "hold" or dt == 0.0:
         return cmd
     twist = cmd.twist + cmd.accel * dt
-    step = cmd.twist * dt + cmd.accel * (0.5 * dt * dt)
-    pose = pin.SE3(pin.exp3(step[3:]) @ cmd.pose.rotation, cmd.pose.translation + step[:3])
+    step = cmd.twist[:3] * dt + cmd.accel[:3] * (0.5 * dt * dt)
+    pose = pin.SE3(rotation_at(cmd, dt, evaluation), cmd.pose.translation + step)
     out = HybridCommandSet(pose, twist, cmd.accel, cmd.frame, cmd.selection, cmd.wrench, cmd.ies_beta)
     out._operators = cmd.operators()          # same frame and selection: computed once per setpoint
     return out
+
+
+def rotation_at(cmd: HybridCommandSet, dt: float, evaluation: str = "extrapolate") -> np.ndarray:
+    """The orientation (3, 3), base, of command_at(cmd, dt, evaluation), alone."""
+    if evaluation == "hold" or dt == 0.0:
+        return cmd.pose.rotation
+    return pin.exp3(cmd.twist[3:] * dt + cmd.accel[3:] * (0.5 * dt * dt)) @ cmd.pose.rotation
 
 
 @dataclass

@@ -73,6 +73,8 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 
 @dataclass(frozen=True)
 class MotionEnvelope:
@@ -145,17 +147,28 @@ class MotionEnvelope:
                     f"force, nothing pushing back (limit {self.max_force_overtravel * 1e3:.1f} mm)")
         return ""
 
-    def workspace_violation(self, tool_position, support) -> str:
-        """'' when the tool's position (3,), base (m), is inside the workspace box about
-        the support surface `support` (its lower and upper corners (3,), base, m; None:
-        no box), else the axis and the value that left it."""
+    def workspace_box(self, support) -> tuple[tuple[float, float, float], tuple[float, float, float]] | None:
+        """The box's lower and upper corners (3 floats each, base, m) about the support
+        surface `support` (its lower and upper corners (3,), base, m); None: no box."""
         if support is None:
-            return ""
+            return None
         lower, upper = support
-        low = (lower[0] - self.workspace_margin, lower[1] - self.workspace_margin, lower[2] - self.workspace_depth)
-        high = (upper[0] + self.workspace_margin, upper[1] + self.workspace_margin, upper[2] + self.workspace_height)
+        return ((float(lower[0]) - self.workspace_margin, float(lower[1]) - self.workspace_margin,
+                 float(lower[2]) - self.workspace_depth),
+                (float(upper[0]) + self.workspace_margin, float(upper[1]) + self.workspace_margin,
+                 float(upper[2]) + self.workspace_height))
+
+    def workspace_violation(self, tool_position, box) -> str:
+        """'' when the tool's position (3,), base (m), is inside the workspace box (from
+        workspace_box; None: no box), else the axis and the value that left it."""
+        if box is None:
+            return ""
+        low, high = box
+        x, y, z = tool_position
+        if low[0] <= x <= high[0] and low[1] <= y <= high[1] and low[2] <= z <= high[2]:    # NaN fails
+            return ""
         for axis, p, a, b in zip("xyz", tool_position, low, high):
-            if not a <= p <= b:                                  # NaN fails too
+            if not a <= p <= b:
                 return (f"motion envelope: tool at {axis} = {p:.3f} m, outside the workspace "
                         f"[{a:.3f}, {b:.3f}] m about the support surface")
         return ""
@@ -163,9 +176,9 @@ class MotionEnvelope:
     def joint_speed_violation(self, dq, velocity_limit, names) -> str:
         """'' when every joint's speed |dq| (rad/s) is within max_joint_speed_ratio of its
         velocity_limit (rad/s), else the fastest joint relative to its limit, by name."""
-        ratios = [abs(v) / limit for v, limit in zip(dq, velocity_limit)]
-        k = max(range(len(ratios)), key=ratios.__getitem__)
-        if not ratios[k] <= self.max_joint_speed_ratio:           # NaN fails too
+        ratios = np.abs(dq) / velocity_limit
+        k = int(ratios.argmax())                   # NaN is the maximum, and fails too
+        if not ratios[k] <= self.max_joint_speed_ratio:
             return (f"motion envelope: joint {names[k]} at {abs(dq[k]):.2f} rad/s (limit "
                     f"{self.max_joint_speed_ratio * velocity_limit[k]:.2f} rad/s: {self.max_joint_speed_ratio:g} "
                     f"of the robot description's {velocity_limit[k]:g})")

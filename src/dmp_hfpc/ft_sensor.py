@@ -25,6 +25,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 from scipy.signal import butter, sosfilt_zi
 
 GRAVITY = np.array([0.0, 0.0, -9.81])   # m/s^2, base frame
@@ -34,6 +35,7 @@ LOWPASS_CUTOFF = 1.5                    # Hz, the paper's online filter
 LOWPASS_ORDER = 2
 
 
+@njit("float64[::1](float64[:], float64[:])", cache=True)
 def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a x b for two 3-vectors (np.cross costs ~15 us a call; this runs every tick)."""
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
@@ -50,12 +52,29 @@ def weight_reading(base_R_sensor: np.ndarray, mass: float, com: np.ndarray) -> n
 def contact_wrench(reading: np.ndarray, base_R_sensor: np.ndarray, mass: float, com: np.ndarray) -> np.ndarray:
     """(6,) tool-on-environment wrench in base axes (at the sensor origin) from a
     sensor reading (6,) in sensor axes, with the tool's weight removed:
-    blockdiag(R, R) (reading - weight_reading), R = base_R_sensor.  Computed per tick as
-    the rotated reading plus the weight's wrench in base, m g and m (R com) x g, as
-    R (com x (-m R^T g)) = -m (R com) x g: half the array operations."""
-    out = (np.asarray(reading, dtype=float).reshape(2, 3) @ base_R_sensor.T).reshape(6)
-    out[:3] += mass * GRAVITY
-    out[3:] += mass * cross3(base_R_sensor @ com, GRAVITY)
+    blockdiag(R, R) (reading - weight_reading), R = base_R_sensor.  Computed as the
+    rotated reading plus the weight's wrench in base, m g and m (R com) x g, as
+    R (com x (-m R^T g)) = -m (R com) x g (compiled: it runs once or twice a tick)."""
+    return _contact_wrench(np.asarray(reading, dtype=float), np.asarray(base_R_sensor, dtype=float),
+                           float(mass), np.asarray(com, dtype=float))
+
+
+@njit("float64[::1](float64[:], float64[:, :], float64, float64[:])", cache=True)
+def _contact_wrench(reading, R, mass, com):
+    gx, gy, gz = GRAVITY[0], GRAVITY[1], GRAVITY[2]
+    c = np.empty(3)                                            # R com, base
+    for i in range(3):
+        c[i] = R[i, 0] * com[0] + R[i, 1] * com[1] + R[i, 2] * com[2]
+    out = np.empty(6)
+    for i in range(3):
+        out[i] = R[i, 0] * reading[0] + R[i, 1] * reading[1] + R[i, 2] * reading[2]
+        out[3 + i] = R[i, 0] * reading[3] + R[i, 1] * reading[4] + R[i, 2] * reading[5]
+    out[0] += mass * gx
+    out[1] += mass * gy
+    out[2] += mass * gz
+    out[3] += mass * (c[1] * gz - c[2] * gy)
+    out[4] += mass * (c[2] * gx - c[0] * gz)
+    out[5] += mass * (c[0] * gy - c[1] * gx)
     return out
 
 
@@ -88,8 +107,8 @@ class LowPass:
 
     The filter is designed by scipy.signal.butter as second-order sections;
     the per-sample update is the sections' transposed direct form II written
-    out here, because scipy's sosfilt costs ~120 us per single-sample call at
-    1 kHz (it equals sosfilt with carried state, see the unit test).  The first
+    out here and compiled (`_sos_step`), because scipy's sosfilt costs ~120 us per
+    single-sample call at 1 kHz (it equals sosfilt with carried state, see the unit test).  The first
     sample initialises the state at steady state (sosfilt_zi).
     """
 
@@ -109,10 +128,20 @@ class LowPass:
         x = np.asarray(sample, dtype=float).reshape(self.channels)
         if self._z is None:
             self._z = self._zi0[:, :, None] * x[None, None, :]
-        z = self._z
-        for i, (b0, b1, b2, _, a1, a2) in enumerate(self.sos):
-            y = b0 * x + z[i, 0]
-            z[i, 0] = b1 * x - a1 * y + z[i, 1]
-            z[i, 1] = b2 * x - a2 * y
-            x = y
-        return x
+        return _sos_step(self.sos, self._z, x)
+
+
+@njit("float64[::1](float64[:, :], float64[:, :, :], float64[:])", cache=True)
+def _sos_step(sos, z, x):
+    """One sample x (k,) through the sections sos (n, 6) in transposed direct form II,
+    updating their state z (n, 2, k) in place; the output (k,)."""
+    y = x.copy()
+    for i in range(sos.shape[0]):
+        b0, b1, b2, a1, a2 = sos[i, 0], sos[i, 1], sos[i, 2], sos[i, 4], sos[i, 5]
+        for c in range(y.shape[0]):
+            xc = y[c]
+            yc = b0 * xc + z[i, 0, c]
+            z[i, 0, c] = b1 * xc - a1 * yc + z[i, 1, c]
+            z[i, 1, c] = b2 * xc - a2 * yc
+            y[c] = yc
+    return y

@@ -66,7 +66,7 @@ class ToolSpec:
                 (self.shaft_mass, np.array([0, 0, L / 2]), shaft_I),
                 (self.sphere_mass, np.array([0, 0, self.tip_offset]), sphere_I)]
 
-    @property
+    @cached_property
     def mass_below_sensor(self) -> float:
         """What the sensor carries (kg): shaft and sphere, for gravity compensation of F/T."""
         return self.shaft_mass + self.sphere_mass

@@ -8,6 +8,7 @@ samples a recorder would store (joint states, F/T readings) and the ground truth
 """
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -123,7 +124,7 @@ class SimSession:
         self.world = World(cfg, noise=self.noise)
         self.lowpass = LowPass(self.rate, self.cutoff)
         self.offset = np.zeros(6)          # tare: subtracted from every reading
-        self._recent: list[np.ndarray] = []
+        self._recent: deque[np.ndarray] = deque(maxlen=TARE_SAMPLES)
         self.demonstrator: Demonstrator | None = None
         self._demo_start = 0.0
         self.efforts = np.zeros(7)
@@ -220,15 +221,13 @@ class SimSession:
                 q, dq = w.joint_positions(), w.joint_velocities()
                 self.arm.update(q, dq)
                 wrench = self.demonstrator.wrench(t, p, v, w.sensor_rotation(), self.arm.tool_twist()[3:])
-        self.efforts = np.clip(tau, -w.effort_limit, w.effort_limit)
+        self.efforts = np.minimum(np.maximum(tau, -w.effort_limit), w.effort_limit)
         w.step(self.efforts, wrench)
 
     def state(self) -> SimState:
         w = self.world
         reading = w.sensor_reading() - self.offset
         self._recent.append(reading)
-        if len(self._recent) > TARE_SAMPLES:
-            del self._recent[0]
         p, quat = w.tool_pose()
         return SimState(w.time, w.joint_positions(), w.joint_velocities(), self.efforts.copy(), reading,
                         self.lowpass(reading), p, quat, w.contact_force())

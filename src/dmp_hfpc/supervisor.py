@@ -31,10 +31,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import math
+
 import numpy as np
 import pinocchio as pin
+from numba import njit
 
-from .control import SETPOINT_EVALUATIONS, ControlOutput, HybridCommandSet, HybridController, HybridGains, command_at
+from .control import SETPOINT_EVALUATIONS, ControlOutput, HybridCommandSet, HybridController, HybridGains, rotation_at
 from .control_kernel import CompiledHybridController
 from .envelope import MotionEnvelope
 from .robot import ARM_JOINTS, BaxterArm
@@ -63,12 +66,24 @@ def force_overtravel(error: np.ndarray, cmd: HybridCommandSet) -> float:
     """How far (m) the tool is past the setpoint along the desired force: the largest
     (1 - S_i) max(0, sign(F_d,i) (p - p_d)_i) over C's linear axes i, for the position
     error (3,) p_d - p in base axes; 0 where S_i = 1 or F_d,i = 0."""
-    force_share = 1.0 - cmd.selection[:3]
-    if not force_share.any():
-        return 0.0
-    base_R_C = cmd.frame
-    past = -(base_R_C.T @ error) * np.sign(base_R_C.T @ cmd.wrench[:3])
-    return float(np.max(force_share * np.maximum(past, 0.0)))
+    return _force_overtravel(np.asarray(error, dtype=float), np.asarray(cmd.frame, dtype=float),
+                             np.asarray(cmd.selection, dtype=float), np.asarray(cmd.wrench, dtype=float))
+
+
+@njit("float64(float64[:], float64[:, :], float64[:], float64[:])", cache=True)
+def _force_overtravel(error, base_R_C, selection, wrench):
+    # Compiled: it runs every tick in hybrid mode.
+    farthest = 0.0
+    for i in range(3):
+        share = 1.0 - selection[i]
+        if share == 0.0:
+            continue
+        error_C = base_R_C[0, i] * error[0] + base_R_C[1, i] * error[1] + base_R_C[2, i] * error[2]
+        force_C = base_R_C[0, i] * wrench[0] + base_R_C[1, i] * wrench[1] + base_R_C[2, i] * wrench[2]
+        past = -error_C * np.sign(force_C)
+        if past > 0.0 and share * past > farthest:
+            farthest = share * past
+    return farthest
 
 
 class ControlSupervisor:
@@ -84,7 +99,7 @@ class ControlSupervisor:
         self.controller = (HybridController if reference_law else CompiledHybridController)(arm, gains, dt, posture)
         self.command_timeout = command_timeout
         self.envelope = envelope
-        self._support: tuple[np.ndarray, np.ndarray] | None = None    # the workspace box's surface (set_support_surface)
+        self._box = None            # the workspace box's corners (envelope.workspace_box; set_support_surface)
         self._last_setpoint: np.ndarray | None = None   # the last HYBRID tick's setpoint position (m)
         self._last_setpoint_t = 0.0                     # s, that tick's time
         # The setpoint followed last in HYBRID and its stamp (s); None: none since the
@@ -233,7 +248,7 @@ class ControlSupervisor:
             elif not stale:
                 reason = (self._feedforward_violation or self._envelope_violation(out, cmd, t)
                           or self.envelope.joint_speed_violation(dq, self.arm.velocity_limit, ARM_JOINTS)
-                          or self.envelope.workspace_violation(self.arm.tool_pose().translation, self._support))
+                          or self.envelope.workspace_violation(self.arm.tool_pose().translation, self._box))
             if reason:
                 self.mode = SAFETY_STOP
                 self.safety_reason = reason
@@ -251,7 +266,7 @@ class ControlSupervisor:
             raise ValueError(f"a support surface needs two finite corners (3,), got {lower} and {upper}")
         if np.any(lower > upper):
             raise ValueError(f"the support surface's lower corner {lower} is above its upper corner {upper} on some axis")
-        self._support = (lower.copy(), upper.copy())
+        self._box = self.envelope.workspace_box((lower, upper))
 
     def _stopping(self, q: np.ndarray, dq: np.ndarray) -> TickResult:
         """SAFETY_STOP's torques: brake the joints until every one is slower than
@@ -277,20 +292,21 @@ class ControlSupervisor:
         starting = self._since if self._followed is None else ""
         ticks = 1
         if self._last_setpoint is None:
-            step = float(np.linalg.norm(position - self.arm.tool_pose().translation))
+            step = math.dist(position, self.arm.tool_pose().translation)
         else:
-            step = float(np.linalg.norm(position - self._last_setpoint))
+            step = math.dist(position, self._last_setpoint)
             # A host that skipped states (realtime under load) checks the mean step a tick.
             ticks = max(1, round((self._t - self._last_setpoint_t) / self.dt))
         self._last_setpoint, self._last_setpoint_t = position, self._t
         turn = 0.0
         if cmd is not self._followed:
             # Both orientations as they stand at this tick (control.command_at).
-            now = command_at(cmd, t - self._command_time, self.evaluation).pose.rotation
+            now = rotation_at(cmd, t - self._command_time, self.evaluation)
             before = (self.arm.tool_pose().rotation if starting else
-                      command_at(self._followed, t - self._followed_t, self.evaluation).pose.rotation)
+                      rotation_at(self._followed, t - self._followed_t, self.evaluation))
             turn = float(np.linalg.norm(pin.log3(now @ before.T)))
             self._followed, self._followed_t = cmd, self._command_time
-        return self.envelope.violation(float(np.linalg.norm(out.controlled_error)), step,
-                                       float(np.linalg.norm(out.tool_twist[:3])), ticks, turn, starting,
-                                       force_overtravel(out.error[:3], cmd), float(np.linalg.norm(out.tool_twist[3:])))
+        twist = out.tool_twist
+        return self.envelope.violation(math.hypot(*out.controlled_error), step, math.hypot(twist[0], twist[1], twist[2]),
+                                       ticks, turn, starting, force_overtravel(out.error[:3], cmd),
+                                       math.hypot(twist[3], twist[4], twist[5]))

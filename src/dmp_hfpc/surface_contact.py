@@ -25,13 +25,16 @@ towards the sphere.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 STIFFNESS = 3.0e4          # N/m
 DAMPING = 500.0            # N s/m
 SLIP_SPEED = 0.01          # m/s
+PLANE, BOWL = 0.0, 1.0     # a packed surface's kind (ContactModel's rows)
 
 
 @dataclass(frozen=True)
@@ -43,10 +46,9 @@ class Plane:
     half_size: tuple[float, float]
     friction: float
 
-    def distance(self, p: np.ndarray) -> tuple[float, np.ndarray] | None:
-        if abs(p[0] - self.center[0]) > self.half_size[0] or abs(p[1] - self.center[1]) > self.half_size[1]:
-            return None
-        return float(p[2] - self.height), np.array([0.0, 0.0, 1.0])
+    def packed(self) -> tuple[float, ...]:
+        """(PLANE, friction, height, cx, cy, hx, hy): a row of ContactModel's."""
+        return (PLANE, self.friction, self.height, *self.center, *self.half_size)
 
 
 @dataclass(frozen=True)
@@ -58,13 +60,9 @@ class SphericalBowl:
     rim: float
     friction: float
 
-    def distance(self, p: np.ndarray) -> tuple[float, np.ndarray] | None:
-        c = np.asarray(self.center)
-        r = p - c
-        n = float(np.linalg.norm(r))
-        if r[2] > self.rim or n < 1e-9:
-            return None
-        return self.radius - n, -r / n
+    def packed(self) -> tuple[float, ...]:
+        """(BOWL, friction, cx, cy, cz, radius, rim): a row of ContactModel's."""
+        return (BOWL, self.friction, *self.center, self.radius, self.rim)
 
 
 @dataclass
@@ -76,25 +74,48 @@ class ContactModel:
     stiffness: float = STIFFNESS
     damping: float = DAMPING
     slip_speed: float = SLIP_SPEED
+    _rows: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        self._rows = np.array([s.packed() for s in self.surfaces], dtype=float).reshape(-1, 7)
 
     def force(self, p: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(force (3,) N on the sphere, contact point (3,)) for centre p and velocity v, base.
 
         The force is the sum over the surfaces the sphere penetrates; zero if none."""
-        total = np.zeros(3)
-        point = p.copy()
-        for surface in self.surfaces:
-            hit = surface.distance(p)
-            if hit is None:
+        return _contact_force(np.asarray(p, dtype=float), np.asarray(v, dtype=float), self._rows,
+                              self.sphere_radius, self.stiffness, self.damping, self.slip_speed)
+
+
+@njit("Tuple((float64[::1], float64[::1]))(float64[:], float64[:], float64[:, :], float64, float64, float64, float64)",
+      cache=True)
+def _contact_force(p, v, rows, radius, stiffness, damping, slip_speed):
+    # Compiled: it runs every physics step.  Each surface gives the distance d of p
+    # from it and its normal n, towards the sphere.
+    total = np.zeros(3)
+    point = p.copy()
+    n = np.zeros(3)
+    for j in range(rows.shape[0]):
+        row = rows[j]
+        if row[0] == PLANE:
+            if abs(p[0] - row[3]) > row[5] or abs(p[1] - row[4]) > row[6]:
                 continue
-            d, n = hit
-            delta = self.sphere_radius - d
-            if delta <= 0.0:
+            d = p[2] - row[2]
+            n[0], n[1], n[2] = 0.0, 0.0, 1.0
+        else:
+            r0, r1, r2 = p[0] - row[2], p[1] - row[3], p[2] - row[4]
+            length = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+            if r2 > row[6] or length < 1e-9:
                 continue
-            vn = float(v @ n)
-            normal = max(0.0, self.stiffness * delta - self.damping * vn)
-            vt = v - vn * n
-            friction = -surface.friction * normal * vt / np.sqrt(vt @ vt + self.slip_speed ** 2)
-            total += normal * n + friction
-            point = p - self.sphere_radius * n
-        return total, point
+            d = row[5] - length
+            n[0], n[1], n[2] = -r0 / length, -r1 / length, -r2 / length
+        delta = radius - d
+        if delta <= 0.0:
+            continue
+        vn = v[0] * n[0] + v[1] * n[1] + v[2] * n[2]
+        normal = max(0.0, stiffness * delta - damping * vn)
+        vt = v - vn * n
+        friction = -row[1] * normal / math.sqrt(vt[0] * vt[0] + vt[1] * vt[1] + vt[2] * vt[2] + slip_speed ** 2)
+        total += normal * n + friction * vt
+        point = p - radius * n
+    return total, point

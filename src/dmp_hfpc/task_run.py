@@ -125,12 +125,13 @@ class _Rows:
 
     def __init__(self, columns: dict[str, tuple], capacity: int = 4096) -> None:
         self.columns = {name: np.empty((capacity, *shape), dtype) for name, (shape, dtype) in columns.items()}
-        self.n = 0
+        self.n, self._capacity = 0, capacity
 
     def next(self) -> int:
         """The index of a new row, to be filled by the caller."""
-        if self.n == len(next(iter(self.columns.values()))):
+        if self.n == self._capacity:
             self.columns = {k: np.concatenate([v, np.empty_like(v)]) for k, v in self.columns.items()}
+            self._capacity *= 2
         self.n += 1
         return self.n - 1
 
@@ -199,7 +200,7 @@ class TaskRun:
         control law's form of it."""
         if self.finished:
             return None
-        if not np.all(np.isfinite(reading)):
+        if not np.isfinite(reading).all():
             self.stop("error", "the F/T sensor sent NaN or inf: run aborted")
             return None
         t_ns = to_ns(t)

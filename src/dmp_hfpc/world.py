@@ -305,6 +305,11 @@ class World:
         self.contact = ContactModel(scene_surfaces(cfg), tool.sphere_radius)
         self._contact_force = np.zeros(3)
         self._velocity = np.zeros(6)
+        # Views of the data's arrays, taken once: each attribute access makes a new one.
+        d = self.data
+        self._ctrl, self._xfrc, self._xipos, self._site_xpos = d.ctrl, d.xfrc_applied, d.xipos, d.site_xpos
+        self._qpos, self._qvel, self._sensordata = d.qpos, d.qvel, d.sensordata
+        self._reading_adr = np.r_[self._force_adr:self._force_adr + 3, self._torque_adr:self._torque_adr + 3]
         mujoco.mj_forward(m, self.data)
 
     # -- state ------------------------------------------------------------------------------------
@@ -338,17 +343,17 @@ class World:
     def step(self, tau: np.ndarray, wrist_wrench: np.ndarray | None = None) -> None:
         """One physics step with arm torques (7,) N m (clipped to the effort limits) and an
         optional external wrench (6,) on the wrist (base axes, at the sensor origin)."""
-        m, d = self.model, self.data
-        d.ctrl[self._act] = tau
-        d.xfrc_applied[self._wrist] = 0.0
+        m, d, xfrc = self.model, self.data, self._xfrc
+        self._ctrl[self._act] = tau
+        xfrc[self._wrist] = 0.0
         if wrist_wrench is not None:
             self.apply_wrist_wrench(wrist_wrench)
         p, v = self.tool_position_velocity()
         force, point = self.contact.force(p, v)
         self._contact_force = -force
-        com = d.xipos[self._tool_body] - self._base
-        d.xfrc_applied[self._tool_body, :3] = force
-        d.xfrc_applied[self._tool_body, 3:] = cross3(point - com, force)
+        com = self._xipos[self._tool_body] - self._base
+        xfrc[self._tool_body, :3] = force
+        xfrc[self._tool_body, 3:] = cross3(point - com, force)
         mujoco.mj_step2(m, d)
         mujoco.mj_step1(m, d)
 
@@ -356,7 +361,7 @@ class World:
         """Sphere centre (3,) m and its linear velocity (3,) m/s, base frame."""
         mujoco.mj_objectVelocity(self.model, self.data, mujoco.mjtObj.mjOBJ_SITE, self._tool_site,
                                  self._velocity, 0)
-        return self.data.site_xpos[self._tool_site] - self._base, self._velocity[3:].copy()
+        return self._site_xpos[self._tool_site] - self._base, self._velocity[3:].copy()
 
     def apply_wrist_wrench(self, wrench: np.ndarray) -> None:
         """Push the wrist body with a wrench (6,) (base axes) acting at the sensor origin."""
@@ -367,10 +372,10 @@ class World:
         self.data.xfrc_applied[self._wrist, 3:] = t + cross3(point - com, f)
 
     def joint_positions(self) -> np.ndarray:
-        return self.data.qpos[self._qadr].copy()
+        return self._qpos[self._qadr]             # a copy: fancy indexing
 
     def joint_velocities(self) -> np.ndarray:
-        return self.data.qvel[self._vadr].copy()
+        return self._qvel[self._vadr]
 
     def joint_efforts(self) -> np.ndarray:
         return self.data.actuator_force[self._act].copy()
@@ -393,9 +398,7 @@ class World:
         tool body and its parent in site axes; SENSOR_SIGN maps that onto the
         convention (checked against the tool's weight in tests/unit/test_world.py).
         """
-        d = self.data.sensordata
-        raw = np.concatenate([d[self._force_adr:self._force_adr + 3], d[self._torque_adr:self._torque_adr + 3]])
-        return self.noise.apply(raw * SENSOR_SIGN)
+        return self.noise.apply(self._sensordata[self._reading_adr] * SENSOR_SIGN)
 
     def contact_force(self) -> np.ndarray:
         """Ground truth (3,) N: the force the sphere applied to the scene during the last step, base axes."""

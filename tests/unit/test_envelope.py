@@ -364,17 +364,18 @@ def test_a_stop_brakes_the_joints_to_rest_where_the_cartesian_hold_threw_the_arm
 def test_the_workspace_is_a_box_about_the_support_surface():
     env = MotionEnvelope()
     support = (np.array([0.35, -0.80, -0.16]), np.array([1.05, 0.10, -0.16]))
-    assert env.workspace_violation([0.7, -0.35, 0.0], None) == ""
-    assert env.workspace_violation([0.7, -0.35, -0.16 - 0.019], support) == ""
-    assert env.workspace_violation([0.35 - 0.049, 0.10 + 0.049, -0.16 + 0.599], support) == ""
+    assert env.workspace_box(None) is None and env.workspace_violation([0.7, -0.35, 0.0], None) == ""
+    box = env.workspace_box(support)
+    assert env.workspace_violation([0.7, -0.35, -0.16 - 0.019], box) == ""
+    assert env.workspace_violation([0.35 - 0.049, 0.10 + 0.049, -0.16 + 0.599], box) == ""
     for p, axis, value, low, high in (([0.7, -0.35, -0.181], "z", -0.181, -0.18, 0.44),
                                       ([0.7, -0.35, 0.441], "z", 0.441, -0.18, 0.44),
                                       ([0.299, -0.35, 0.0], "x", 0.299, 0.30, 1.10),
                                       ([0.7, 0.151, 0.0], "y", 0.151, -0.85, 0.15)):
-        assert env.workspace_violation(p, support) == (
+        assert env.workspace_violation(p, box) == (
             f"motion envelope: tool at {axis} = {value:.3f} m, outside the workspace [{low:.3f}, {high:.3f}] m "
             "about the support surface")
-    assert "outside the workspace" in env.workspace_violation([np.nan, -0.35, 0.0], support)
+    assert "outside the workspace" in env.workspace_violation([np.nan, -0.35, 0.0], box)
     sup = ControlSupervisor(BaxterArm())
     with pytest.raises(ValueError, match="lower corner .* above its upper corner"):
         sup.set_support_surface([0.0, 0.0, 0.0], [1.0, -1.0, 0.0])
