@@ -10,7 +10,19 @@
 #   DMP_HFPC_NO_APT=1            never call apt-get (offscreen rendering is then skipped
 #                                unless libEGL is already there)
 #   DMP_HFPC_VENV=/path          venv location (default: <repo>/.venv)
+# Options:
+#   --with-cluster               also the optional cluster extra (requirements-cluster.txt:
+#                                Dask, for python -m dmp_hfpc.experiments --cluster); scripts/test.sh
+#                                passes it, the demo does not need it
 set -Eeuo pipefail
+
+WITH_CLUSTER=0
+for arg in "$@"; do
+  case "$arg" in
+    --with-cluster) WITH_CLUSTER=1 ;;
+    *) printf 'setup.sh: unknown option %s (known: --with-cluster)\n' "$arg" >&2; exit 2 ;;
+  esac
+done
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 VENV="${DMP_HFPC_VENV:-$ROOT/.venv}"
@@ -98,6 +110,20 @@ if [ "$(cat "$PIP_STAMP" 2>/dev/null)" != "$pip_hash" ]; then
   echo "$pip_hash" > "$PIP_STAMP"
 else
   log "Python packages up to date"
+fi
+
+if [ "$WITH_CLUSTER" = 1 ]; then
+  STEP="pip install the cluster extra (pinned, constraints.txt)"
+  CLUSTER_STAMP="$VENV/.dmp_hfpc_cluster_stamp"
+  cluster_hash="$(hash_files "$ROOT/requirements-cluster.txt" "$ROOT/constraints.txt")"
+  if [ "$(cat "$CLUSTER_STAMP" 2>/dev/null)" != "$cluster_hash" ]; then
+    log "installing the cluster extra (Dask)"
+    "$VPY" -m pip install -q -r "$ROOT/requirements-cluster.txt" -c "$ROOT/constraints.txt" \
+      || fail "pip install of the cluster extra failed; is the package index reachable?"
+    echo "$cluster_hash" > "$CLUSTER_STAMP"
+  else
+    log "cluster extra up to date"
+  fi
 fi
 
 STEP="compile the control law (numba, cached beside its source)"

@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
-# Set everything up (scripts/setup.sh) and run the whole test suite.
+# Set everything up (scripts/setup.sh, with the cluster extra) and run the whole test suite.
 # Extra arguments go to pytest, e.g. scripts/test.sh -k bag -x
 set -uo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-bash "$ROOT/scripts/setup.sh" || exit 1
+bash "$ROOT/scripts/setup.sh" --with-cluster || exit 1      # the cluster test needs the extra
 source "$ROOT/scripts/env.sh"
 cd "$ROOT"
 python -m pytest -ra "$@"

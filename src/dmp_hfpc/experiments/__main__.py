@@ -1,5 +1,5 @@
-"""python -m dmp_hfpc.experiments [--seeds N] [--only NAME ...] [--out DIR] [--workers N] [--map]
-[--map-seeds N] [--setpoint-rate HZ] [--evaluation E]"""
+"""python -m dmp_hfpc.experiments [--seeds N] [--only NAME ...] [--out DIR] [--workers N | --cluster ADDRESS]
+[--map] [--map-seeds N] [--setpoint-rate HZ] [--evaluation E]"""
 from __future__ import annotations
 
 import argparse
@@ -11,15 +11,15 @@ from .catalogue import EXPERIMENTS, STEADY_TOLERANCE
 from .report_writer import write_report
 from .runner import Runner
 from .robustness import OFFSETS, TAUS, map_cells, map_experiment, plot_map, read_map
-from .sweep import run_experiments
+from .sweep import ClusterError, run_experiments
 
 SEEDS = 10       # per condition: the mean's 95 % interval is then +-0.72 std (t 2.26 / sqrt 10)
 
 
-def robustness_section(runner: Runner, seeds: int, workers: int, out: Path) -> list[str]:
+def robustness_section(runner: Runner, seeds: int, workers: int, out: Path, cluster: str | None = None) -> list[str]:
     """Run the robustness map and return its report section (markdown lines; the figure
     is written into out)."""
-    sweep = run_experiments([map_experiment()], seeds, runner, workers)[0]
+    sweep = run_experiments([map_experiment()], seeds, runner, workers, cluster=cluster)[0]
     cells = map_cells(sweep)
     figure = plot_map(cells, out / "robustness_map.png")
     return ["## Robustness map (beyond the paper)", "",
@@ -38,6 +38,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default="report", help="folder for report.md and the figures")
     parser.add_argument("--workers", type=int, default=1,
                         help="processes that run trials (e.g. the machine's cores); the results are --workers 1's")
+    parser.add_argument("--cluster", metavar="ADDRESS", default=None,
+                        help="run the trials on the Dask cluster whose scheduler is at ADDRESS (e.g. tcp://host:8786; "
+                             "needs bash scripts/setup.sh --with-cluster); the results are --workers 1's")
     parser.add_argument("--map", action="store_true",
                         help="also the robustness map: table offset against tau for ours, PI+IES and PI")
     parser.add_argument("--map-seeds", type=int, default=3, help="runs per cell of the map")
@@ -56,12 +59,20 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--workers must be at least 1")
     if args.map_seeds < 1:
         parser.error("--map-seeds must be at least 1")
+    if args.cluster is not None and args.workers != 1:
+        parser.error("give --workers or --cluster, not both: a cluster's workers are its own")
     try:
         runner = Runner(setpoint_rate=args.setpoint_rate, evaluation=args.evaluation)
     except ValueError as exc:
         parser.error(str(exc))
-    sweeps = run_experiments([EXPERIMENTS[n] for n in names], args.seeds, runner, args.workers)
-    appendix = robustness_section(runner, args.map_seeds, args.workers, Path(args.out)) if args.map else []
+    try:
+        sweeps = run_experiments([EXPERIMENTS[n] for n in names], args.seeds, runner, args.workers,
+                                 cluster=args.cluster)
+        appendix = (robustness_section(runner, args.map_seeds, args.workers, Path(args.out), args.cluster)
+                    if args.map else [])
+    except ClusterError as exc:
+        print(f"python -m dmp_hfpc.experiments: {exc}", file=sys.stderr)
+        return 2
     path = write_report(sweeps, args.out, args.seeds, f"Setpoints at {runner.setpoint_rate:g} Hz of sim time, "
                         f"evaluated by the 1 kHz controller with {runner.evaluation!r}", appendix)
     print(f"report: {path}")

@@ -1,5 +1,6 @@
 """Experiments over seeds: every setup x condition x seed, with a progress bar, in
-this process or in worker processes (run_experiments' workers).
+this process, in worker processes (run_experiments' workers) or on a Dask cluster
+(its cluster: the optional extra, requirements-cluster.txt).
 
 Seed 0 is the nominal trial; seeds 1.. perturb the start pose, table height,
 friction and sensor noise (runner.Perturbation).  The summary keeps, of every
@@ -9,6 +10,7 @@ metric over seeds, the mean, the standard deviation and the mean's 95 % interval
 from __future__ import annotations
 
 import multiprocessing
+import uuid
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -101,27 +103,86 @@ def _worker_trial(job: tuple) -> TrialResult:
     return _trial(_worker_runner, job)
 
 
+CLUSTER_EXTRA = "the cluster extra is not installed: bash scripts/setup.sh --with-cluster (Dask, requirements-cluster.txt)"
+CLUSTER_TIMEOUT = "5s"      # to reach a scheduler
+
+
+class ClusterError(RuntimeError):
+    """The cluster cannot run the sweep: the extra is not installed, no scheduler
+    answers at the address, or it has no workers."""
+_cluster_runners: dict[str, Runner] = {}        # a Dask worker's Runner per sweep (its token)
+
+
+def _connect(address: str):
+    """A Dask client of the scheduler at address (distributed.Client), with workers."""
+    try:
+        from distributed import Client
+    except ImportError as exc:
+        raise ClusterError(CLUSTER_EXTRA) from exc
+    try:
+        client = Client(address, timeout=CLUSTER_TIMEOUT)
+    except (OSError, ValueError) as exc:          # refused or timed out; a malformed address
+        raise ClusterError(f"no Dask scheduler answered at {address!r} within {CLUSTER_TIMEOUT}: {exc}") from exc
+    if not client.scheduler_info()["workers"]:
+        client.close()
+        raise ClusterError(f"the Dask cluster at {address} has no workers")
+    return client
+
+
+def _on_cluster(client, runner: Runner, jobs: list[tuple], bar) -> list[TrialResult]:
+    """The jobs' trials on the client's cluster, in job order.  The settings and the
+    learned tasks go to every worker once (scattered); a worker builds its Runner from
+    them at its first trial of this sweep."""
+    from distributed import as_completed as completed
+
+    with client:
+        token = uuid.uuid4().hex
+        payload = client.scatter((token, runner.settings(), runner.learned_tasks()), broadcast=True)
+        futures = [client.submit(_cluster_trial, payload, job, pure=False) for job in jobs]
+        for _ in completed(futures):
+            bar.update()
+        return client.gather(futures)
+
+
+def _cluster_trial(payload: tuple, job: tuple) -> TrialResult:
+    token, settings, learned = payload
+    runner = _cluster_runners.get(token)
+    if runner is None:
+        _cluster_runners.clear()                # one sweep's Runner at a time
+        runner = _cluster_runners[token] = Runner(**settings)
+        runner.adopt(learned)
+    return _trial(runner, job)
+
+
 def run_experiments(experiments: list[Experiment], seeds: int = 3, runner: Runner | None = None,
-                    workers: int = 1, progress: bool = True) -> list[SweepResult]:
+                    workers: int = 1, progress: bool = True, cluster: str | None = None) -> list[SweepResult]:
     """Every trial of the experiments, over seeds 0..seeds-1, with a progress bar (trials
-    done, ETA).  workers > 1 runs the trials in that many processes, each with a Runner
-    of the same settings and the demonstrations and tasks learned here first, so a
-    trial computes what it would in this process: the results are --workers 1's."""
+    done, ETA).  workers > 1 runs the trials in that many processes; cluster (a Dask
+    scheduler's address, e.g. tcp://host:8786) runs them on that cluster's workers
+    instead.  Either way each worker has a Runner of the same settings and the
+    demonstrations and tasks learned here first, so a trial computes what it would in
+    this process: the results are --workers 1's."""
     runner = runner or Runner()
     if workers < 1:
         raise ValueError(f"workers must be at least 1, got {workers}")
+    if cluster is not None and workers != 1:
+        raise ValueError("give workers or a cluster, not both: a cluster's workers are its own")
     jobs = _jobs(experiments, seeds)
+    client = _connect(cluster) if cluster is not None else None     # before learning: fail fast
+    if cluster is not None or workers > 1:
+        for e in experiments:                      # learned once, here; the workers adopt them
+            for setup in e.setups.values():
+                runner.learned(setup)
     bar = tqdm(total=len(jobs), desc="trials", unit="trial", disable=not progress)
-    if workers == 1:
+    if client is not None:
+        trials = _on_cluster(client, runner, jobs, bar)
+    elif workers == 1:
         trials = []
         for job in jobs:
             bar.set_postfix_str(f"{job[0]} / {job[1]} / {job[3].label} / seed {job[4]}")
             trials.append(_trial(runner, job))
             bar.update()
     else:
-        for e in experiments:                      # learned once, here; the workers adopt them
-            for setup in e.setups.values():
-                runner.learned(setup)
         context = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(workers, mp_context=context, initializer=_start_worker,
                                  initargs=(runner.settings(), runner.learned_tasks())) as pool:
