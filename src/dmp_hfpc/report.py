@@ -150,10 +150,12 @@ def plot_frame_forces(forces: dict[str, np.ndarray], times: np.ndarray, path: st
 
 
 def plot_robustness_map(offsets, taus, success: dict[str, np.ndarray], impact: dict[str, np.ndarray],
-                        names: dict[str, str], path: str | Path) -> Path:
+                        names: dict[str, str], path: str | Path, failures: dict[str, np.ndarray] | None = None,
+                        legend: str = "") -> Path:
     """Heatmaps over table offset (m, rows) and tau (s, columns), one column of plots per
-    method (names: key -> title): the success rate (top) and the filtered impact (N,
-    bottom; one colour scale for all methods), each (len(offsets), len(taus))."""
+    method (names: key -> title): the success rate (top; failing cells lettered with
+    failures' strings, which legend explains) and the filtered impact (N, bottom; one
+    colour scale for all methods), each (len(offsets), len(taus))."""
     path = _new_file(path)
     fig, axes = plt.subplots(2, len(names), figsize=(4 * len(names), 6.5), squeeze=False)
     finite = [v[np.isfinite(v)] for v in impact.values()]
@@ -169,4 +171,10 @@ def plot_robustness_map(offsets, taus, success: dict[str, np.ndarray], impact: d
             ax.set_ylabel("table offset (cm)")
             ax.set_title(f"{name}: {label}")
             fig.colorbar(im, ax=ax)
+            if row == 0 and failures is not None:
+                for (i, j), letters in np.ndenumerate(failures[key]):
+                    if letters:
+                        ax.text(j, i, letters, ha="center", va="center", fontsize=8)
+    if legend:
+        fig.text(0.5, 0.005, legend, ha="center", va="bottom", fontsize=8)
     return _save(fig, path, "robustness: table offset against tau")

@@ -6,8 +6,9 @@ A trial succeeds when it made contact, ended without a safety stop and tracked t
 force in steady state within STEADY_TOLERANCE.  `map_experiment` is an ordinary
 Experiment (one setup per offset, one condition per method and tau), so it runs through
 sweep.run_experiments, workers and seeds included; `map_cells` reduces its sweep to
-per-cell success rates and mean filtered impacts, `plot_map` draws them as heatmaps and
-`read_map` says in a sentence where each method stops working.
+per-cell success rates, mean filtered impacts and why trials failed (`failure`),
+`plot_map` draws them as heatmaps and `read_map` says in a sentence where each method
+stops working, and why.
 """
 from __future__ import annotations
 
@@ -48,37 +49,59 @@ def map_experiment(offsets=OFFSETS, taus=TAUS, methods=tuple(METHODS)) -> Experi
     return Experiment("robustness", "Robustness map: table offset against tau", setups, conditions)
 
 
-def succeeded(trial) -> bool:
-    """Made contact, no safety stop, steady-state force within STEADY_TOLERANCE."""
+# Why a trial failed, by letter (the success heatmaps mark failing cells with them).
+FAILURES = {"S": "a safety stop", "N": "no contact", "F": f"a steady force off by {STEADY_TOLERANCE} N or more",
+            "E": "another end (timeout after contact, error)"}
+
+
+def failure(trial) -> str:
+    """'' when the trial succeeded (made contact, no safety stop, steady-state force
+    within STEADY_TOLERANCE), else the FAILURES letter of why not."""
     m = trial.metrics
-    return (trial.status == "done" and np.isfinite(m["time_to_contact"])
-            and np.isfinite(m["steady_state_force_error"]) and m["steady_state_force_error"] < STEADY_TOLERANCE)
+    if trial.status == "safety_stop":
+        return "S"
+    if not np.isfinite(m["time_to_contact"]):
+        return "N"
+    if trial.status != "done":
+        return "E"
+    if not (np.isfinite(m["steady_state_force_error"]) and m["steady_state_force_error"] < STEADY_TOLERANCE):
+        return "F"
+    return ""
+
+
+def succeeded(trial) -> bool:
+    return failure(trial) == ""
 
 
 @dataclass
 class MapCells:
-    """Per method: success rate and mean filtered impact (N), each (offsets, taus)."""
+    """Per method: success rate, mean filtered impact (N) and the failures' letters
+    (FAILURES, each once, in order; '' where every seed succeeded), each (offsets, taus)."""
 
     offsets: tuple[float, ...]
     taus: tuple[float, ...]
     success: dict[str, np.ndarray]
     impact: dict[str, np.ndarray]
+    failures: dict[str, np.ndarray]
 
 
 def map_cells(sweep: SweepResult, offsets=OFFSETS, taus=TAUS, methods=tuple(METHODS)) -> MapCells:
-    success, impact = {}, {}
+    success, impact, failures = {}, {}, {}
     for m in methods:
         s = np.full((len(offsets), len(taus)), np.nan)
         f = np.full_like(s, np.nan)
+        why = np.full(s.shape, "", dtype=object)
         for i, o in enumerate(offsets):
             for j, t in enumerate(taus):
                 trials = [x for x in sweep.trials
                           if x.setup == _setup_name(o) and x.condition == _condition_label(m, t)]
                 if trials:
-                    s[i, j] = np.mean([succeeded(x) for x in trials])
+                    letters = [failure(x) for x in trials]
+                    s[i, j] = np.mean([not x for x in letters])
                     f[i, j] = np.mean([x.metrics["filtered_impact"] for x in trials])
-        success[m], impact[m] = s, f
-    return MapCells(tuple(offsets), tuple(taus), success, impact)
+                    why[i, j] = "".join(k for k in FAILURES if k in letters)
+        success[m], impact[m], failures[m] = s, f, why
+    return MapCells(tuple(offsets), tuple(taus), success, impact, failures)
 
 
 def read_map(cells: MapCells) -> str:
@@ -88,7 +111,7 @@ def read_map(cells: MapCells) -> str:
         works = s >= 1.0
         name = METHODS[m]
         if not works.any():
-            parts.append(f"{name} succeeds in no cell")
+            parts.append(f"{name} succeeds in no cell{_why(cells.failures[m])}")
             continue
         rows = [f"{cells.offsets[i] * 100:+.0f} cm" for i in range(len(cells.offsets)) if works[i].all()]
         taus = [f"{t:g}" for j, t in enumerate(cells.taus) if works[:, j].all()]
@@ -96,8 +119,17 @@ def read_map(cells: MapCells) -> str:
                      + (f", at every tau for table offsets {', '.join(rows)}" if rows else "")
                      + (f", at every offset for tau {', '.join(taus)} s" if taus else "")
                      + (f"; its failure nearest the nominal cell is at {_nearest_failure(cells, s)}"
-                        if not works.all() else ""))
+                        if not works.all() else "")
+                     + _why(cells.failures[m]))
     return "; ".join(parts) + "."
+
+
+def _why(failures: np.ndarray) -> str:
+    """How many failing cells saw each kind of failure, e.g. ' (failing cells: 4 with a
+    safety stop, 1 with no contact)'; '' when none failed."""
+    counts = [(sum(k in cell for cell in failures.flat), text) for k, text in FAILURES.items()]
+    said = [f"{n} with {text}" for n, text in counts if n]
+    return f" (failing cells: {', '.join(said)})" if said else ""
 
 
 def _nearest_failure(cells: MapCells, s: np.ndarray) -> str:
@@ -112,4 +144,5 @@ def _nearest_failure(cells: MapCells, s: np.ndarray) -> str:
 def plot_map(cells: MapCells, path: str | Path) -> Path:
     """Heatmaps, one column per method: success rate (top) and filtered impact (bottom)."""
     return plots.plot_robustness_map(cells.offsets, cells.taus, cells.success, cells.impact,
-                                     {m: METHODS[m] for m in cells.success}, path)
+                                     {m: METHODS[m] for m in cells.success}, path, cells.failures,
+                                     "; ".join(f"{k}: {text}" for k, text in FAILURES.items()))
