@@ -11,6 +11,13 @@ workspace box; without either there is no box).  Publishes
 answered) and /hybrid_controller/state (ControllerState, every
 `state_decimation` ticks).  Service /hybrid_controller/set_mode (SetControlMode).
 
+For a ros2_control robot: `state_input` "joint_states" with `wrench_topic` the
+force_torque_sensor_broadcaster's (e.g. /force_torque_sensor_broadcaster/wrench) takes
+the broadcasters' topics, and `effort_command_topic` (e.g. /effort_controller/commands)
+also publishes each tick's torques as std_msgs/Float64MultiArray in the order of
+`effort_command_joints` (the arm's joints, each once: the `joints` parameter of the
+effort_controllers/JointGroupEffortController that takes them).  README, "On a real robot".
+
 The law, the modes, the setpoint's evaluation between setpoints, the motion envelope
 (`max_position_error`, `max_setpoint_step`, `max_setpoint_angular_step`,
 `max_tool_speed`, `max_tool_angular_speed`, `max_joint_speed_ratio`, the feedforward
@@ -43,6 +50,7 @@ from dmp_hfpc.robot import ARM_JOINTS, BaxterArm
 from dmp_hfpc.supervisor import SETTABLE_MODES, ControlSupervisor, TickResult
 from dmp_hfpc_msgs.msg import ControllerState, HybridCommand, JointEffortCommand, Workspace
 from dmp_hfpc_msgs.srv import SetControlMode
+from std_msgs.msg import Float64MultiArray
 from dmp_hfpc_ros.conversions import command_from_msg, decode, set_wrench, stamp_from_ns, stamp_ns
 from dmp_hfpc_ros.liveliness import announcing
 from dmp_hfpc_ros.pairing import STATE_INPUTS, StatePairing, subscribe_state_input
@@ -76,6 +84,8 @@ class HybridControllerNode(Node):
         self.declare_parameter("sync_timeout", 2.0)
         self.declare_parameter("setpoint_evaluation", "extrapolate")
         self.declare_parameter("support_surface", Parameter.Type.DOUBLE_ARRAY)
+        self.declare_parameter("effort_command_topic", "")
+        self.declare_parameter("effort_command_joints", list(ARM_JOINTS))
         if not local:                  # composed, the process is the simulator's to schedule
             declare_scheduling(self)
         gains = HybridGains.from_parameters({n: self.get_parameter(n).value for n in GAIN_NAMES})
@@ -104,6 +114,7 @@ class HybridControllerNode(Node):
         self.decimation = max(1, int(self.get_parameter("state_decimation").value))
         qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         self.pub_effort = self.create_publisher(JointEffortCommand, "/hybrid_controller/effort_command", qos)
+        self.pub_effort_array, self._effort_order = self._effort_array_output(qos)
         # With a liveliness lease: the DMP server and execute clients learn that this node left.
         self.pub_state = self.create_publisher(ControllerState, "/hybrid_controller/state", announcing(qos))
         self.sync = bool(self.get_parameter("sync_setpoints").value)
@@ -136,6 +147,27 @@ class HybridControllerNode(Node):
         self.get_logger().info(f"hybrid controller up, mode {initial}, Kf {gains.kf[2]}, KI {gains.ki[2]}, "
                                f"setpoints {evaluation}, " + ("in sync with the simulator's steps" if self.sync
                                                               else "answering at once"))
+
+    def _effort_array_output(self, qos):
+        """The ros2_control output (publisher, index of each of effort_command_joints in
+        ARM_JOINTS), or (None, None) without an effort_command_topic; ValueError for a
+        joint list that is not the arm's joints, each once."""
+        topic = str(self.get_parameter("effort_command_topic").value)
+        if not topic:
+            return None, None
+        joints = list(self.get_parameter("effort_command_joints").value)
+        if sorted(joints) != sorted(ARM_JOINTS):
+            raise ValueError(f"effort_command_joints must name the arm's joints {list(ARM_JOINTS)} once each, "
+                             f"in the effort controller's order; got {joints}")
+        self._effort_array = Float64MultiArray()
+        self.get_logger().info(f"torques also on {topic} (std_msgs/Float64MultiArray, joints {joints})")
+        return (self.create_publisher(Float64MultiArray, topic, qos),
+                np.array([ARM_JOINTS.index(n) for n in joints]))
+
+    def _publish_effort_array(self, tau: np.ndarray) -> None:
+        if self.pub_effort_array is not None and self.pub_effort_array.get_subscription_count():
+            self._effort_array.data = tau[self._effort_order].tolist()
+            self.pub_effort_array.publish(self._effort_array)
 
     def _on_workspace(self, msg: Workspace) -> None:
         lo, hi = msg.support_min, msg.support_max
@@ -249,6 +281,7 @@ class HybridControllerNode(Node):
             e.effort = result.tau.tolist()
             e.mode = result.mode
             self.pub_effort.publish(e)
+        self._publish_effort_array(result.tau)
         self._ticks += 1
         if self._ticks % self.decimation == 0 and self.pub_state.get_subscription_count():
             self.pub_state.publish(self._state_msg(stamp, result, elapsed))
@@ -305,9 +338,11 @@ class HybridControllerNode(Node):
         if age > self.state_timeout:
             self._stale_logged = True
             self.get_logger().error(f"no joint state for {age:.2f} s: sending gravity compensation only")
-            self._effort.effort = self.arm.holding_torque(self._last_q).tolist()
+            tau = self.arm.holding_torque(self._last_q)
+            self._effort.effort = tau.tolist()
             self._effort.mode = ControllerState.MODE_GRAVITY_COMPENSATION
             self.pub_effort.publish(self._effort)
+            self._publish_effort_array(tau)
 
     def _on_set_mode(self, request: SetControlMode.Request, response: SetControlMode.Response):
         try:
