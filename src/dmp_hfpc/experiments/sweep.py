@@ -135,13 +135,12 @@ def _on_cluster(client, runner: Runner, jobs: list[tuple], bar) -> list[TrialRes
     them at its first trial of this sweep."""
     from distributed import as_completed as completed
 
-    with client:
-        token = uuid.uuid4().hex
-        payload = client.scatter((token, runner.settings(), runner.learned_tasks()), broadcast=True)
-        futures = [client.submit(_cluster_trial, payload, job, pure=False) for job in jobs]
-        for _ in completed(futures):
-            bar.update()
-        return client.gather(futures)
+    token = uuid.uuid4().hex
+    payload = client.scatter((token, runner.settings(), runner.learned_tasks()), broadcast=True)
+    futures = [client.submit(_cluster_trial, payload, job, pure=False) for job in jobs]
+    for _ in completed(futures):
+        bar.update()
+    return client.gather(futures)
 
 
 def _cluster_trial(payload: tuple, job: tuple) -> TrialResult:
@@ -168,15 +167,19 @@ def run_experiments(experiments: list[Experiment], seeds: int = 3, runner: Runne
     if cluster is not None and workers != 1:
         raise ValueError("give workers or a cluster, not both: a cluster's workers are its own")
     jobs = _jobs(experiments, seeds)
-    client = _connect(cluster) if cluster is not None else None     # before learning: fail fast
-    if cluster is not None or workers > 1:
-        for e in experiments:                      # learned once, here; the workers adopt them
-            for setup in e.setups.values():
-                runner.learned(setup)
+    if cluster is not None:
+        client = _connect(cluster)                # before learning: fail fast
+        try:
+            _learn_all(experiments, runner)
+            with tqdm(total=len(jobs), desc="trials", unit="trial", disable=not progress) as bar:
+                trials = _on_cluster(client, runner, jobs, bar)
+        finally:
+            client.close()
+        return _by_experiment(experiments, jobs, trials)
+    if workers > 1:
+        _learn_all(experiments, runner)
     bar = tqdm(total=len(jobs), desc="trials", unit="trial", disable=not progress)
-    if client is not None:
-        trials = _on_cluster(client, runner, jobs, bar)
-    elif workers == 1:
+    if workers == 1:
         trials = []
         for job in jobs:
             bar.set_postfix_str(f"{job[0]} / {job[1]} / {job[3].label} / seed {job[4]}")
@@ -191,6 +194,17 @@ def run_experiments(experiments: list[Experiment], seeds: int = 3, runner: Runne
                 bar.update()
             trials = [f.result() for f in futures]
     bar.close()
+    return _by_experiment(experiments, jobs, trials)
+
+
+def _learn_all(experiments: list[Experiment], runner: Runner) -> None:
+    """Learn every setup's task here, once: the workers adopt them."""
+    for e in experiments:
+        for setup in e.setups.values():
+            runner.learned(setup)
+
+
+def _by_experiment(experiments: list[Experiment], jobs: list[tuple], trials: list[TrialResult]) -> list[SweepResult]:
     by_experiment: dict[str, list[TrialResult]] = {e.name: [] for e in experiments}
     for job, trial in zip(jobs, trials):
         by_experiment[job[0]].append(trial)
