@@ -282,6 +282,10 @@ def test_force_overtravel_is_how_far_the_tool_is_past_the_setpoint_along_the_des
     no_force = HybridCommandSet(pose=pin.SE3.Identity(), frame=down, selection=S)
     assert force_overtravel(np.array([0.0, 0.0, 0.03]), no_force) == 0.0
     assert force_overtravel(np.array([0.0, 0.0, 0.03]), HybridCommandSet(pose=pin.SE3.Identity())) == 0.0
+    # Any numeric arrays: integers, as a command built from lists may hold them.
+    ints = HybridCommandSet(pose=pin.SE3.Identity(), frame=np.eye(3, dtype=int), selection=np.array([1, 1, 0, 1, 1, 1]),
+                            wrench=np.array([0, 0, -3, 0, 0, 0]))
+    assert force_overtravel(np.array([0, 0, 2]), ints) == 2.0        # 2 m below, pressing down
     assert "tool 30.0 mm past the setpoint along the desired force" in MotionEnvelope().violation(
         0.0, 0.0, 0.0, force_overtravel=0.03)
 

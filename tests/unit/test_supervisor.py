@@ -241,3 +241,156 @@ def test_a_watchdog_fault_stops_a_run_with_its_reason_and_holds_the_next_joints(
     sup.set_mode(HYBRID)
     sup.fault("watchdog fault: mid-run")
     assert sup.tick(0.007, q, ZERO, np.zeros(6)).safety_reason == "watchdog fault: mid-run"
+
+
+# -- what mutation testing found unchecked ------------------------------------------------------
+
+def test_tick_sensed_is_tick_on_the_contact_wrench_of_the_reading(sup):
+    reading = np.array([1.0, -2.0, 3.0, 0.1, -0.05, 0.02])
+    other = ControlSupervisor(BaxterArm(), posture=Q)
+    for s in (sup, other):
+        s.tick(0.0, Q, ZERO, np.zeros(6))
+        s.set_mode(HYBRID)
+        s.set_command(HybridCommandSet(pose=_pose(s.arm, Q)), 0.0005)
+    dq = np.full(7, 0.01)
+    sensed = sup.tick_sensed(0.001, Q + 0.001, dq, reading)
+    other.arm.update(Q + 0.001, dq)
+    wrench = other.arm.contact_wrench(reading)
+    direct = other.tick(0.001, Q + 0.001, dq, wrench)
+    np.testing.assert_array_equal(sensed.wrench, wrench)
+    np.testing.assert_allclose(sensed.tau, direct.tau, atol=1e-12)
+    np.testing.assert_allclose(sensed.output.error, direct.output.error, atol=1e-15)
+    assert sensed.mode == direct.mode == HYBRID and np.abs(sensed.output.error).max() > 1e-5
+
+
+def test_the_stops_output_reports_the_tool_and_no_errors(sup):
+    stopped = _stop(sup, np.array([0.0, 0.0, -60.0, 0.0, 0.0, 0.0]))[-1]
+    assert stopped.mode == SAFETY_STOP and stopped.command_stale is False
+    out = stopped.output
+    np.testing.assert_array_equal(out.tau, stopped.tau)
+    for value, n in ((out.error, 6), (out.force_error, 6), (out.controlled_error, 3)):
+        assert value.shape == (n,) and not value.any()
+    sup.arm.update(Q, ZERO)
+    np.testing.assert_allclose(out.setpoint_position, sup.arm.tool_pose().translation, atol=1e-12)
+    np.testing.assert_allclose(out.tool_twist, sup.arm.tool_twist(), atol=1e-12)
+    assert out.safety_stop is False and out.saturated is False
+    # Braking hard, the torques saturate, and the output says so.
+    fast = sup.tick(0.02, Q, np.full(7, 0.5), np.zeros(6))
+    assert fast.output.saturated is True and np.all(np.abs(fast.tau) <= sup.arm.effort_limit)
+
+
+@pytest.mark.parametrize("axis", range(6))
+def test_the_tool_speed_limits_see_every_axis(axis):
+    """A joint velocity that moves the tool along (or about) one base axis alone, at 1.2
+    times the envelope's limit, is stopped on the right limit."""
+    envelope = MotionEnvelope()
+    sup = ControlSupervisor(BaxterArm(), posture=Q, envelope=envelope)
+    sup.arm.update(Q, ZERO)
+    J = sup.arm.jacobian()
+    limit = envelope.max_tool_speed if axis < 3 else envelope.max_tool_angular_speed
+    twist = np.zeros(6)
+    twist[axis] = 1.2 * limit
+    dq = np.linalg.lstsq(J, twist, rcond=None)[0]
+    sup.tick(0.0, Q, ZERO, np.zeros(6))
+    sup.set_mode(HYBRID)
+    sup.set_command(HybridCommandSet(pose=_pose(sup.arm, Q)), 0.001)
+    r = sup.tick(0.001, Q, dq, np.zeros(6))
+    expected = "motion envelope: tool at" if axis < 3 else "motion envelope: tool turning at"
+    assert r.mode == SAFETY_STOP and r.safety_reason.startswith(expected), r.safety_reason
+
+
+def test_the_posture_given_is_the_null_space_posture():
+    posture = Q + np.array([0.2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    sup = ControlSupervisor(BaxterArm(), posture=posture)
+    np.testing.assert_array_equal(sup.controller.posture, posture)
+
+
+def test_a_new_supervisor_has_no_safety_reason(sup):
+    sup.tick(0.0, Q, ZERO, np.zeros(6))
+    sup.set_mode(HOLD)
+    assert sup.tick(0.001, Q, ZERO, np.zeros(6)).safety_reason == ""
+
+
+def test_a_joint_jump_while_stale_or_stopped_holds_where_the_arm_now_is(sup):
+    teleported = Q + np.array([0.3, -0.2, 0.0, 0.1, 0.0, 0.0, 0.0])
+    sup.tick(0.0, Q, ZERO, np.zeros(6))
+    sup.set_mode(HYBRID)
+    assert sup.tick(0.001, Q, ZERO, np.zeros(6)).command_stale          # no setpoint: the stale hold
+    r = sup.tick(0.002, teleported, ZERO, np.zeros(6))
+    assert r.command_stale and np.abs(r.output.error).max() < 1e-9      # held at the new pose
+    stopped = _stop(ControlSupervisor(BaxterArm(), posture=Q), np.array([0.0, 0.0, -60.0, 0.0, 0.0, 0.0]))
+    assert stopped[-1].mode == SAFETY_STOP
+    s2 = ControlSupervisor(BaxterArm(), posture=Q)
+    _stop(s2, np.array([0.0, 0.0, -60.0, 0.0, 0.0, 0.0]))
+    r = s2.tick(0.02, teleported, ZERO, np.zeros(6))
+    # The stop holds the joints where they are after the jump: no pull back to the old ones.
+    np.testing.assert_allclose(r.tau, s2.arm.holding_torque(teleported), atol=1e-9)
+
+
+def test_hold_set_again_latches_the_new_pose(sup):
+    sup.tick(0.0, Q, ZERO, np.zeros(6))
+    sup.set_mode(HOLD)
+    sup.tick(0.001, Q, ZERO, np.zeros(6))
+    moved = Q + 0.01
+    sup.tick(0.002, moved, ZERO, np.zeros(6))
+    sup.set_mode(HOLD)
+    r = sup.tick(0.003, moved, ZERO, np.zeros(6))
+    assert np.abs(r.output.error).max() < 1e-9
+
+
+def test_a_setpoint_stamped_for_the_switching_tick_is_not_due_again(sup):
+    sup.tick(0.0, Q, ZERO, np.zeros(6))
+    sup.set_command(HybridCommandSet(pose=_pose(sup.arm, Q)), 0.0, next_time=0.004)
+    sup.set_mode(HYBRID)
+    assert not sup.setpoint_due(0.001) and sup.setpoint_due(0.004)
+    # A switch to hold pending: nothing is due for it.
+    sup.set_mode(HOLD, at=0.002)
+    assert not sup.setpoint_due(0.002)
+
+
+def test_the_turn_between_held_setpoints_is_not_extrapolated():
+    """evaluation "hold": a new setpoint with the old one's orientation is no turn, however
+    fast the old one's angular velocity (extrapolated, 8 rad/s over 4-6 ms would be 32-48
+    mrad, past the 10 mrad limit)."""
+    envelope = MotionEnvelope(max_setpoint_angular_speed=10.0)
+    sup = ControlSupervisor(BaxterArm(), posture=Q, evaluation="hold", envelope=envelope)
+    sup.tick(0.0, Q, ZERO, np.zeros(6))
+    sup.set_mode(HYBRID)
+    here = _pose(sup.arm, Q)
+    spinning = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 8.0])
+    sup.set_command(HybridCommandSet(pose=here, twist=spinning), 0.001)
+    assert sup.tick(0.001, Q, ZERO, np.zeros(6)).mode == HYBRID
+    sup.set_command(HybridCommandSet(pose=here, twist=spinning), 0.005)
+    r = sup.tick(0.007, Q, ZERO, np.zeros(6))               # a state skipped: 2 ms after its stamp
+    assert r.mode == HYBRID and r.safety_reason == "", r.safety_reason
+
+
+def test_a_supervisor_made_in_hold_or_hybrid_works_from_its_first_tick():
+    held = ControlSupervisor(BaxterArm(), posture=Q, mode=HOLD)
+    r = held.tick(0.0, Q, ZERO, np.zeros(6))
+    assert r.mode == HOLD and np.abs(r.output.error).max() < 1e-9 and r.safety_reason == ""
+    hybrid = ControlSupervisor(BaxterArm(), posture=Q, mode=HYBRID)
+    assert hybrid.setpoint_due(0.0)
+    fresh = ControlSupervisor(BaxterArm(), posture=Q)
+    assert fresh.set_mode(HYBRID) == "hybrid"             # before any state: nothing to latch, nothing refused
+    assert fresh.setpoint_due(0.0)
+
+
+def test_a_support_surface_needs_two_corners_of_three(sup):
+    with pytest.raises(ValueError, match="needs two finite corners"):
+        sup.set_support_surface([0.0, 0.0], [1.0, 1.0, 0.0])
+    with pytest.raises(ValueError, match="needs two finite corners"):
+        sup.set_support_surface([0.0, 0.0, 0.0], [1.0, 1.0])
+    sup.set_support_surface([0, 0, 0], [1, 1, 0])          # integers are metres too
+    assert sup._box == ((-0.05, -0.05, -0.02), (1.05, 1.05, 0.6))
+
+
+def test_after_a_fault_rearming_waits_for_a_fresh_setpoint(sup):
+    sup.tick(0.0, Q, ZERO, np.zeros(6))
+    sup.set_mode(HYBRID)
+    sup.set_command(HybridCommandSet(pose=_pose(sup.arm, Q)), 0.001, next_time=0.005)
+    sup.tick(0.001, Q, ZERO, np.zeros(6))
+    sup.fault("watchdog fault: test")
+    assert sup.tick(0.001, Q, ZERO, np.zeros(6)).mode == SAFETY_STOP
+    sup.set_mode(HYBRID)
+    assert sup.setpoint_due(0.001)
