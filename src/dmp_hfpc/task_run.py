@@ -223,7 +223,12 @@ class TaskRun:
                     return None
                 self._next_ns += self.period_ns * (1 + (t_ns - self._next_ns) // self.period_ns)
                 return self._send(self.executor.current_setpoint(), t_ns)
-            self.executor.calibrate_noise(self.free_space)
+            try:
+                self.executor.calibrate_noise(self.free_space)
+            except ValueError as exc:         # too few states while settling (a host lost them)
+                self.stop("error", f"the free-space noise could not be measured while settling "
+                                   f"({len(self.free_space)} state(s) in {self.settle_ns * 1e-9:.1f} s): {exc}")
+                return None
             self.status, self._run_ns, self._next_ns = "running", t_ns, t_ns
         sp = None
         if t_ns >= self._next_ns:

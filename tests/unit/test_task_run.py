@@ -245,3 +245,13 @@ def test_the_log_is_arrays_that_replay_to_the_recorder_in_another_process(task, 
     assert str(saved["status"]) == "done"
     for key in here:
         np.testing.assert_array_equal(saved[key], here[key], err_msg=key)
+
+
+def test_a_settle_that_saw_too_few_states_ends_the_run_with_an_error(task, free):
+    """A host that lost the settle's states (one state, then one a settle later): the run
+    ends as an error naming why, instead of raising inside the host's 1 kHz callback."""
+    run = TaskRun(task)
+    assert run.tick(10.0, Q, free) is not None and run.status == "settling"
+    assert run.tick(10.0 + SETTLE_TIME + 0.01, Q, free) is None
+    assert run.status == "error" and run.finished
+    assert run.message.startswith("the free-space noise could not be measured while settling (2 state(s) in 0.3 s)")
