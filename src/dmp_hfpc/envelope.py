@@ -164,11 +164,8 @@ class MotionEnvelope:
         if box is None:
             return ""
         low, high = box
-        x, y, z = tool_position
-        if low[0] <= x <= high[0] and low[1] <= y <= high[1] and low[2] <= z <= high[2]:    # NaN fails
-            return ""
         for axis, p, a, b in zip("xyz", tool_position, low, high):
-            if not a <= p <= b:
+            if not a <= p <= b:                                  # NaN fails too
                 return (f"motion envelope: tool at {axis} = {p:.3f} m, outside the workspace "
                         f"[{a:.3f}, {b:.3f}] m about the support surface")
         return ""

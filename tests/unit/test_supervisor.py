@@ -318,10 +318,8 @@ def test_a_joint_jump_while_stale_or_stopped_holds_where_the_arm_now_is(sup):
     assert sup.tick(0.001, Q, ZERO, np.zeros(6)).command_stale          # no setpoint: the stale hold
     r = sup.tick(0.002, teleported, ZERO, np.zeros(6))
     assert r.command_stale and np.abs(r.output.error).max() < 1e-9      # held at the new pose
-    stopped = _stop(ControlSupervisor(BaxterArm(), posture=Q), np.array([0.0, 0.0, -60.0, 0.0, 0.0, 0.0]))
-    assert stopped[-1].mode == SAFETY_STOP
     s2 = ControlSupervisor(BaxterArm(), posture=Q)
-    _stop(s2, np.array([0.0, 0.0, -60.0, 0.0, 0.0, 0.0]))
+    assert _stop(s2, np.array([0.0, 0.0, -60.0, 0.0, 0.0, 0.0]))[-1].mode == SAFETY_STOP
     r = s2.tick(0.02, teleported, ZERO, np.zeros(6))
     # The stop holds the joints where they are after the jump: no pull back to the old ones.
     np.testing.assert_allclose(r.tau, s2.arm.holding_torque(teleported), atol=1e-9)

@@ -69,10 +69,6 @@ def failure(trial) -> str:
     return ""
 
 
-def succeeded(trial) -> bool:
-    return failure(trial) == ""
-
-
 @dataclass
 class MapCells:
     """Per method: success rate, mean filtered impact (N) and the failures' letters

@@ -110,7 +110,9 @@ CLUSTER_TIMEOUT = "5s"      # to reach a scheduler
 class ClusterError(RuntimeError):
     """The cluster cannot run the sweep: the extra is not installed, no scheduler
     answers at the address, or it has no workers."""
-_cluster_runners: dict[str, Runner] = {}        # a Dask worker's Runner per sweep (its token)
+
+
+_worker_sweep: str | None = None        # on a Dask worker: the sweep (token) _worker_runner is for
 
 
 def _connect(address: str):
@@ -144,13 +146,13 @@ def _on_cluster(client, runner: Runner, jobs: list[tuple], bar) -> list[TrialRes
 
 
 def _cluster_trial(payload: tuple, job: tuple) -> TrialResult:
+    """A trial on a Dask worker: its Runner is started as a pool worker's is, once per sweep."""
+    global _worker_sweep
     token, settings, learned = payload
-    runner = _cluster_runners.get(token)
-    if runner is None:
-        _cluster_runners.clear()                # one sweep's Runner at a time
-        runner = _cluster_runners[token] = Runner(**settings)
-        runner.adopt(learned)
-    return _trial(runner, job)
+    if token != _worker_sweep:
+        _start_worker(settings, learned)
+        _worker_sweep = token
+    return _worker_trial(job)
 
 
 def run_experiments(experiments: list[Experiment], seeds: int = 3, runner: Runner | None = None,
