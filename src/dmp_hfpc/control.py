@@ -39,6 +39,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 from scipy.linalg.lapack import dposv
+from scipy.spatial.transform import Rotation
 
 from .robot import BaxterArm
 
@@ -161,6 +162,22 @@ def rotation_at(cmd: HybridCommandSet, dt: float, evaluation: str = "extrapolate
     if evaluation == "hold" or dt == 0.0:
         return cmd.pose.rotation
     return pin.exp3(cmd.twist[3:] * dt + cmd.accel[3:] * (0.5 * dt * dt)) @ cmd.pose.rotation
+
+
+def poses_at(translation: np.ndarray, rotation: np.ndarray, twist: np.ndarray, accel: np.ndarray,
+             dt: np.ndarray, evaluation: str = "extrapolate") -> tuple[np.ndarray, np.ndarray]:
+    """command_at's pose for n setpoints at once: each setpoint's position (n, 3) m,
+    rotation (n, 3, 3), twist and accel (n, 6), base, evaluated dt (n,) s after its
+    stamp; the positions (n, 3) and rotations (n, 3, 3)."""
+    if evaluation not in SETPOINT_EVALUATIONS:
+        raise ValueError(f"setpoint evaluation must be one of {SETPOINT_EVALUATIONS}, got {evaluation!r}")
+    if evaluation == "hold":
+        return np.array(translation, dtype=float), np.array(rotation, dtype=float)
+    dt = np.asarray(dt, dtype=float)[:, None]
+    half_dt2 = 0.5 * dt * dt
+    position = translation + twist[:, :3] * dt + accel[:, :3] * half_dt2
+    turn = Rotation.from_rotvec(twist[:, 3:] * dt + accel[:, 3:] * half_dt2).as_matrix()
+    return position, turn @ rotation
 
 
 @dataclass

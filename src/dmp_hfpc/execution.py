@@ -7,10 +7,9 @@ figures the ExecuteTask service answers with.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import numpy as np
 import pinocchio as pin
+from scipy.spatial.transform import Rotation
 
 from .control import HybridCommandSet
 from .task_executor import Setpoint
@@ -46,45 +45,60 @@ def command_from_setpoint(sp: Setpoint) -> HybridCommandSet:
                                sp.wrench, sp.ies_beta)
 
 
-@dataclass
+# An execution log's columns, per tick: shape and dtype.
+LOG_COLUMNS = {"times": ((), float), "position": ((3,), float), "desired_position": ((3,), float),
+               "rotation": ((3, 3), float), "rotation_error": ((), float), "force": ((3,), float),
+               "desired_force": ((3,), float), "frame": ((3, 3), float), "frame_z": ((3,), float),
+               "selection_z": ((), float), "phase": ((), np.int64), "phase_type": ((), str)}
+
+
 class ExecutionRecorder:
-    """Per tick: time s; actual and desired tool position (3,) m; tool rotation
-    base_R_tool (3, 3) and the rotation error (rad); actual and desired force (3,) N,
-    base, tool on environment; C as base_R_C (3, 3) and its z (3,); S_z; phase."""
+    """An execution log, per tick (n ticks): times (n,) s; actual and desired tool
+    position (n, 3) m; tool rotation base_R_tool (n, 3, 3) and the rotation error
+    (n,) rad; actual and desired force (n, 3) N, base, tool on environment; C as
+    base_R_C (n, 3, 3) and its z (n, 3); S_z (n,); phase index and type (n,).
+    Filled by blocks of ticks (`extend`); each column reads as one array."""
 
-    times: list = field(default_factory=list)
-    position: list = field(default_factory=list)
-    desired_position: list = field(default_factory=list)
-    rotation: list = field(default_factory=list)
-    rotation_error: list = field(default_factory=list)
-    force: list = field(default_factory=list)
-    desired_force: list = field(default_factory=list)
-    frame: list = field(default_factory=list)
-    frame_z: list = field(default_factory=list)
-    selection_z: list = field(default_factory=list)
-    phase: list = field(default_factory=list)
-    phase_type: list = field(default_factory=list)
+    def __init__(self) -> None:
+        self._blocks: dict[str, list[np.ndarray]] = {name: [] for name in LOG_COLUMNS}
+        self._arrays: dict[str, np.ndarray] | None = None
 
-    def add(self, t: float, position: np.ndarray, rotation: np.ndarray, force: np.ndarray, desired: pin.SE3,
-            desired_force: np.ndarray, frame: np.ndarray, selection_z: float, phase: int, phase_type: str) -> None:
-        """One tick: the tool's position (3,) m and base_R_tool (3, 3), the contact force
-        (3,) N; the pose the controller was given at this tick (the setpoint evaluated at
-        t), the desired force (3,) N and base_R_C (3, 3) of the setpoint; S_z, the phase."""
-        self.times.append(t)
-        self.position.append(np.asarray(position, float).copy())
-        self.desired_position.append(desired.translation.copy())
-        self.rotation.append(np.array(rotation, float))
-        self.rotation_error.append(float(np.linalg.norm(pin.log3(desired.rotation @ rotation.T))))
-        self.force.append(np.asarray(force, float)[:3].copy())
-        self.desired_force.append(np.array(desired_force, float))
-        self.frame.append(frame)
-        self.frame_z.append(frame[:, 2].copy())
-        self.selection_z.append(selection_z)
-        self.phase.append(phase)
-        self.phase_type.append(phase_type)
+    def extend(self, times: np.ndarray, position: np.ndarray, rotation: np.ndarray, force: np.ndarray,
+               desired_position: np.ndarray, desired_rotation: np.ndarray, desired_force: np.ndarray,
+               frame: np.ndarray, selection_z: np.ndarray, phase: np.ndarray, phase_type: np.ndarray) -> None:
+        """n ticks: the tool's position (n, 3) m and base_R_tool (n, 3, 3), the contact
+        force (n, 3) N; the pose the controller was given at each tick (the setpoint
+        evaluated there: position (n, 3), rotation (n, 3, 3)), the desired force (n, 3) N
+        and base_R_C (n, 3, 3) of the setpoint; S_z (n,) and the phase (n,), index and type."""
+        frame = np.asarray(frame, dtype=float)
+        # |log3(R_d R^T)|, the angle of the rotation error.
+        error = Rotation.from_matrix(np.asarray(desired_rotation) @ np.swapaxes(rotation, 1, 2)).magnitude() \
+            if len(times) else np.zeros(0)
+        block = {"times": times, "position": position, "desired_position": desired_position, "rotation": rotation,
+                 "rotation_error": error, "force": force, "desired_force": desired_force, "frame": frame,
+                 "frame_z": frame[:, :, 2], "selection_z": selection_z, "phase": phase, "phase_type": phase_type}
+        n = len(times)
+        for name, (shape, dtype) in LOG_COLUMNS.items():
+            column = np.array(block[name], dtype=dtype)
+            if column.shape[1:] != shape or len(column) != n:
+                raise ValueError(f"{name}: expected ({n}, {shape}), got {column.shape}")
+            self._blocks[name].append(column)
+        self._arrays = None
 
     def arrays(self) -> dict[str, np.ndarray]:
-        return {k: np.array(v) for k, v in self.__dict__.items()}
+        """Every column, (n, ...) each; the arrays are shared: copy them to change them."""
+        if self._arrays is None:
+            self._arrays = {name: np.concatenate(blocks) if blocks else np.empty((0, *shape), dtype)
+                            for (name, blocks), (shape, dtype) in zip(self._blocks.items(), LOG_COLUMNS.values())}
+            self._blocks = {name: [array] for name, array in self._arrays.items()}
+        return self._arrays
+
+    def __len__(self) -> int:
+        return sum(len(b) for b in self._blocks["times"])
+
+    @property
+    def times(self) -> np.ndarray:
+        return self.arrays()["times"]
 
 
 def metrics(rec: ExecutionRecorder) -> dict[str, float]:

@@ -78,6 +78,22 @@ def _contact_wrench(reading, R, mass, com):
     return out
 
 
+def contact_wrenches(readings: np.ndarray, base_R_sensor: np.ndarray, mass: float, com: np.ndarray) -> np.ndarray:
+    """contact_wrench for each row: readings (n, 6), base_R_sensor (n, 3, 3) -> (n, 6)."""
+    readings, base_R_sensor = np.asarray(readings, dtype=float), np.asarray(base_R_sensor, dtype=float)
+    if readings.ndim != 2 or readings.shape[1] != 6 or base_R_sensor.shape != (len(readings), 3, 3):
+        raise ValueError(f"readings (n, 6) and rotations (n, 3, 3), got {readings.shape} and {base_R_sensor.shape}")
+    return _contact_wrenches(readings, base_R_sensor, float(mass), np.asarray(com, dtype=float))
+
+
+@njit("float64[:, ::1](float64[:, :], float64[:, :, :], float64, float64[:])", cache=True)
+def _contact_wrenches(readings, R, mass, com):
+    out = np.empty((readings.shape[0], 6))
+    for k in range(readings.shape[0]):
+        out[k] = _contact_wrench(readings[k], R[k], mass, com)
+    return out
+
+
 @dataclass
 class SensorNoise:
     """Gaussian noise (N, N m per axis) and a constant bias (6,) on every reading."""

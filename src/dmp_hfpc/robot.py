@@ -181,6 +181,19 @@ class BaxterArm:
         """base_T_tool after update() or place()."""
         return self.data.oMf[self.tool_frame]
 
+    def placements(self, qs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """For each row of qs (n, 7) rad: the tool's position (n, 3) m and rotation
+        (n, 3, 3), and base_R_sensor (n, 3, 3), base frame (place() at each)."""
+        n = len(qs)
+        position, rotation, sensor = np.empty((n, 3)), np.empty((n, 3, 3)), np.empty((n, 3, 3))
+        m, d, oMf = self.model, self.data, self.data.oMf
+        for k in range(n):
+            pin.forwardKinematics(m, d, qs[k])
+            pin.updateFramePlacements(m, d)
+            tool = oMf[self.tool_frame]
+            position[k], rotation[k], sensor[k] = tool.translation, tool.rotation, oMf[self.sensor_frame].rotation
+        return position, rotation, sensor
+
     def contact_wrench(self, reading: np.ndarray) -> np.ndarray:
         """(6,) tool-on-environment wrench, base axes, from a tared F/T reading (6,) in
         sensor axes, after update() or place(): the tool's weight below the sensor removed."""

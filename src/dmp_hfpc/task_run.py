@@ -20,7 +20,7 @@ Every tick of the run is logged with the setpoint as the controller evaluates it
 at that tick (control.command_at).  A tick stores only its joints and reading, a
 setpoint its command, in preallocated arrays (`RunLog`): the log's kinematics are
 computed when it is read (`recorder`, or `replay` in another process, which is where
-the DMP server does it: the replay is half a second of Python for a 10 s run).
+the DMP server does it).
 Times inside are integers of nanoseconds, so a run computes the same at any
 absolute time.
 """
@@ -33,8 +33,9 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from .control import SETPOINT_EVALUATIONS, HybridCommandSet, command_at
+from .control import SETPOINT_EVALUATIONS, HybridCommandSet, poses_at
 from .execution import ExecutionRecorder, command_from_setpoint, metrics
+from .ft_sensor import contact_wrenches
 from .robot import BaxterArm
 from .task import Task
 from .task_executor import FORCE_MODES, Extensions, Setpoint, TaskExecutor
@@ -86,26 +87,23 @@ class RunLog:
 def replay(log: RunLog, arm: BaxterArm, into: ExecutionRecorder | None = None, start: int = 0) -> ExecutionRecorder:
     """The log's ticks from `start` on, with their kinematics (the tool pose and contact
     wrench from each tick's joints and reading on `arm`, and the command as the
-    controller evaluated it there), added to `into` (a new recorder by default)."""
+    controller evaluated it there, control.poses_at), added to `into` (a new recorder
+    by default)."""
     recorder = ExecutionRecorder() if into is None else into
-    row = -1
-    cmd = frame = force = None
-    elapsed, t_ns, command, command_ns = (a[start:].tolist() for a in (log.elapsed, log.t_ns, log.command,
-                                                                        log.command_ns))
-    for k in range(len(t_ns)):
-        if command[k] != row:
-            row = command[k]
-            c = log.commands[row]
-            frame = c[_SLICES["frame"]].reshape(3, 3).copy()
-            force = c[_SLICES["force"]]
-            cmd = HybridCommandSet(pin.SE3(c[_SLICES["rotation"]].reshape(3, 3), c[_SLICES["translation"]]),
-                                   c[_SLICES["twist"]], c[_SLICES["accel"]], frame)
-            selection_z, phase = float(c[_SLICES["selection_z"]][0]), int(c[_SLICES["phase"]][0])
-        arm.place(log.q[start + k])
-        tool = arm.tool_pose()
-        desired = command_at(cmd, (t_ns[k] - command_ns[k]) * 1e-9, log.evaluation)
-        recorder.add(elapsed[k], tool.translation, tool.rotation, arm.contact_wrench(log.reading[start + k]),
-                     desired.pose, force, frame, selection_z, phase, log.phase_types[phase])
+    commands = log.commands[log.command[start:]]          # (n, COMMAND_WIDTH): each tick's command
+    n = len(commands)
+    position, rotation, base_R_sensor = arm.placements(log.q[start:])
+    wrench = contact_wrenches(log.reading[start:], base_R_sensor, arm.tool.mass_below_sensor,
+                              arm.tool.com_below_sensor)
+    desired_position, desired_rotation = poses_at(
+        commands[:, _SLICES["translation"]], commands[:, _SLICES["rotation"]].reshape(n, 3, 3),
+        commands[:, _SLICES["twist"]], commands[:, _SLICES["accel"]],
+        (log.t_ns[start:] - log.command_ns[start:]) * 1e-9, log.evaluation)
+    phase = commands[:, _SLICES["phase"]][:, 0].astype(np.int64)
+    recorder.extend(log.elapsed[start:], position, rotation, wrench[:, :3], desired_position, desired_rotation,
+                    commands[:, _SLICES["force"]], commands[:, _SLICES["frame"]].reshape(n, 3, 3),
+                    commands[:, _SLICES["selection_z"]][:, 0], phase,
+                    np.array(log.phase_types, dtype=str)[phase])
     return recorder
 
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from scipy.signal import sosfilt
 
-from dmp_hfpc.ft_sensor import LowPass, SensorNoise, contact_wrench, weight_reading
+from dmp_hfpc.ft_sensor import LowPass, SensorNoise, contact_wrench, contact_wrenches, weight_reading
 from dmp_hfpc.surface_contact import STIFFNESS, ContactModel, Plane, SphericalBowl
 
 RATE = 1000.0
@@ -58,6 +58,19 @@ def test_contact_wrench_is_the_rotated_reading_less_the_tools_weight():
         w = reading - weight_reading(R, mass, com)
         np.testing.assert_allclose(contact_wrench(reading, R, mass, com), np.concatenate([R @ w[:3], R @ w[3:]]),
                                    atol=1e-12)
+
+
+def test_contact_wrenches_is_contact_wrench_row_by_row():
+    """The replay's batch form against the per-tick one, and its shapes checked."""
+    from scipy.spatial.transform import Rotation
+    rng = np.random.default_rng(3)
+    R = Rotation.random(50, random_state=3).as_matrix()
+    readings, com = rng.normal(0, 5, (50, 6)), np.array([0.01, -0.02, 0.08])
+    batch = contact_wrenches(readings, R, 0.3, com)
+    np.testing.assert_array_equal(batch, [contact_wrench(r, m, 0.3, com) for r, m in zip(readings, R)])
+    assert contact_wrenches(np.zeros((0, 6)), np.zeros((0, 3, 3)), 0.3, com).shape == (0, 6)
+    with pytest.raises(ValueError, match="rotations"):
+        contact_wrenches(readings, R[:-1], 0.3, com)
 
 
 def test_noise_has_the_stated_sigma_and_bias():

@@ -160,6 +160,29 @@ def test_a_setpoint_is_extrapolated_along_its_twist_and_acceleration_or_held():
     assert command_at(cmd, dt, "hold") is cmd and command_at(cmd, 0.0) is cmd
 
 
+def test_poses_at_is_command_at_for_many_setpoints():
+    """The replay's batch evaluation against command_at, setpoint by setpoint, turning
+    fast (up to 3 rad/s) and at ages up to a setpoint period and beyond."""
+    from scipy.spatial.transform import Rotation
+    from dmp_hfpc.control import command_at, poses_at
+    import pinocchio as pin
+    rng = np.random.default_rng(11)
+    n = 40
+    rotation = Rotation.random(n, random_state=11).as_matrix()
+    translation, twist, accel = rng.normal(0, 0.5, (n, 3)), rng.normal(0, 1.0, (n, 6)), rng.normal(0, 3.0, (n, 6))
+    twist[:, 3:] *= 3.0
+    dt = np.concatenate([[0.0], rng.uniform(0, 0.05, n - 1)])
+    for evaluation in ("extrapolate", "hold"):
+        position, turned = poses_at(translation, rotation, twist, accel, dt, evaluation)
+        for k in range(n):
+            at = command_at(HybridCommandSet(pose=pin.SE3(rotation[k], translation[k]), twist=twist[k],
+                                             accel=accel[k]), dt[k], evaluation)
+            np.testing.assert_allclose(position[k], at.pose.translation, atol=1e-14)
+            np.testing.assert_allclose(turned[k], at.pose.rotation, atol=1e-14)
+    with pytest.raises(ValueError, match="evaluation"):
+        poses_at(translation, rotation, twist, accel, dt, "linear")
+
+
 def test_the_supervisor_follows_the_setpoint_between_setpoints(sup):
     """Setpoints 10 ms apart: each tick in between is controlled towards the setpoint
     evaluated at that tick; with 'hold', towards the setpoint as it is."""

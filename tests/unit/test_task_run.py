@@ -48,7 +48,7 @@ def test_it_settles_holding_where_the_arm_is_then_runs_on_the_setpoint_schedule(
     run = TaskRun(task, setpoint_rate=100.0)
     times = 100.0 + np.arange(1000) * 1e-3
     sent = _feed(run, times[:300], free)
-    assert run.status == "settling" and run.recorder.times == []
+    assert run.status == "settling" and len(run.recorder.times) == 0
     assert sorted(sent) == list(range(0, 300, 10))                   # every 10 ms from the first state
     run.arm.place(Q)
     for sp in sent.values():                                          # the start pose, held
