@@ -86,6 +86,41 @@ def _force_overtravel(error, base_R_C, selection, wrench):
     return farthest
 
 
+# The envelope's per-tick measures, as _tick_measures writes them.
+M_POSITION_ERROR, M_STEP, M_TOOL_SPEED, M_TOOL_ANGULAR_SPEED, M_OVERTRAVEL, M_JOINT_SPEED_RATIO, M_OUTSIDE = range(7)
+MEASURES = 7
+
+
+@njit("void(float64[:], float64[:], float64[:], float64[:], float64[:], float64[:, :], float64[:], float64[:], "
+      "float64[:], float64[:], float64[:], float64[:], float64[::1])", cache=True)
+def _tick_measures(setpoint, previous, controlled, twist, error, base_R_C, selection, wrench, dq, velocity_limit,
+                   tool, box, out):
+    """What MotionEnvelope checks each tick, into out (MEASURES,): |controlled| (m), the
+    setpoint's (3,) step from `previous` (3,) (m), the tool's speed and angular speed
+    from twist (6,), force_overtravel of error[:3], the largest |dq| / velocity_limit
+    (NaN if any is), and 1 if the tool (3,) is outside box (6,: lower then upper
+    corner; empty: no box), else 0; all base frame.  Compiled: it runs every tick in
+    hybrid mode, where the same in numpy calls took ~20 us."""
+    out[M_POSITION_ERROR] = math.sqrt(controlled[0] ** 2 + controlled[1] ** 2 + controlled[2] ** 2)
+    out[M_STEP] = math.sqrt((setpoint[0] - previous[0]) ** 2 + (setpoint[1] - previous[1]) ** 2
+                            + (setpoint[2] - previous[2]) ** 2)
+    out[M_TOOL_SPEED] = math.sqrt(twist[0] ** 2 + twist[1] ** 2 + twist[2] ** 2)
+    out[M_TOOL_ANGULAR_SPEED] = math.sqrt(twist[3] ** 2 + twist[4] ** 2 + twist[5] ** 2)
+    out[M_OVERTRAVEL] = _force_overtravel(error[:3], base_R_C, selection, wrench)
+    ratio = 0.0
+    for i in range(dq.shape[0]):
+        r = abs(dq[i]) / velocity_limit[i]
+        if r > ratio or r != r:                    # a NaN sticks, as in numpy's max
+            ratio = r
+    out[M_JOINT_SPEED_RATIO] = ratio
+    outside = 0.0
+    if box.shape[0] == 6:
+        for i in range(3):
+            if not box[i] <= tool[i] <= box[3 + i]:
+                outside = 1.0
+    out[M_OUTSIDE] = outside
+
+
 class ControlSupervisor:
     def __init__(self, arm: BaxterArm, gains: HybridGains = HybridGains(), dt: float = 1e-3,
                  command_timeout: float = COMMAND_TIMEOUT, posture: np.ndarray | None = None,
@@ -100,6 +135,10 @@ class ControlSupervisor:
         self.command_timeout = command_timeout
         self.envelope = envelope
         self._box = None            # the workspace box's corners (envelope.workspace_box; set_support_surface)
+        self._box_array = np.zeros(0)   # the same, (6,), lower then upper corner; empty: none
+        self._measures = np.zeros(MEASURES)
+        self._measured: HybridCommandSet | None = None      # the command whose arrays _arrays holds
+        self._arrays: tuple = ()                            # its base_R_C, S and desired wrench, float
         self._last_setpoint: np.ndarray | None = None   # the last HYBRID tick's setpoint position (m)
         self._last_setpoint_t = 0.0                     # s, that tick's time
         # The setpoint followed last in HYBRID and its stamp (s); None: none since the
@@ -246,9 +285,7 @@ class ControlSupervisor:
                 reason = (f"contact force {self.controller.mean_contact_force:.1f} N (mean over "
                           f"{gains.force_limit_window * 1e3:.0f} ms) above the limit {gains.force_limit:.1f} N")
             elif not stale:
-                reason = (self._feedforward_violation or self._envelope_violation(out, cmd, t)
-                          or self.envelope.joint_speed_violation(dq, self.arm.velocity_limit, ARM_JOINTS)
-                          or self.envelope.workspace_violation(self.arm.tool_pose().translation, self._box))
+                reason = self._feedforward_violation or self._envelope_violation(out, cmd, t, dq)
             if reason:
                 self.mode = SAFETY_STOP
                 self.safety_reason = reason
@@ -267,6 +304,7 @@ class ControlSupervisor:
         if np.any(lower > upper):
             raise ValueError(f"the support surface's lower corner {lower} is above its upper corner {upper} on some axis")
         self._box = self.envelope.workspace_box((lower, upper))
+        self._box_array = np.array(self._box, dtype=float).ravel()
 
     def _stopping(self, q: np.ndarray, dq: np.ndarray) -> TickResult:
         """SAFETY_STOP's torques: brake the joints until every one is slower than
@@ -283,18 +321,19 @@ class ControlSupervisor:
                             arm.tool_twist(), tool, np.zeros(3))
         return TickResult(clipped, out, None, self.mode, False, self.safety_reason)
 
-    def _envelope_violation(self, out: ControlOutput, cmd: HybridCommandSet, t: float) -> str:
+    def _envelope_violation(self, out: ControlOutput, cmd: HybridCommandSet, t: float, dq: np.ndarray) -> str:
         """The motion envelope's verdict on this tick's setpoint cmd (stamped
-        _command_time) and the measured tool ('' if within).  After a stale hold the
-        steps are from the setpoint followed before it, so that a late stream that
-        resumes on its course is not a jump."""
+        _command_time), the measured tool and joint speeds dq (7,) rad/s ('' if within).
+        After a stale hold the steps are from the setpoint followed before it, so that a
+        late stream that resumes on its course is not a jump."""
         position = out.setpoint_position
         starting = self._since if self._followed is None else ""
+        tool = self.arm.tool_pose()
         ticks = 1
         if self._last_setpoint is None:
-            step = math.dist(position, self.arm.tool_pose().translation)
+            previous = tool.translation
         else:
-            step = math.dist(position, self._last_setpoint)
+            previous = self._last_setpoint
             # A host that skipped states (realtime under load) checks the mean step a tick.
             ticks = max(1, round((self._t - self._last_setpoint_t) / self.dt))
         self._last_setpoint, self._last_setpoint_t = position, self._t
@@ -302,11 +341,21 @@ class ControlSupervisor:
         if cmd is not self._followed:
             # Both orientations as they stand at this tick (control.command_at).
             now = rotation_at(cmd, t - self._command_time, self.evaluation)
-            before = (self.arm.tool_pose().rotation if starting else
+            before = (tool.rotation if starting else
                       rotation_at(self._followed, t - self._followed_t, self.evaluation))
             turn = float(np.linalg.norm(pin.log3(now @ before.T)))
             self._followed, self._followed_t = cmd, self._command_time
-        twist = out.tool_twist
-        return self.envelope.violation(math.hypot(*out.controlled_error), step, math.hypot(twist[0], twist[1], twist[2]),
-                                       ticks, turn, starting, force_overtravel(out.error[:3], cmd),
-                                       math.hypot(twist[3], twist[4], twist[5]))
+        if cmd is not self._measured:
+            self._measured = cmd
+            self._arrays = tuple(np.asarray(a, dtype=float) for a in (cmd.frame, cmd.selection, cmd.wrench))
+        m, env = self._measures, self.envelope
+        _tick_measures(position, previous, out.controlled_error, out.tool_twist, out.error, *self._arrays, dq,
+                       self.arm.velocity_limit, tool.translation, self._box_array, m)
+        reason = env.violation(m[M_POSITION_ERROR], m[M_STEP], m[M_TOOL_SPEED], ticks, turn, starting,
+                               m[M_OVERTRAVEL], m[M_TOOL_ANGULAR_SPEED])
+        # The joint speeds and the box are gated here; their checks say which joint, which axis.
+        if not reason and not m[M_JOINT_SPEED_RATIO] <= env.max_joint_speed_ratio:
+            reason = env.joint_speed_violation(dq, self.arm.velocity_limit, ARM_JOINTS)
+        if not reason and m[M_OUTSIDE]:
+            reason = env.workspace_violation(tool.translation, self._box)
+        return reason

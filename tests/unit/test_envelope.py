@@ -412,3 +412,47 @@ def test_a_setpoint_walking_off_the_tables_edge_stops_at_the_workspace():
     assert stopped is not None and "tool at y = 0.150 m, outside the workspace" in stopped.safety_reason
     assert last.mode == SAFETY_STOP
     assert farthest < face - start[1] + 0.01
+
+
+def test_the_tick_measures_are_the_envelopes_checks_inputs():
+    """supervisor._tick_measures (compiled, every hybrid tick) against what the envelope's
+    checks compute from the same values: the norms, the overtravel, and its joint-speed
+    and workspace gates agreeing with joint_speed_violation and workspace_violation,
+    NaN included."""
+    import math
+    from dmp_hfpc.robot import ARM_JOINTS
+    from dmp_hfpc.supervisor import (M_JOINT_SPEED_RATIO, M_OUTSIDE, M_OVERTRAVEL, M_POSITION_ERROR, M_STEP,
+                                     M_TOOL_ANGULAR_SPEED, M_TOOL_SPEED, MEASURES, _tick_measures, force_overtravel)
+    env, arm = MotionEnvelope(), BaxterArm()
+    box = env.workspace_box((np.array([0.35, -0.8, -0.16]), np.array([1.05, 0.1, -0.16])))
+    rng = np.random.default_rng(5)
+    m = np.zeros(MEASURES)
+    gated = {"joints": 0, "box": 0}
+    for k in range(300):
+        setpoint, previous, controlled = rng.normal(0, 0.01, (3, 3))
+        twist, error = rng.normal(0, 0.3, 6), rng.normal(0, 0.02, 6)
+        frame = pin.exp3(rng.normal(0, 1, 3))
+        selection, wrench = rng.uniform(0, 1, 6).round(), rng.normal(0, 5, 6)
+        dq = rng.uniform(-1.1, 1.1, 7) * arm.velocity_limit
+        tool = rng.uniform([0.25, -0.9, -0.25], [1.15, 0.2, 0.5])
+        if k % 50 == 7:
+            dq[k % 7] = np.nan
+        if k % 50 == 9:
+            tool[1] = np.nan
+        _tick_measures(setpoint, previous, controlled, twist, error, frame, selection, wrench, dq,
+                       arm.velocity_limit, tool, np.array(box, dtype=float).ravel(), m)
+        assert m[M_POSITION_ERROR] == pytest.approx(math.hypot(*controlled), rel=1e-14)
+        assert m[M_STEP] == pytest.approx(math.dist(setpoint, previous), rel=1e-14)
+        assert m[M_TOOL_SPEED] == pytest.approx(math.hypot(*twist[:3]), rel=1e-14)
+        assert m[M_TOOL_ANGULAR_SPEED] == pytest.approx(math.hypot(*twist[3:]), rel=1e-14)
+        cmd = HybridCommandSet(pose=pin.SE3.Identity(), frame=frame, selection=selection, wrench=wrench)
+        assert m[M_OVERTRAVEL] == force_overtravel(error[:3], cmd)
+        fast = not m[M_JOINT_SPEED_RATIO] <= env.max_joint_speed_ratio
+        assert fast == bool(env.joint_speed_violation(dq, arm.velocity_limit, ARM_JOINTS))
+        assert bool(m[M_OUTSIDE]) == bool(env.workspace_violation(tool, box))
+        gated["joints"] += fast
+        gated["box"] += bool(m[M_OUTSIDE])
+    assert 30 < gated["joints"] < 270 and 30 < gated["box"] < 270       # both verdicts were seen
+    _tick_measures(setpoint, previous, controlled, twist, error, frame, selection, wrench, dq,
+                   arm.velocity_limit, np.full(3, 1e3), np.zeros(0), m)
+    assert m[M_OUTSIDE] == 0.0                                           # no box: never outside
