@@ -79,6 +79,11 @@ class ContactModel:
     def __post_init__(self) -> None:
         self._rows = np.array([s.packed() for s in self.surfaces], dtype=float).reshape(-1, 7)
 
+    @property
+    def rows(self) -> np.ndarray:
+        """The surfaces packed (n, 7), as _contact_force takes them."""
+        return self._rows
+
     def force(self, p: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(force (3,) N on the sphere, contact point (3,)) for centre p and velocity v, base.
 

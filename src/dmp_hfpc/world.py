@@ -40,10 +40,11 @@ from dataclasses import dataclass, replace
 import mujoco
 import numpy as np
 import pinocchio as pin
+from numba import njit
 
 from .ft_sensor import SensorNoise, cross3, weight_reading
 from .robot import ARM_JOINTS, HAND_FRAME, GravitySpring, ToolSpec, baxter_urdf_text
-from .surface_contact import ContactModel, Plane, SphericalBowl
+from .surface_contact import ContactModel, Plane, SphericalBowl, _contact_force
 
 BASE_HEIGHT = 0.93                 # m, Baxter's base above the floor (on its pedestal)
 TIMESTEP = 1e-3                    # s
@@ -278,6 +279,32 @@ def _add_tool(spec: mujoco.MjSpec, model: pin.Model, bodies: dict, tool: ToolSpe
                     objname="ft_sensor")
 
 
+# _push_contact's ids, in its int64 array.
+_ID_TOOL_SITE, _ID_TOOL_BODY, _ID_SITE_BODY, _ID_ROOT = range(4)
+
+
+@njit("void(float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], int64[::1], float64[::1], "
+      "float64[:, :], float64[::1], float64[:, ::1], float64[::1])", cache=True)
+def _push_contact(site_xpos, xipos, cvel, subtree_com, ids, base, rows, params, xfrc, contact_force):
+    """The contact model's force on the tool body (xfrc rows of MuJoCo's xfrc_applied, at
+    its centre of mass) and minus it into contact_force (3,): World.step's contact, one
+    compiled call per physics step.  The sphere's velocity is mj_objectVelocity's for the
+    tool site (world axes, flg_local 0): the body's cvel moved from its root's subtree com."""
+    site, body = ids[_ID_TOOL_SITE], ids[_ID_TOOL_BODY]
+    p = site_xpos[site] - base
+    r = site_xpos[site] - subtree_com[ids[_ID_ROOT]]
+    w = cvel[ids[_ID_SITE_BODY]]
+    v = np.empty(3)
+    v[0] = w[3] - (r[1] * w[2] - r[2] * w[1])
+    v[1] = w[4] - (r[2] * w[0] - r[0] * w[2])
+    v[2] = w[5] - (r[0] * w[1] - r[1] * w[0])
+    force, point = _contact_force(p, v, rows, params[0], params[1], params[2], params[3])
+    for i in range(3):
+        contact_force[i] = -force[i]
+        xfrc[body, i] = force[i]
+    xfrc[body, 3:] = cross3(point - (xipos[body] - base), force)
+
+
 class World:
     """A compiled scene with the arm: step with torques, read joints, sensor and tool."""
 
@@ -303,12 +330,20 @@ class World:
         self.tool_mass = float(m.body_mass[self._tool_body])
         self.tool_com = m.body_ipos[self._tool_body].copy()
         self.contact = ContactModel(scene_surfaces(cfg), tool.sphere_radius)
+        c = self.contact
+        self._contact_params = np.array([c.sphere_radius, c.stiffness, c.damping, c.slip_speed])
+        ids = np.zeros(4, dtype=np.int64)
+        ids[_ID_TOOL_SITE], ids[_ID_TOOL_BODY] = self._tool_site, self._tool_body
+        ids[_ID_SITE_BODY] = m.site_bodyid[self._tool_site]
+        ids[_ID_ROOT] = m.body_rootid[ids[_ID_SITE_BODY]]
+        self._contact_ids = ids
         self._contact_force = np.zeros(3)
         self._velocity = np.zeros(6)
         # Views of the data's arrays, taken once: each attribute access makes a new one.
         d = self.data
         self._ctrl, self._xfrc, self._xipos, self._site_xpos = d.ctrl, d.xfrc_applied, d.xipos, d.site_xpos
         self._qpos, self._qvel, self._sensordata = d.qpos, d.qvel, d.sensordata
+        self._cvel, self._subtree_com = d.cvel, d.subtree_com
         self._reading_adr = np.r_[self._force_adr:self._force_adr + 3, self._torque_adr:self._torque_adr + 3]
         mujoco.mj_forward(m, self.data)
 
@@ -348,12 +383,8 @@ class World:
         xfrc[self._wrist] = 0.0
         if wrist_wrench is not None:
             self.apply_wrist_wrench(wrist_wrench)
-        p, v = self.tool_position_velocity()
-        force, point = self.contact.force(p, v)
-        self._contact_force = -force
-        com = self._xipos[self._tool_body] - self._base
-        xfrc[self._tool_body, :3] = force
-        xfrc[self._tool_body, 3:] = cross3(point - com, force)
+        _push_contact(self._site_xpos, self._xipos, self._cvel, self._subtree_com, self._contact_ids, self._base,
+                      self.contact.rows, self._contact_params, xfrc, self._contact_force)
         mujoco.mj_step2(m, d)
         mujoco.mj_step1(m, d)
 

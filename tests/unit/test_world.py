@@ -102,6 +102,37 @@ def test_static_press_reads_the_pressing_force_within_noise(arm):
     assert np.std(np.array(samples)[:, 2]) == pytest.approx(NOISE_FORCE, rel=0.15)
 
 
+@pytest.mark.parametrize("scene", ["table", "bowl"])
+def test_the_steps_contact_is_the_contact_model_on_the_tools_site(arm, scene):
+    """World.step's compiled contact (world._push_contact) against the reference: the
+    contact model at mj_objectVelocity's sphere centre and velocity, its force applied at
+    the tool's centre of mass; tick by tick while the sphere is pushed along in contact."""
+    from dmp_hfpc.ft_sensor import cross3
+    world = World(SceneConfig(scene=scene))
+    if scene == "bowl":
+        centre, radius = world.cfg.bowl_sphere
+        # 3 cm off the bottom, 2 mm into the wall.
+        offset = np.array([0.03, 0.0, -np.sqrt((radius - world.tool.sphere_radius + 0.002) ** 2 - 0.03 ** 2)])
+        start = centre + offset
+    else:
+        start = np.array([0.7, -0.35, world.cfg.surface_z + world.tool.sphere_radius])
+    world.reset(start_configuration(arm, start))
+    body = world._tool_body
+    touching = 0
+    for k in range(300):
+        p, v = world.tool_position_velocity()
+        force, point = world.contact.force(p, v)
+        com = world.data.xipos[body] - world._base
+        q = world.joint_positions()
+        arm.update(q, world.joint_velocities())
+        world.step(arm.holding_torque(q), np.array([6.0, 0.0, -8.0, 0.0, 0.0, 0.0]) if k < 200 else None)
+        np.testing.assert_array_equal(world.data.xfrc_applied[body, :3], force)
+        np.testing.assert_allclose(world.data.xfrc_applied[body, 3:], cross3(point - com, force), atol=1e-15)
+        np.testing.assert_array_equal(world.contact_force(), -force)
+        touching += bool(np.any(force))
+    assert touching > 150
+
+
 @pytest.mark.parametrize("surface", ["plastic", "sandpaper"])
 def test_sliding_reads_mu_times_the_normal_force(arm, surface):
     rec = record_demonstration(DemoScript("slide"), SceneConfig(surface=surface))
