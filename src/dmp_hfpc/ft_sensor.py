@@ -33,6 +33,7 @@ NOISE_FORCE = 0.1                       # N, per axis
 NOISE_TORQUE = 0.003                    # N m, per axis
 LOWPASS_CUTOFF = 1.5                    # Hz, the paper's online filter
 LOWPASS_ORDER = 2
+NOISE_BLOCK = 1000                      # readings' noise drawn at once
 
 
 @njit("float64[::1](float64[:], float64[:])", cache=True)
@@ -113,9 +114,17 @@ class SensorNoise:
     def reseed(self) -> None:
         """Restart the noise sequence (a scene reset makes runs repeatable)."""
         self._rng = np.random.default_rng(self.seed)
+        self._draws = np.empty((0, 6))
+        self._next = 0
 
     def apply(self, wrench: np.ndarray) -> np.ndarray:
-        return wrench + self.bias + self._sigma * self._rng.standard_normal(6)
+        """wrench (6,) plus the bias and the next sample of the noise."""
+        if self._next == len(self._draws):
+            # Drawn in blocks, the same sequence as one draw of 6 a reading (Generator fills in order).
+            self._draws = self._rng.standard_normal((NOISE_BLOCK, 6))
+            self._next = 0
+        self._next += 1
+        return wrench + self.bias + self._sigma * self._draws[self._next - 1]
 
 
 class LowPass:

@@ -279,6 +279,15 @@ def _add_tool(spec: mujoco.MjSpec, model: pin.Model, bodies: dict, tool: ToolSpe
                     objname="ft_sensor")
 
 
+def _index(addresses) -> slice | np.ndarray:
+    """MuJoCo array addresses as a slice where they are consecutive (a view, where a
+    fancy index copies at several times the cost), else as an index array."""
+    a = np.asarray(addresses, dtype=np.int64)
+    if len(a) and np.array_equal(a, np.arange(a[0], a[0] + len(a))):
+        return slice(int(a[0]), int(a[0]) + len(a))
+    return a
+
+
 # _push_contact's ids, in its int64 array.
 _ID_TOOL_SITE, _ID_TOOL_BODY, _ID_SITE_BODY, _ID_ROOT = range(4)
 
@@ -315,9 +324,9 @@ class World:
         self.model = self.spec.compile()
         self.data = mujoco.MjData(self.model)
         m = self.model
-        self._qadr = np.array([m.jnt_qposadr[m.joint(n).id] for n in ARM_JOINTS])
-        self._vadr = np.array([m.jnt_dofadr[m.joint(n).id] for n in ARM_JOINTS])
-        self._act = np.array([m.actuator(n).id for n in ARM_JOINTS])
+        self._qadr = _index([m.jnt_qposadr[m.joint(n).id] for n in ARM_JOINTS])
+        self._vadr = _index([m.jnt_dofadr[m.joint(n).id] for n in ARM_JOINTS])
+        self._act = _index([m.actuator(n).id for n in ARM_JOINTS])
         self._force_adr = m.sensor_adr[m.sensor("ft_force").id]
         self._torque_adr = m.sensor_adr[m.sensor("ft_torque").id]
         self._site = m.site("ft_sensor").id
@@ -343,8 +352,8 @@ class World:
         d = self.data
         self._ctrl, self._xfrc, self._xipos, self._site_xpos = d.ctrl, d.xfrc_applied, d.xipos, d.site_xpos
         self._qpos, self._qvel, self._sensordata = d.qpos, d.qvel, d.sensordata
-        self._cvel, self._subtree_com = d.cvel, d.subtree_com
-        self._reading_adr = np.r_[self._force_adr:self._force_adr + 3, self._torque_adr:self._torque_adr + 3]
+        self._cvel, self._subtree_com, self._site_xmat = d.cvel, d.subtree_com, d.site_xmat
+        self._reading_adr = _index(np.r_[self._force_adr:self._force_adr + 3, self._torque_adr:self._torque_adr + 3])
         mujoco.mj_forward(m, self.data)
 
     # -- state ------------------------------------------------------------------------------------
@@ -403,10 +412,10 @@ class World:
         self.data.xfrc_applied[self._wrist, 3:] = t + cross3(point - com, f)
 
     def joint_positions(self) -> np.ndarray:
-        return self._qpos[self._qadr]             # a copy: fancy indexing
+        return self._qpos[self._qadr].copy()
 
     def joint_velocities(self) -> np.ndarray:
-        return self._qvel[self._vadr]
+        return self._qvel[self._vadr].copy()
 
     def joint_efforts(self) -> np.ndarray:
         return self.data.actuator_force[self._act].copy()
@@ -417,10 +426,9 @@ class World:
 
     def tool_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """Ground truth: sphere centre (3,) m and tool orientation (4,) (w, x, y, z), base frame."""
-        pos = self.data.site_xpos[self._tool_site] - self._base
         quat = np.empty(4)
-        mujoco.mju_mat2Quat(quat, self.data.site_xmat[self._tool_site])
-        return pos.copy(), quat
+        mujoco.mju_mat2Quat(quat, self._site_xmat[self._tool_site])
+        return self._site_xpos[self._tool_site] - self._base, quat
 
     def sensor_reading(self) -> np.ndarray:
         """(6,) the F/T reading in ft_sensor.py's convention (sensor axes), with noise and bias.

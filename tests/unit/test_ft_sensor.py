@@ -80,6 +80,20 @@ def test_noise_has_the_stated_sigma_and_bias():
     np.testing.assert_allclose(samples.std(axis=0), [0.1] * 3 + [0.003] * 3, rtol=0.03)
 
 
+def test_noise_is_one_draw_of_six_a_reading_and_restarts_on_reseed():
+    """Drawn in blocks, the noise is the sequence a draw of 6 per reading gives, across
+    block edges; reseed starts it again."""
+    noise = SensorNoise(force_sigma=0.2, torque_sigma=0.01, bias=np.arange(6.0), seed=4)
+    rng = np.random.default_rng(4)
+    sigma = np.array([0.2] * 3 + [0.01] * 3)
+    wrench = np.array([1.0, -2.0, 3.0, 0.1, 0.0, -0.1])
+    for _ in range(2500):
+        np.testing.assert_array_equal(noise.apply(wrench), wrench + np.arange(6.0) + sigma * rng.standard_normal(6))
+    noise.reseed()
+    np.testing.assert_array_equal(noise.apply(wrench),
+                                  wrench + np.arange(6.0) + sigma * np.random.default_rng(4).standard_normal(6))
+
+
 def test_plane_contact_static_penetration_and_sliding_friction():
     model = ContactModel([Plane(0.0, (0.0, 0.0), (1.0, 1.0), friction=0.8)], sphere_radius=0.015)
     delta = 3.0 / STIFFNESS
