@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from .ft_sensor import contact_wrench
+from .ft_sensor import _contact_wrench
 
 ARM_JOINTS = ("right_s0", "right_s1", "right_e0", "right_e1", "right_w0", "right_w1", "right_w2")
 HAND_FRAME = "right_hand_link"
@@ -157,6 +157,9 @@ class BaxterArm:
         self._q = pin.neutral(self.model)                       # update()'s
         self._lower = np.tril_indices(self.model.nq, -1)      # Pinocchio fills the upper triangles
         self.effort_limit = self.model.effortLimit.copy()
+        # ft_sensor.contact_wrench's tool arguments, converted once: it runs every tick.
+        self._mass_below_sensor, self._com_below_sensor = float(tool.mass_below_sensor), \
+            np.asarray(tool.com_below_sensor, dtype=float)
         self.velocity_limit = self.model.velocityLimit.copy()        # rad/s, the URDF's
         self.lower, self.upper = self.model.lowerPositionLimit.copy(), self.model.upperPositionLimit.copy()
 
@@ -197,8 +200,8 @@ class BaxterArm:
     def contact_wrench(self, reading: np.ndarray) -> np.ndarray:
         """(6,) tool-on-environment wrench, base axes, from a tared F/T reading (6,) in
         sensor axes, after update() or place(): the tool's weight below the sensor removed."""
-        return contact_wrench(reading, self.data.oMf[self.sensor_frame].rotation,
-                              self.tool.mass_below_sensor, self.tool.com_below_sensor)
+        return _contact_wrench(np.asarray(reading, dtype=float), self.data.oMf[self.sensor_frame].rotation,
+                               self._mass_below_sensor, self._com_below_sensor)
 
     def jacobian(self) -> np.ndarray:
         """(6, 7) tool Jacobian, LOCAL_WORLD_ALIGNED, after update()."""
@@ -227,9 +230,12 @@ class BaxterArm:
         """(7,) passive torque of the shoulder spring at q (N m)."""
         tau = np.zeros(self.nq)
         if self.spring is not None:
-            i = self._spring_index
-            tau[i] = -self.spring.stiffness * (q[i] - self.spring.reference)
+            tau[self._spring_index] = self._spring_moment(q)
         return tau
+
+    def _spring_moment(self, q: np.ndarray) -> float:
+        """N m on the spring's joint at q (7,) rad (a spring must be set)."""
+        return -self.spring.stiffness * (q[self._spring_index] - self.spring.reference)
 
     def holding_torque(self, q: np.ndarray) -> np.ndarray:
         """(7,) motor torque that holds the arm still at q: g(q) minus the spring."""
@@ -247,7 +253,10 @@ class BaxterArm:
 
     def coriolis_gravity_torque(self, q: np.ndarray) -> np.ndarray:
         """(7,) N m: C(q, dq) dq + g(q) less the spring, after update(q, dq)."""
-        return self.data.nle - self.spring_torque(q)
+        tau = self.data.nle.copy()
+        if self.spring is not None:        # spring_torque's one joint, without its vector of zeros
+            tau[self._spring_index] -= self._spring_moment(q)
+        return tau
 
     def inverse_kinematics(self, position: np.ndarray, rotation: np.ndarray, q0: np.ndarray,
                            tolerance: float = 1e-6, max_iterations: int = 500) -> np.ndarray:

@@ -221,7 +221,7 @@ class SimSession:
                 q, dq = w.joint_positions(), w.joint_velocities()
                 self.arm.update(q, dq)
                 wrench = self.demonstrator.wrench(t, p, v, w.sensor_rotation(), self.arm.tool_twist()[3:])
-        self.efforts = np.minimum(np.maximum(tau, -w.effort_limit), w.effort_limit)
+        self.efforts = np.minimum(np.maximum(tau, w.effort_floor), w.effort_limit)
         w.step(self.efforts, wrench)
 
     def state(self) -> SimState:

@@ -86,6 +86,19 @@ def _force_overtravel(error, base_R_C, selection, wrench):
     return farthest
 
 
+@njit("float64(float64[:], float64[:])", cache=True)
+def _largest_change(a, b):
+    """max |a - b| (NaN if any difference is NaN, as numpy's max); every tick."""
+    largest = 0.0
+    for i in range(a.shape[0]):
+        d = abs(a[i] - b[i])
+        if d > largest or d != d:
+            largest = d
+            if d != d:
+                break
+    return largest
+
+
 # The envelope's per-tick measures, as _tick_measures writes them.
 M_POSITION_ERROR, M_STEP, M_TOOL_SPEED, M_TOOL_ANGULAR_SPEED, M_OVERTRAVEL, M_JOINT_SPEED_RATIO, M_OUTSIDE = range(7)
 MEASURES = 7
@@ -241,7 +254,7 @@ class ControlSupervisor:
         updated: the arm has been updated at (q, dq) for this tick already."""
         if not updated:
             self.arm.update(q, dq)
-        if self._q is not None and np.abs(q - self._q).max() > JOINT_JUMP:
+        if self._q is not None and _largest_change(q, self._q) > JOINT_JUMP:
             # No arm moves this far in one tick: the simulator was reset under us.  Hold
             # where the arm now is, not where it was (that pull flung it across the room).
             self._hold = None

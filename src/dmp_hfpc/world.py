@@ -336,6 +336,7 @@ class World:
         self._base = np.array([0.0, 0.0, BASE_HEIGHT])
         self.noise = noise if noise is not None else SensorNoise(force_sigma=0.0, torque_sigma=0.0)
         self.effort_limit = m.actuator_ctrlrange[self._act, 1].copy()
+        self.effort_floor = -self.effort_limit
         self.tool_mass = float(m.body_mass[self._tool_body])
         self.tool_com = m.body_ipos[self._tool_body].copy()
         self.contact = ContactModel(scene_surfaces(cfg), tool.sphere_radius)
