@@ -64,6 +64,24 @@ def exp3(w, R):
 
 
 @njit(cache=True)
+def rotation_after(R0, twist, accel, age, R):
+    """R (3, 3) := exp(w age + alpha age^2 / 2) R0: the orientation of a setpoint of
+    orientation R0 (3, 3), twist and accel (6,) (base), age s after its stamp
+    (control.rotation_at's "extrapolate"; age 0: R0)."""
+    if age == 0.0:
+        R[:, :] = R0
+        return
+    step = np.empty(3)
+    for i in range(3):
+        step[i] = twist[3 + i] * age + accel[3 + i] * (0.5 * age * age)
+    dR = np.empty((3, 3))
+    exp3(step, dR)
+    for i in range(3):
+        for j in range(3):
+            R[i, j] = dR[i, 0] * R0[0, j] + dR[i, 1] * R0[1, j] + dR[i, 2] * R0[2, j]
+
+
+@njit(cache=True)
 def log3(R, w):
     """w (3,) := the rotation vector (rad) of the rotation matrix R (3, 3), |w| in [0, pi]."""
     c = min(1.0, max(-1.0, 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)))
@@ -142,21 +160,12 @@ def hybrid_law(J, M, nle, jdot_qdot, tool_R, tool_p, q, dq, wrench, posture, eff
     J M^-1 J^T is not positive definite (then nothing is updated)."""
     n = q.shape[0]
     # The setpoint at this tick: p + v age + a age^2 / 2, exp(w age + alpha age^2 / 2) R.
-    step_w = np.empty(3)
     sp_p = np.empty(3)
     for i in range(3):
         sp_p[i] = setpoint[SP_POSITION + i] + setpoint[SP_TWIST + i] * age + setpoint[SP_ACCEL + i] * (0.5 * age * age)
-        step_w[i] = setpoint[SP_TWIST + 3 + i] * age + setpoint[SP_ACCEL + 3 + i] * (0.5 * age * age)
-    R_d0 = setpoint[SP_ROTATION:SP_ROTATION + 9].reshape(3, 3)
     sp_R = np.empty((3, 3))
-    if age != 0.0:
-        dR = np.empty((3, 3))
-        exp3(step_w, dR)
-        for i in range(3):
-            for j in range(3):
-                sp_R[i, j] = dR[i, 0] * R_d0[0, j] + dR[i, 1] * R_d0[1, j] + dR[i, 2] * R_d0[2, j]
-    else:
-        sp_R[:, :] = R_d0
+    rotation_after(setpoint[SP_ROTATION:SP_ROTATION + 9].reshape(3, 3), setpoint[SP_TWIST:SP_TWIST + 6],
+                   setpoint[SP_ACCEL:SP_ACCEL + 6], age, sp_R)
     sp_twist = np.empty(6)
     for i in range(6):
         sp_twist[i] = setpoint[SP_TWIST + i] + setpoint[SP_ACCEL + i] * age

@@ -34,11 +34,10 @@ from dataclasses import dataclass
 import math
 
 import numpy as np
-import pinocchio as pin
 from numba import njit
 
-from .control import SETPOINT_EVALUATIONS, ControlOutput, HybridCommandSet, HybridController, HybridGains, rotation_at
-from .control_kernel import CompiledHybridController
+from .control import SETPOINT_EVALUATIONS, ControlOutput, HybridCommandSet, HybridController, HybridGains
+from .control_kernel import CompiledHybridController, log3, rotation_after
 from .envelope import MotionEnvelope
 from .robot import ARM_JOINTS, BaxterArm
 
@@ -97,6 +96,26 @@ def _largest_change(a, b):
             if d != d:
                 break
     return largest
+
+
+_ZERO6 = np.zeros(6)
+
+
+@njit("float64(float64[:, :], float64[:], float64[:], float64, float64[:, :], float64[:], float64[:], float64)",
+      cache=True)
+def _turn(R_a, twist_a, accel_a, age_a, R_b, twist_b, accel_b, age_b):
+    """|log3(R_a(age_a) R_b(age_b)^T)| (rad): the angle between two setpoints'
+    orientations (3, 3), each moved on by its twist and accel (6,) over its age (s;
+    control_kernel.rotation_after).  Compiled: it runs at each new setpoint."""
+    Ra, Rb, rel = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
+    rotation_after(R_a, twist_a, accel_a, age_a, Ra)
+    rotation_after(R_b, twist_b, accel_b, age_b, Rb)
+    for i in range(3):
+        for j in range(3):
+            rel[i, j] = Ra[i, 0] * Rb[j, 0] + Ra[i, 1] * Rb[j, 1] + Ra[i, 2] * Rb[j, 2]
+    w = np.empty(3)
+    log3(rel, w)
+    return math.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
 
 
 # The envelope's per-tick measures, as _tick_measures writes them.
@@ -353,10 +372,14 @@ class ControlSupervisor:
         turn = 0.0
         if cmd is not self._followed:
             # Both orientations as they stand at this tick (control.command_at).
-            now = rotation_at(cmd, t - self._command_time, self.evaluation)
-            before = (tool.rotation if starting else
-                      rotation_at(self._followed, t - self._followed_t, self.evaluation))
-            turn = float(np.linalg.norm(pin.log3(now @ before.T)))
+            extrapolate = self.evaluation == "extrapolate"
+            before = self._followed
+            if starting:
+                turn = _turn(cmd.pose.rotation, cmd.twist, cmd.accel, (t - self._command_time) * extrapolate,
+                             tool.rotation, _ZERO6, _ZERO6, 0.0)
+            else:
+                turn = _turn(cmd.pose.rotation, cmd.twist, cmd.accel, (t - self._command_time) * extrapolate,
+                             before.pose.rotation, before.twist, before.accel, (t - self._followed_t) * extrapolate)
             self._followed, self._followed_t = cmd, self._command_time
         if cmd is not self._measured:
             self._measured = cmd

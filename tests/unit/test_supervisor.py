@@ -183,6 +183,25 @@ def test_poses_at_is_command_at_for_many_setpoints():
         poses_at(translation, rotation, twist, accel, dt, "linear")
 
 
+def test_the_turn_between_setpoints_is_log3_of_their_orientations_at_the_tick():
+    """supervisor._turn (compiled, at each new setpoint) against control.rotation_at and
+    pin.log3: random setpoints apart by 1e-5 to 3 rad, at ages 0 to 20 ms."""
+    import pinocchio as pin
+    from scipy.spatial.transform import Rotation
+    from dmp_hfpc.control import rotation_at
+    from dmp_hfpc.supervisor import _turn
+    rng = np.random.default_rng(2)
+    for k in range(200):
+        Ra = Rotation.random(random_state=k).as_matrix()
+        Rb = pin.exp3(rng.normal(size=3) * 10.0 ** rng.uniform(-5, 0.4)) @ Ra
+        a = HybridCommandSet(pose=pin.SE3(Ra, np.zeros(3)), twist=rng.normal(0, 1, 6), accel=rng.normal(0, 5, 6))
+        b = HybridCommandSet(pose=pin.SE3(Rb, np.zeros(3)), twist=rng.normal(0, 1, 6), accel=rng.normal(0, 5, 6))
+        age_a, age_b = (0.0, 0.0) if k % 10 == 0 else rng.uniform(0, 0.02, 2)
+        expected = np.linalg.norm(pin.log3(rotation_at(a, age_a) @ rotation_at(b, age_b).T))
+        got = _turn(a.pose.rotation, a.twist, a.accel, age_a, b.pose.rotation, b.twist, b.accel, age_b)
+        assert got == pytest.approx(expected, rel=1e-7, abs=1e-11)
+
+
 def test_the_supervisor_follows_the_setpoint_between_setpoints(sup):
     """Setpoints 10 ms apart: each tick in between is controlled towards the setpoint
     evaluated at that tick; with 'hold', towards the setpoint as it is."""
