@@ -14,6 +14,7 @@ linear velocity of the tool point and angular velocity, both in base axes.
 """
 from __future__ import annotations
 
+import functools
 import importlib.metadata
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
@@ -122,6 +123,7 @@ def baxter_urdf_text(remove: tuple[str, ...] = REMOVED_LINKS) -> str:
     return ET.tostring(root, encoding="unicode")
 
 
+@functools.cache
 def baxter_urdf() -> Path:
     """Path of baxter.urdf inside the installed example-robot-data wheel."""
     dist = importlib.metadata.distribution("example-robot-data")
@@ -131,14 +133,21 @@ def baxter_urdf() -> Path:
     raise FileNotFoundError("baxter.urdf not found in the example-robot-data package")
 
 
+@functools.cache
+def _arm_model() -> pin.Model:
+    """The right arm's joints of the URDF (the others locked at neutral), built once per
+    process (~13 ms) and copied by each BaxterArm, which adds its tool."""
+    full = pin.buildModelFromXML(baxter_urdf_text())
+    keep = {full.getJointId(name) for name in ARM_JOINTS}
+    locked = [j for j in range(1, full.njoints) if j not in keep]
+    return pin.buildReducedModel(full, locked, pin.neutral(full))
+
+
 class BaxterArm:
     """The 7-DoF right arm + tool: model and data kept apart, frames named once."""
 
     def __init__(self, tool: ToolSpec = ToolSpec(), spring: GravitySpring | None = GravitySpring()):
-        full = pin.buildModelFromXML(baxter_urdf_text())
-        keep = {full.getJointId(name) for name in ARM_JOINTS}
-        locked = [j for j in range(1, full.njoints) if j not in keep]
-        self.model = pin.buildReducedModel(full, locked, pin.neutral(full))
+        self.model = _arm_model().copy()
         self.tool = tool
         self.spring = spring
         self._spring_index = ARM_JOINTS.index(spring.joint) if spring is not None else None
@@ -168,17 +177,22 @@ class BaxterArm:
         return self.model.nq
 
     def update(self, q: np.ndarray, dq: np.ndarray) -> None:
-        """Kinematics, frames, Jacobians, mass matrix and C dq + g for (q, dq) (7,) rad, rad/s:
-        what the control law reads each tick.  M^-1 and g alone are computed when asked for."""
+        """Kinematics, the tool's and sensor's frames, Jacobians, mass matrix and C dq + g for
+        (q, dq) (7,) rad, rad/s: what the control law reads each tick.  M^-1 and g alone
+        are computed when asked for."""
         m, d = self.model, self.data
         pin.computeAllTerms(m, d, q, dq)
-        pin.updateFramePlacements(m, d)
+        pin.updateFramePlacement(m, d, self.tool_frame)
+        pin.updateFramePlacement(m, d, self.sensor_frame)
         self._q = q
 
     def place(self, q: np.ndarray) -> None:
-        """Frame placements only, for q (7,) rad: what tool_pose and contact_wrench need."""
-        pin.forwardKinematics(self.model, self.data, q)
-        pin.updateFramePlacements(self.model, self.data)
+        """The tool's and sensor's frames only (the only ones read: tool_pose and
+        contact_wrench), for q (7,) rad."""
+        m, d = self.model, self.data
+        pin.forwardKinematics(m, d, q)
+        pin.updateFramePlacement(m, d, self.tool_frame)
+        pin.updateFramePlacement(m, d, self.sensor_frame)
 
     def tool_pose(self) -> pin.SE3:
         """base_T_tool after update() or place()."""
@@ -189,12 +203,12 @@ class BaxterArm:
         (n, 3, 3), and base_R_sensor (n, 3, 3), base frame (place() at each)."""
         n = len(qs)
         position, rotation, sensor = np.empty((n, 3)), np.empty((n, 3, 3)), np.empty((n, 3, 3))
-        m, d, oMf = self.model, self.data, self.data.oMf
+        m, d, tool_frame, sensor_frame = self.model, self.data, self.tool_frame, self.sensor_frame
         for k in range(n):
             pin.forwardKinematics(m, d, qs[k])
-            pin.updateFramePlacements(m, d)
-            tool = oMf[self.tool_frame]
-            position[k], rotation[k], sensor[k] = tool.translation, tool.rotation, oMf[self.sensor_frame].rotation
+            tool = pin.updateFramePlacement(m, d, tool_frame)
+            position[k], rotation[k] = tool.translation, tool.rotation
+            sensor[k] = pin.updateFramePlacement(m, d, sensor_frame).rotation
         return position, rotation, sensor
 
     def contact_wrench(self, reading: np.ndarray) -> np.ndarray:
