@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
+from numba import njit
 
 from .control import SETPOINT_EVALUATIONS, HybridCommandSet, poses_at
 from .execution import ExecutionRecorder, command_from_setpoint, metrics
@@ -50,6 +51,15 @@ FINISHED = ("done", "timeout", "safety_stop", "error", "aborted")
 def to_ns(t: float) -> int:
     """Seconds -> integer nanoseconds, as a ROS stamp holds them."""
     return int(round(t * 1e9))
+
+
+@njit("boolean(float64[:])", cache=True)
+def _all_finite(values):
+    """Whether no value (n,) is NaN or inf: every tick, where numpy's isfinite().all() costs ~2 us."""
+    for v in values:
+        if not math.isfinite(v):
+            return False
+    return True
 
 
 # A logged command's columns: what control.command_at and the log take from a setpoint.
@@ -198,7 +208,7 @@ class TaskRun:
         control law's form of it."""
         if self.finished:
             return None
-        if not np.isfinite(reading).all():
+        if not _all_finite(np.asarray(reading, dtype=float)):
             self.stop("error", "the F/T sensor sent NaN or inf: run aborted")
             return None
         t_ns = to_ns(t)
@@ -281,13 +291,10 @@ class TaskRun:
 
     def _send(self, sp: Setpoint, t_ns: int) -> Setpoint:
         self._sp, self._cmd, self._cmd_ns = sp, command_from_setpoint(sp), t_ns
-        cmd = self._cmd
+        cmd, pose = self._cmd, self._cmd.pose
         k = self._commands.next()
-        row = self._commands.columns["row"][k]
-        row[_SLICES["translation"]] = cmd.pose.translation
-        row[_SLICES["rotation"]] = cmd.pose.rotation.ravel()
-        row[_SLICES["twist"]], row[_SLICES["accel"]] = cmd.twist, cmd.accel
-        row[_SLICES["frame"]] = cmd.frame.ravel()
-        row[_SLICES["force"]] = sp.wrench[:3]
-        row[_SLICES["selection_z"]], row[_SLICES["phase"]] = sp.selection[2], sp.phase_index
+        # In _COMMAND_COLUMNS' order.
+        self._commands.columns["row"][k] = np.concatenate(
+            (pose.translation, pose.rotation.ravel(), cmd.twist, cmd.accel, cmd.frame.ravel(), sp.wrench[:3],
+             (sp.selection[2], sp.phase_index)))
         return sp

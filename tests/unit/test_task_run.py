@@ -122,6 +122,10 @@ def test_nan_in_the_reading_is_an_error_and_a_stop_ends_the_run(task, free):
     run = TaskRun(task)
     _feed(run, np.arange(350) * 1e-3, lambda k: free if k < 340 else np.full(6, np.nan))
     assert run.status == "error" and "NaN or inf" in run.message and run.finished
+    for axis, bad in ((5, np.inf), (0, -np.inf), (3, np.nan)):        # one component is enough
+        run = TaskRun(task)
+        _feed(run, np.arange(350) * 1e-3, lambda k: free if k < 340 else np.where(np.arange(6) == axis, bad, free))
+        assert run.status == "error" and "NaN or inf" in run.message, (axis, bad)
     run = TaskRun(task)
     _feed(run, np.arange(350) * 1e-3, free)
     run.stop("safety_stop", "contact force 45.0 N above the limit")
