@@ -96,17 +96,18 @@ TARE_MAX_CONTACT = 0.05     # N; tare refuses while the tool touches anything
 class SimState:
     """One sample of the simulated robot: time s; joints (7,) rad, rad/s, N m (the
     torque applied during the last step); F/T reading and its low-passed version
-    (6,) in the sensor convention, tared; ground truth tool pose and contact force, base."""
+    (6,) in the sensor convention, tared; ground truth tool pose and contact force, base
+    (the last four None in a state without the monitor's: SimSession.state)."""
 
     time: float
     positions: np.ndarray
     velocities: np.ndarray
     efforts: np.ndarray
     wrench: np.ndarray
-    wrench_filtered: np.ndarray
-    tool_position: np.ndarray
-    tool_orientation: np.ndarray
-    contact_force: np.ndarray
+    wrench_filtered: np.ndarray | None
+    tool_position: np.ndarray | None
+    tool_orientation: np.ndarray | None
+    contact_force: np.ndarray | None
 
 
 class SimSession:
@@ -224,10 +225,17 @@ class SimSession:
         self.efforts = np.minimum(np.maximum(tau, w.effort_floor), w.effort_limit)
         w.step(self.efforts, wrench)
 
-    def state(self) -> SimState:
+    def state(self, monitor: bool = True) -> SimState:
+        """The current sample.  monitor=False leaves out what only a monitor reads (the
+        low-passed reading, the ground truth: None), for a loop that does not: the
+        low-pass then starts again, as after a reset, at the next monitored state."""
         w = self.world
         reading = w.sensor_reading() - self.offset
         self._recent.append(reading)
+        if not monitor:
+            self.lowpass.reset()
+            return SimState(w.time, w.joint_positions(), w.joint_velocities(), self.efforts.copy(), reading,
+                            None, None, None, None)
         p, quat = w.tool_pose()
         return SimState(w.time, w.joint_positions(), w.joint_velocities(), self.efforts.copy(), reading,
                         self.lowpass(reading), p, quat, w.contact_force())
@@ -277,7 +285,7 @@ def execute_task(session: SimSession, task: Task, extensions: Extensions | None 
     supervisor.set_support_surface(*session.cfg.support_surface)
 
     def tick(on_state=None) -> None:
-        st = session.state()
+        st = session.state(monitor=filtered)
         t = to_ns(st.time) * 1e-9
         reading = st.wrench_filtered if filtered else st.wrench
         if on_state is not None:

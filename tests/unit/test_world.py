@@ -229,3 +229,25 @@ def test_the_safe_hold_only_takes_energy_at_any_damping(damping):
     energy = np.array(energy)
     assert np.all(np.diff(energy) <= 1e-9 * energy[0])
     assert energy[-1] < 0.75 * energy[0]
+
+
+def test_a_state_without_the_monitors_reads_the_same_and_restarts_the_low_pass():
+    """state(monitor=False): the same time, joints and reading as a full state of the same
+    run, no low-passed reading or ground truth; the next full state's low-pass starts
+    again at its reading (steady state), as after a reset."""
+    from dmp_hfpc.simulation import SimSession
+    full, lean = SimSession(), SimSession()
+    for s in (full, lean):
+        s.reset(start_pose="slide")
+    for k in range(30):
+        a, b = full.state(), lean.state(monitor=False)
+        assert a.time == b.time
+        for name in ("positions", "velocities", "efforts", "wrench"):
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+        assert b.wrench_filtered is None and b.tool_position is None and b.contact_force is None
+        for s in (full, lean):
+            s.step(s.safe_hold(2.0))
+    st = full.state()
+    assert not np.allclose(st.wrench_filtered, st.wrench, atol=1e-3)     # the full one filters the noise
+    again = lean.state()
+    np.testing.assert_allclose(again.wrench_filtered, again.wrench, rtol=1e-12, atol=1e-12)
