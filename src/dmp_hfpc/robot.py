@@ -171,6 +171,7 @@ class BaxterArm:
             np.asarray(tool.com_below_sensor, dtype=float)
         self.velocity_limit = self.model.velocityLimit.copy()        # rad/s, the URDF's
         self.lower, self.upper = self.model.lowerPositionLimit.copy(), self.model.upperPositionLimit.copy()
+        self.update(self._q, np.zeros(self.model.nv))
 
     @property
     def nq(self) -> int:
@@ -185,6 +186,10 @@ class BaxterArm:
         pin.updateFramePlacement(m, d, self.tool_frame)
         pin.updateFramePlacement(m, d, self.sensor_frame)
         self._q = q
+        # The law's terms, read as attributes (the accessors below return them).
+        self.tool_jacobian = pin.getFrameJacobian(m, d, self.tool_frame, pin.LOCAL_WORLD_ALIGNED)
+        self.tool_jdot_qdot = pin.getFrameClassicalAcceleration(m, d, self.tool_frame, pin.LOCAL_WORLD_ALIGNED).vector
+        self.coriolis_gravity = self.coriolis_gravity_torque(q)
 
     def place(self, q: np.ndarray) -> None:
         """The tool's and sensor's frames only (the only ones read: tool_pose and
@@ -218,13 +223,13 @@ class BaxterArm:
                                self._mass_below_sensor, self._com_below_sensor)
 
     def jacobian(self) -> np.ndarray:
-        """(6, 7) tool Jacobian, LOCAL_WORLD_ALIGNED, after update()."""
-        return pin.getFrameJacobian(self.model, self.data, self.tool_frame, pin.LOCAL_WORLD_ALIGNED)
+        """(6, 7) tool Jacobian, LOCAL_WORLD_ALIGNED, at update()'s q (tool_jacobian; not to be changed)."""
+        return self.tool_jacobian
 
     def jdot_qdot(self) -> np.ndarray:
-        """(6,) dJ/dt dq of the tool point (classical acceleration at zero ddq), after update()."""
-        a = pin.getFrameClassicalAcceleration(self.model, self.data, self.tool_frame, pin.LOCAL_WORLD_ALIGNED)
-        return a.vector
+        """(6,) dJ/dt dq of the tool point (classical acceleration at zero ddq), at update()'s
+        q, dq (tool_jdot_qdot; not to be changed)."""
+        return self.tool_jdot_qdot
 
     def mass_matrix(self) -> np.ndarray:
         return self._symmetric(self.data.M)
