@@ -184,10 +184,11 @@ class MotionEnvelope:
     def feedforward_violation(self, twist, accel) -> str:
         """'' when a setpoint's twist and acceleration (6,), base (m/s, rad/s; m/s^2,
         rad/s^2), are within the envelope, else which limit was passed, with the value."""
-        for name, value, unit in (("speed", math.hypot(*twist[:3]), "m/s"),
-                                  ("acceleration", math.hypot(*accel[:3]), "m/s^2"),
-                                  ("angular_speed", math.hypot(*twist[3:]), "rad/s"),
-                                  ("angular_acceleration", math.hypot(*accel[3:]), "rad/s^2")):
+        v, a = np.asarray(twist, dtype=float).tolist(), np.asarray(accel, dtype=float).tolist()
+        for name, value, unit in (("speed", math.hypot(*v[:3]), "m/s"),
+                                  ("acceleration", math.hypot(*a[:3]), "m/s^2"),
+                                  ("angular_speed", math.hypot(*v[3:]), "rad/s"),
+                                  ("angular_acceleration", math.hypot(*a[3:]), "rad/s^2")):
             limit = getattr(self, f"max_setpoint_{name}")
             if not value <= limit:
                 return (f"motion envelope: setpoint {name.replace('_', ' ')} {value:.3g} {unit} "

@@ -95,6 +95,9 @@ def _contact_wrenches(readings, R, mass, com):
     return out
 
 
+_NO_OFFSET = np.zeros(6)
+
+
 @dataclass
 class SensorNoise:
     """Gaussian noise (N, N m per axis) and a constant bias (6,) on every reading."""
@@ -117,14 +120,25 @@ class SensorNoise:
         self._draws = np.empty((0, 6))
         self._next = 0
 
-    def apply(self, wrench: np.ndarray) -> np.ndarray:
-        """wrench (6,) plus the bias and the next sample of the noise."""
+    def apply(self, wrench: np.ndarray, scale: float = 1.0, offset: np.ndarray = _NO_OFFSET) -> np.ndarray:
+        """(6,) wrench (6,) times scale, plus the bias and the next sample of the noise, less
+        offset (6,) (a tare): one compiled call, as it runs every physics step."""
         if self._next == len(self._draws):
             # Drawn in blocks, the same sequence as one draw of 6 a reading (Generator fills in order).
             self._draws = self._rng.standard_normal((NOISE_BLOCK, 6))
             self._next = 0
         self._next += 1
-        return wrench + self.bias + self._sigma * self._draws[self._next - 1]
+        return _noisy(np.asarray(wrench, dtype=float), float(scale), self.bias, self._sigma,
+                      self._draws[self._next - 1], offset)
+
+
+
+@njit("float64[::1](float64[:], float64, float64[:], float64[:], float64[:], float64[:])", cache=True)
+def _noisy(wrench, scale, bias, sigma, draw, offset):
+    out = np.empty(6)
+    for i in range(6):
+        out[i] = wrench[i] * scale + bias[i] + sigma[i] * draw[i] - offset[i]
+    return out
 
 
 class LowPass:

@@ -222,15 +222,14 @@ class SimSession:
                 q, dq = w.joint_positions(), w.joint_velocities()
                 self.arm.update(q, dq)
                 wrench = self.demonstrator.wrench(t, p, v, w.sensor_rotation(), self.arm.tool_twist()[3:])
-        self.efforts = np.minimum(np.maximum(tau, w.effort_floor), w.effort_limit)
-        w.step(self.efforts, wrench)
+        self.efforts = w.step(tau, wrench)
 
     def state(self, monitor: bool = True) -> SimState:
         """The current sample.  monitor=False leaves out what only a monitor reads (the
         low-passed reading, the ground truth: None), for a loop that does not: the
         low-pass then starts again, as after a reset, at the next monitored state."""
         w = self.world
-        reading = w.sensor_reading() - self.offset
+        reading = w.sensor_reading(self.offset)
         self._recent.append(reading)
         if not monitor:
             self.lowpass.reset()

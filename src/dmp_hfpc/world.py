@@ -288,6 +288,26 @@ def _index(addresses) -> slice | np.ndarray:
     return a
 
 
+_ZERO6 = np.zeros(6)
+
+
+@njit("float64[::1](float64[:], float64[::1], float64[::1], float64[::1], int64[::1])", cache=True)
+def _clip_into(tau, floor, limit, ctrl, index):
+    """tau (n,) clipped to [floor, limit] (n,) (NaN stays NaN, as in numpy), written to
+    ctrl[index] and returned; every physics step."""
+    out = np.empty(tau.shape[0])
+    for i in range(tau.shape[0]):
+        v = tau[i]
+        if v < floor[i]:
+            v = floor[i]
+        elif v > limit[i]:
+            v = limit[i]
+        out[i] = v
+        ctrl[index[i]] = v
+    return out
+
+
+
 # _push_contact's ids, in its int64 array.
 _ID_TOOL_SITE, _ID_TOOL_BODY, _ID_SITE_BODY, _ID_ROOT = range(4)
 
@@ -337,6 +357,7 @@ class World:
         self.noise = noise if noise is not None else SensorNoise(force_sigma=0.0, torque_sigma=0.0)
         self.effort_limit = m.actuator_ctrlrange[self._act, 1].copy()
         self.effort_floor = -self.effort_limit
+        self._act_index = np.array([m.actuator(n).id for n in ARM_JOINTS], dtype=np.int64)
         self.tool_mass = float(m.body_mass[self._tool_body])
         self.tool_com = m.body_ipos[self._tool_body].copy()
         self.contact = ContactModel(scene_surfaces(cfg), tool.sphere_radius)
@@ -385,11 +406,13 @@ class World:
         mujoco.mj_sensorAcc(self.model, self.data)
         self._contact_force[:] = 0.0
 
-    def step(self, tau: np.ndarray, wrist_wrench: np.ndarray | None = None) -> None:
-        """One physics step with arm torques (7,) N m (clipped to the effort limits) and an
-        optional external wrench (6,) on the wrist (base axes, at the sensor origin)."""
+    def step(self, tau: np.ndarray, wrist_wrench: np.ndarray | None = None) -> np.ndarray:
+        """One physics step with arm torques (7,) N m, clipped to the effort limits, and an
+        optional external wrench (6,) on the wrist (base axes, at the sensor origin).
+        Returns the torques applied (7,), clipped."""
         m, d, xfrc = self.model, self.data, self._xfrc
-        self._ctrl[self._act] = tau
+        applied = _clip_into(np.asarray(tau, dtype=float), self.effort_floor, self.effort_limit, self._ctrl,
+                             self._act_index)
         xfrc[self._wrist] = 0.0
         if wrist_wrench is not None:
             self.apply_wrist_wrench(wrist_wrench)
@@ -397,6 +420,7 @@ class World:
                       self.contact.rows, self._contact_params, xfrc, self._contact_force)
         mujoco.mj_step2(m, d)
         mujoco.mj_step1(m, d)
+        return applied
 
     def tool_position_velocity(self) -> tuple[np.ndarray, np.ndarray]:
         """Sphere centre (3,) m and its linear velocity (3,) m/s, base frame."""
@@ -431,14 +455,15 @@ class World:
         mujoco.mju_mat2Quat(quat, self._site_xmat[self._tool_site])
         return self._site_xpos[self._tool_site] - self._base, quat
 
-    def sensor_reading(self) -> np.ndarray:
-        """(6,) the F/T reading in ft_sensor.py's convention (sensor axes), with noise and bias.
+    def sensor_reading(self, offset: np.ndarray = _ZERO6) -> np.ndarray:
+        """(6,) the F/T reading in ft_sensor.py's convention (sensor axes), with noise and
+        bias, less offset (6,) (a tare).
 
         MuJoCo's site force/torque sensors report the interaction between the
         tool body and its parent in site axes; SENSOR_SIGN maps that onto the
         convention (checked against the tool's weight in tests/unit/test_world.py).
         """
-        return self.noise.apply(self._sensordata[self._reading_adr] * SENSOR_SIGN)
+        return self.noise.apply(self._sensordata[self._reading_adr], SENSOR_SIGN, offset)
 
     def contact_force(self) -> np.ndarray:
         """Ground truth (3,) N: the force the sphere applied to the scene during the last step, base axes."""

@@ -47,6 +47,17 @@ def test_effort_limits_come_from_the_urdf(arm, world):
     np.testing.assert_array_equal(world.effort_limit, [50, 50, 50, 50, 15, 15, 15])
 
 
+def test_a_step_applies_the_torques_clipped_to_the_effort_limits(arm):
+    world = World()
+    world.reset(start_configuration(arm, np.array([0.7, -0.35, 0.1])))
+    tau = np.array([80.0, -80.0, 49.5, -50.0, 15.0001, -3.0, np.nan])
+    applied = world.step(tau)
+    expected = [50.0, -50.0, 49.5, -50.0, 15.0, -3.0, np.nan]
+    np.testing.assert_array_equal(applied, expected)
+    np.testing.assert_array_equal(world.data.ctrl, expected)          # what MuJoCo was given
+    assert tau[0] == 80.0                                               # the input is left alone
+
+
 def test_free_space_reading_is_minus_the_tools_weight(arm, world):
     q = start_configuration(arm, np.array([0.7, -0.35, world.cfg.surface_z + 0.2]))
     world.reset(q)
