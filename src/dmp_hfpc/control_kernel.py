@@ -359,9 +359,8 @@ class CompiledHybridController:
             arm.update(q, dq)
         if cmd is not self._packed:           # a setpoint is packed once, at its first tick
             self._pack(cmd)
-        x = arm.tool_pose()
-        if hybrid_law(arm.tool_jacobian, arm.data.M, arm.coriolis_gravity, arm.tool_jdot_qdot, x.rotation,
-                      x.translation, q, dq, np.asarray(wrench, dtype=float), self.posture, arm.effort_limit,
+        if hybrid_law(arm.tool_jacobian, arm.data.M, arm.coriolis_gravity, arm.tool_jdot_qdot, arm.base_R_tool,
+                      arm.base_p_tool, q, dq, np.asarray(wrench, dtype=float), self.posture, arm.effort_limit,
                       self._setpoint, float(age), self._gains, self._window, self._forces, self._counters,
                       self._integral, self._out):
             raise ValueError(f"M or J M^-1 J^T is not positive definite: non-finite state? q = {q}")

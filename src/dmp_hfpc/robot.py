@@ -163,6 +163,10 @@ class BaxterArm:
             pin.Frame("tool", joint, hand.placement * pin.SE3(np.eye(3), np.array([0, 0, tool.tip_offset])),
                       pin.FrameType.OP_FRAME))
         self.data = self.model.createData()
+        # Views into data.oMf (a vector of fixed size): they read each update() or place().
+        base_T_tool, base_T_sensor = self.data.oMf[self.tool_frame], self.data.oMf[self.sensor_frame]
+        self.base_R_tool, self.base_p_tool = base_T_tool.rotation, base_T_tool.translation
+        self.base_R_sensor = base_T_sensor.rotation
         self._q = pin.neutral(self.model)                       # update()'s
         self._lower = np.tril_indices(self.model.nq, -1)      # Pinocchio fills the upper triangles
         self.effort_limit = self.model.effortLimit.copy()
@@ -219,8 +223,8 @@ class BaxterArm:
     def contact_wrench(self, reading: np.ndarray) -> np.ndarray:
         """(6,) tool-on-environment wrench, base axes, from a tared F/T reading (6,) in
         sensor axes, after update() or place(): the tool's weight below the sensor removed."""
-        return _contact_wrench(np.asarray(reading, dtype=float), self.data.oMf[self.sensor_frame].rotation,
-                               self._mass_below_sensor, self._com_below_sensor)
+        return _contact_wrench(np.asarray(reading, dtype=float), self.base_R_sensor, self._mass_below_sensor,
+                               self._com_below_sensor)
 
     def jacobian(self) -> np.ndarray:
         """(6, 7) tool Jacobian, LOCAL_WORLD_ALIGNED, at update()'s q (tool_jacobian; not to be changed)."""

@@ -360,10 +360,10 @@ class ControlSupervisor:
         late stream that resumes on its course is not a jump."""
         position = out.setpoint_position
         starting = self._since if self._followed is None else ""
-        tool = self.arm.tool_pose()
+        arm = self.arm
         ticks = 1
         if self._last_setpoint is None:
-            previous = tool.translation
+            previous = arm.base_p_tool
         else:
             previous = self._last_setpoint
             # A host that skipped states (realtime under load) checks the mean step a tick.
@@ -376,7 +376,7 @@ class ControlSupervisor:
             before = self._followed
             if starting:
                 turn = _turn(cmd.pose.rotation, cmd.twist, cmd.accel, (t - self._command_time) * extrapolate,
-                             tool.rotation, _ZERO6, _ZERO6, 0.0)
+                             arm.base_R_tool, _ZERO6, _ZERO6, 0.0)
             else:
                 turn = _turn(cmd.pose.rotation, cmd.twist, cmd.accel, (t - self._command_time) * extrapolate,
                              before.pose.rotation, before.twist, before.accel, (t - self._followed_t) * extrapolate)
@@ -386,12 +386,12 @@ class ControlSupervisor:
             self._arrays = tuple(np.asarray(a, dtype=float) for a in (cmd.frame, cmd.selection, cmd.wrench))
         m, env = self._measures, self.envelope
         _tick_measures(position, previous, out.controlled_error, out.tool_twist, out.error, *self._arrays, dq,
-                       self.arm.velocity_limit, tool.translation, self._box_array, m)
+                       arm.velocity_limit, arm.base_p_tool, self._box_array, m)
         reason = env.violation(m[M_POSITION_ERROR], m[M_STEP], m[M_TOOL_SPEED], ticks, turn, starting,
                                m[M_OVERTRAVEL], m[M_TOOL_ANGULAR_SPEED])
         # The joint speeds and the box are gated here; their checks say which joint, which axis.
         if not reason and not m[M_JOINT_SPEED_RATIO] <= env.max_joint_speed_ratio:
-            reason = env.joint_speed_violation(dq, self.arm.velocity_limit, ARM_JOINTS)
+            reason = env.joint_speed_violation(dq, arm.velocity_limit, ARM_JOINTS)
         if not reason and m[M_OUTSIDE]:
-            reason = env.workspace_violation(tool.translation, self._box)
+            reason = env.workspace_violation(arm.base_p_tool, self._box)
         return reason
