@@ -359,7 +359,7 @@ class CompiledHybridController:
             arm.update(q, dq)
         if cmd is not self._packed:           # a setpoint is packed once, at its first tick
             self._pack(cmd)
-        if hybrid_law(arm.tool_jacobian, arm.data.M, arm.coriolis_gravity, arm.tool_jdot_qdot, arm.base_R_tool,
+        if hybrid_law(arm.tool_jacobian, arm.mass_matrix_upper, arm.coriolis_gravity, arm.tool_jdot_qdot, arm.base_R_tool,
                       arm.base_p_tool, q, dq, np.asarray(wrench, dtype=float), self.posture, arm.effort_limit,
                       self._setpoint, float(age), self._gains, self._window, self._forces, self._counters,
                       self._integral, self._out):

@@ -167,6 +167,8 @@ class BaxterArm:
         base_T_tool, base_T_sensor = self.data.oMf[self.tool_frame], self.data.oMf[self.sensor_frame]
         self.base_R_tool, self.base_p_tool = base_T_tool.rotation, base_T_tool.translation
         self.base_R_sensor = base_T_sensor.rotation
+        # Views too: M with its upper triangle filled (update()), and C dq + g with the spring left in.
+        self.mass_matrix_upper, self._nle = self.data.M, self.data.nle
         self._q = pin.neutral(self.model)                       # update()'s
         self._lower = np.tril_indices(self.model.nq, -1)      # Pinocchio fills the upper triangles
         self.effort_limit = self.model.effortLimit.copy()
@@ -276,7 +278,7 @@ class BaxterArm:
 
     def coriolis_gravity_torque(self, q: np.ndarray) -> np.ndarray:
         """(7,) N m: C(q, dq) dq + g(q) less the spring, after update(q, dq)."""
-        tau = self.data.nle.copy()
+        tau = self._nle.copy()
         if self.spring is not None:        # spring_torque's one joint, without its vector of zeros
             tau[self._spring_index] -= self._spring_moment(q)
         return tau

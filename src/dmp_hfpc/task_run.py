@@ -218,11 +218,10 @@ class TaskRun:
         arm = self.arm
         arm.place(q)
         wrench = arm.contact_wrench(reading)
-        tool = arm.tool_pose()
         if self.executor is None:
             # The task starts from where the arm is: a DMP generalises its start.
-            quat = pin.Quaternion(tool.rotation)
-            self.executor = self._make(tool.translation.copy(), np.array([quat.w, quat.x, quat.y, quat.z]))
+            quat = pin.Quaternion(arm.base_R_tool)
+            self.executor = self._make(arm.base_p_tool.copy(), np.array([quat.w, quat.x, quat.y, quat.z]))
             self._start_ns = self._next_ns = t_ns
         if self.status == "settling":
             self.free_space.append(float(np.linalg.norm(wrench[:3])))
