@@ -215,11 +215,12 @@ class BaxterArm:
         n = len(qs)
         position, rotation, sensor = np.empty((n, 3)), np.empty((n, 3, 3)), np.empty((n, 3, 3))
         m, d, tool_frame, sensor_frame = self.model, self.data, self.tool_frame, self.sensor_frame
+        base_p_tool, base_R_tool, base_R_sensor = self.base_p_tool, self.base_R_tool, self.base_R_sensor
         for k in range(n):
             pin.forwardKinematics(m, d, qs[k])
-            tool = pin.updateFramePlacement(m, d, tool_frame)
-            position[k], rotation[k] = tool.translation, tool.rotation
-            sensor[k] = pin.updateFramePlacement(m, d, sensor_frame).rotation
+            pin.updateFramePlacement(m, d, tool_frame)
+            pin.updateFramePlacement(m, d, sensor_frame)
+            position[k], rotation[k], sensor[k] = base_p_tool, base_R_tool, base_R_sensor
         return position, rotation, sensor
 
     def contact_wrench(self, reading: np.ndarray) -> np.ndarray:
