@@ -222,7 +222,7 @@ class SimSession:
                 q, dq = w.joint_positions(), w.joint_velocities()
                 self.arm.update(q, dq)
                 wrench = self.demonstrator.wrench(t, p, v, w.sensor_rotation(), self.arm.tool_twist()[3:])
-        self.efforts = w.step(tau, wrench)
+        self.efforts = w.step(tau, wrench)        # a new array each step: states may keep it
 
     def state(self, monitor: bool = True) -> SimState:
         """The current sample.  monitor=False leaves out what only a monitor reads (the
@@ -233,10 +233,10 @@ class SimSession:
         self._recent.append(reading)
         if not monitor:
             self.lowpass.reset()
-            return SimState(w.time, w.joint_positions(), w.joint_velocities(), self.efforts.copy(), reading,
+            return SimState(w.time, w.joint_positions(), w.joint_velocities(), self.efforts, reading,
                             None, None, None, None)
         p, quat = w.tool_pose()
-        return SimState(w.time, w.joint_positions(), w.joint_velocities(), self.efforts.copy(), reading,
+        return SimState(w.time, w.joint_positions(), w.joint_velocities(), self.efforts, reading,
                         self.lowpass(reading), p, quat, w.contact_force())
 
 
