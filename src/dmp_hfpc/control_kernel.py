@@ -375,11 +375,11 @@ class CompiledHybridController:
 def compile_kernel() -> float:
     """Compile (or load from numba's cache) the law, and the loop's smaller compiled
     helpers (compiled when their modules are imported: the F/T sensor's, the contact
-    model's, the supervisor's); the seconds it took."""
+    model's, the world's, the supervisor's, the run's); the seconds it took."""
     arm = BaxterArm()
     start = time.perf_counter()
     CompiledHybridController(arm)
-    from . import supervisor, world  # noqa: F401  (their imports compile the helpers)
+    from . import supervisor, task_run, world  # noqa: F401  (their imports compile the helpers)
     return time.perf_counter() - start
 
 
