@@ -100,6 +100,10 @@ def test_ies_scales_only_the_opposing_error(arm):
     ctl.reset_integral()
     i2 = ctl.integrate(too_soft, desired, beta=0.001).copy()
     assert i2[2] == pytest.approx(1.5 * ctl.dt)
+    # No desired force (a force DMP passing through 0 N): no direction to oppose, nothing scaled.
+    ctl.reset_integral()
+    i3 = ctl.integrate(np.full(6, -2.0), np.zeros(6), beta=0.001).copy()
+    np.testing.assert_allclose(i3, -2.0 * ctl.dt)
 
 
 def test_integral_forgets_errors_older_than_the_window(arm):

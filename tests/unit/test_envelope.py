@@ -456,3 +456,39 @@ def test_the_tick_measures_are_the_envelopes_checks_inputs():
     _tick_measures(setpoint, previous, controlled, twist, error, frame, selection, wrench, dq,
                    arm.velocity_limit, np.full(3, 1e3), np.zeros(0), m)
     assert m[M_OUTSIDE] == 0.0                                           # no box: never outside
+
+
+def test_the_first_setpoints_turn_is_evaluated_at_its_age(sup):
+    """A first setpoint turning at 0.5 rad/s, stamped 40 ms before the tick, with its
+    orientation 20 mrad behind the tool's: extrapolated to the tick it is at the tool
+    (no stop); evaluated at any other age it would be turned from it."""
+    here = _here(sup.arm)
+    omega = np.array([0.0, 0.0, 0.5])
+    stamp, tick = 0.96, 1.0
+    behind = _turned(here, -omega * (tick - stamp))
+    sup.set_command(HybridCommandSet(pose=behind, twist=np.r_[0.0, 0.0, 0.0, omega]), stamp)
+    r = sup.tick(tick, Q, ZERO, np.zeros(6))
+    assert r.mode == HYBRID, r.safety_reason
+
+
+def test_integer_command_arrays_pass_the_envelope(sup):
+    """A command built from lists of integers (frame, selection, wrench): the envelope's
+    compiled measures take them as floats."""
+    here = _here(sup.arm)
+    sup.set_command(HybridCommandSet(pose=here, frame=np.eye(3, dtype=int), selection=np.array([1, 1, 0, 1, 1, 1]),
+                                     wrench=np.array([0, 0, -3, 0, 0, 0])), 0.0)
+    r = sup.tick(0.0, Q, ZERO, np.zeros(6))
+    assert r.mode == HYBRID, r.safety_reason
+
+
+def test_the_first_limit_passed_is_the_one_reported(sup):
+    """A setpoint 100 mm off with the tool outside the workspace box: the position error,
+    checked first, is the reason (the box is checked last)."""
+    here = _here(sup.arm)
+    sup.set_command(HybridCommandSet(pose=here), 0.0)
+    assert sup.tick(0.0, Q, ZERO, np.zeros(6)).mode == HYBRID
+    p = here.translation
+    sup.set_support_surface(p + [0.3, 0.3, 0.1], p + [0.5, 0.5, 0.1])     # now the tool is outside its box
+    sup.set_command(HybridCommandSet(pose=_moved(here, [0.1, 0.0, 0.0])), 0.001)
+    r = sup.tick(0.001, Q, ZERO, np.zeros(6))
+    assert r.mode == SAFETY_STOP and r.safety_reason.startswith("motion envelope: setpoint 100.0 mm from the tool")

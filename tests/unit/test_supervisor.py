@@ -157,7 +157,17 @@ def test_a_setpoint_is_extrapolated_along_its_twist_and_acceleration_or_held():
                                @ pose.rotation, atol=1e-15)
     np.testing.assert_allclose(at.twist, cmd.twist + cmd.accel * dt, atol=1e-15)
     assert at.selection is cmd.selection and at.frame is cmd.frame and at.wrench is cmd.wrench
+    assert at.accel is cmd.accel and at.ies_beta == cmd.ies_beta
     assert command_at(cmd, dt, "hold") is cmd and command_at(cmd, 0.0) is cmd
+    beta = HybridCommandSet(pose=pose, twist=cmd.twist, ies_beta=0.3)
+    assert command_at(beta, dt).ies_beta == 0.3
+    # The orientation alone, as the envelope's turn and the replay evaluate it.
+    from dmp_hfpc.control import rotation_at
+    np.testing.assert_array_equal(rotation_at(cmd, dt), at.pose.rotation)
+    np.testing.assert_array_equal(rotation_at(cmd, dt, "hold"), pose.rotation)
+    np.testing.assert_array_equal(rotation_at(cmd, 0.0), pose.rotation)
+    np.testing.assert_allclose(rotation_at(cmd, 1.0), pin.exp3(cmd.twist[3:] + 0.5 * cmd.accel[3:]) @ pose.rotation,
+                               atol=1e-14)
 
 
 def test_poses_at_is_command_at_for_many_setpoints():
@@ -181,6 +191,8 @@ def test_poses_at_is_command_at_for_many_setpoints():
             np.testing.assert_allclose(turned[k], at.pose.rotation, atol=1e-14)
     with pytest.raises(ValueError, match="evaluation"):
         poses_at(translation, rotation, twist, accel, dt, "linear")
+    np.testing.assert_array_equal(poses_at(translation, rotation, twist, accel, dt)[1],       # extrapolates by default
+                                  poses_at(translation, rotation, twist, accel, dt, "extrapolate")[1])
 
 
 def test_the_turn_between_setpoints_is_log3_of_their_orientations_at_the_tick():
