@@ -3,7 +3,7 @@
 <package format="3">
   <name>dmp_hfpc_msgs</name>
   <version>0.1.0</version>
-  <description>Messages and services of dmp_hfpc: hybrid force/position commands, controller state, and the learn/execute/record services.</description>
+  <description>Messages and services of dmp_hfpc: hybrid force/position commands, controller state, the learn/execute/record services and the execute action.</description>
   <maintainer email="dmp-hfpc@users.noreply.github.com">dmp_hfpc developers</maintainer>
   <license>BSD-3-Clause</license>
 
@@ -13,6 +13,7 @@
   <depend>builtin_interfaces</depend>
   <depend>std_msgs</depend>
   <depend>geometry_msgs</depend>
+  <depend>action_msgs</depend>
 
   <exec_depend>rosidl_default_runtime</exec_depend>
   <member_of_group>rosidl_interface_packages</member_of_group>

@@ -101,6 +101,15 @@ class ExecutionRecorder:
         return self.arrays()["times"]
 
 
+def position_errors(error: np.ndarray, frame_z: np.ndarray, selection_z: np.ndarray) -> np.ndarray:
+    """(n,) m: |p_d - p| on the position-controlled axes, for errors p_d - p (n, 3), C's
+    z (n, 3) and S_z (n,), base: the component along C's z left out where S_z < 0.5
+    (force control there)."""
+    along = np.sum(error * frame_z, axis=1)
+    on_position_axes = error - np.where((selection_z < 0.5)[:, None], along[:, None] * frame_z, 0.0)
+    return np.linalg.norm(on_position_axes, axis=1)
+
+
 def metrics(rec: ExecutionRecorder) -> dict[str, float]:
     """Pose error RMS and max (m; the position error on the position-controlled axes,
     i.e. with its component along C's z removed where S_z < 1), orientation error
@@ -111,12 +120,9 @@ def metrics(rec: ExecutionRecorder) -> dict[str, float]:
     a = rec.arrays()
     if len(a["times"]) < 2:
         raise ValueError("nothing was executed")
-    err = a["desired_position"] - a["position"]
     z = a["frame_z"]
-    along = np.sum(err * z, axis=1)
     force_axis = a["selection_z"] < 0.5
-    pos_err = err - np.where(force_axis[:, None], along[:, None] * z, 0.0)
-    pos_norm = np.linalg.norm(pos_err, axis=1)
+    pos_norm = position_errors(a["desired_position"] - a["position"], z, a["selection_z"])
     f_act = np.sum(a["force"] * z, axis=1)
     f_des = np.sum(a["desired_force"] * z, axis=1)
     magnitude = np.linalg.norm(a["force"], axis=1)

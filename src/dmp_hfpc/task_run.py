@@ -35,7 +35,7 @@ import pinocchio as pin
 from numba import njit
 
 from .control import SETPOINT_EVALUATIONS, HybridCommandSet, poses_at
-from .execution import ExecutionRecorder, command_from_setpoint, metrics
+from .execution import ExecutionRecorder, command_from_setpoint, metrics, position_errors
 from .ft_sensor import contact_wrenches
 from .robot import BaxterArm
 from .task import Task
@@ -147,6 +147,27 @@ class _Rows:
         return self.columns[name][:self.n]
 
 
+@dataclasses.dataclass(frozen=True)
+class RunProgress:
+    """Where a run stands at its newest setpoint: the state's time (s); the run's status
+    (settling, running or how it ended); the phase (index of phase_count, name, type)
+    and its phase variable s (1 at the start, exp(-alpha_s) at the demonstrated end);
+    the force sensed along C's z and the desired one (N, tool on environment); S_z; the
+    position error on the position-controlled axes (m, execution.position_errors)."""
+
+    time: float
+    status: str
+    phase_index: int
+    phase_count: int
+    phase_name: str
+    phase_type: str
+    phase_s: float
+    force: float
+    desired_force: float
+    selection_z: float
+    position_error: float
+
+
 class TaskRun:
     """One run of `task`; see the module docstring.  Raises ValueError for bad
     parameters at construction, before anything moves."""
@@ -185,6 +206,8 @@ class TaskRun:
         self._sp: Setpoint | None = None
         self._cmd: HybridCommandSet | None = None
         self._cmd_ns = 0
+        # The newest setpoint tick, for progress(): (t_ns, force (3,) N, tool (3,) m, setpoint, command, s).
+        self._latest: tuple | None = None
 
     @property
     def finished(self) -> bool:
@@ -229,7 +252,9 @@ class TaskRun:
                 if t_ns < self._next_ns:
                     return None
                 self._next_ns += self.period_ns * (1 + (t_ns - self._next_ns) // self.period_ns)
-                return self._send(self.executor.current_setpoint(), t_ns)
+                sp = self._send(self.executor.current_setpoint(), t_ns)
+                self._keep_latest(t_ns, wrench)
+                return sp
             try:
                 self.executor.calibrate_noise(self.free_space)
             except ValueError as exc:         # too few states while settling (a host lost them)
@@ -246,8 +271,26 @@ class TaskRun:
             self._steps += due
             self._next_ns = self._run_ns + self._steps * self.period_ns
             self._send(sp, t_ns)
+            self._keep_latest(t_ns, wrench)
         self._log(t_ns, q, reading)
         return sp
+
+    def _keep_latest(self, t_ns: int, wrench: np.ndarray) -> None:
+        # One tuple, replaced whole: progress() may read it from another thread.
+        self._latest = (t_ns, wrench[:3].copy(), self.arm.base_p_tool.copy(), self._sp, self._cmd, self.executor.s)
+
+    def progress(self) -> RunProgress | None:
+        """The run at its newest setpoint (None before the first); safe to call from
+        another thread than the ticks'."""
+        latest = self._latest
+        if latest is None:
+            return None
+        t_ns, force, tool, sp, cmd, s = latest
+        z = cmd.frame[:, 2]
+        error = position_errors((cmd.pose.translation - tool)[None], z[None], np.array([sp.selection[2]]))[0]
+        return RunProgress(t_ns * 1e-9, self.status, sp.phase_index, len(self.task.phases), sp.phase_name,
+                           sp.phase_type, float(s), float(force @ z), float(sp.force), float(sp.selection[2]),
+                           float(error))
 
     def _log(self, t_ns: int, q: np.ndarray, reading: np.ndarray) -> None:
         """Log the tick (its kinematics are computed when the log is read: `recorder`)

@@ -259,3 +259,36 @@ def test_a_settle_that_saw_too_few_states_ends_the_run_with_an_error(task, free)
     assert run.tick(10.0 + SETTLE_TIME + 0.01, Q, free) is None
     assert run.status == "error" and run.finished
     assert run.message.startswith("the free-space noise could not be measured while settling (2 state(s) in 0.3 s)")
+
+
+def test_progress_tells_the_phase_the_force_and_the_error_at_the_newest_setpoint(task, free):
+    """progress(): none before a setpoint; while settling, the start pose held (no error,
+    s = 1); running, the phase variable falls as eq. 7 has it, and a push of 3 N down
+    reads as the force along C's z (the learned frame's z points into the table)."""
+    run = TaskRun(task, setpoint_rate=100.0)
+    assert run.progress() is None
+    times = 100.0 + np.arange(1000) * 1e-3
+    _feed(run, times[:100], free)
+    p = run.progress()
+    assert p.status == "settling" and p.time == pytest.approx(times[90]) and p.phase_index == 0
+    assert p.phase_count == len(task.phases) and p.phase_name == task.phases[0].name
+    assert p.phase_type == task.phases[0].type and p.phase_s == 1.0
+    assert p.position_error < 1e-12 and abs(p.force) < 1e-9 and p.selection_z == 1.0
+    run.arm.place(Q)
+    push = free.copy()
+    push[:3] += run.arm.data.oMf[run.arm.sensor_frame].rotation.T @ np.array([0.0, 0.0, -3.0])
+    _feed(run, times[100:800], lambda k: free if k < 200 else push)
+    p = run.progress()
+    assert p.status == "running" and p.time == pytest.approx(times[790])
+    assert p.phase_index == 0
+    steps = (790 - 300) // 10 + 1                                       # the one of this setpoint included
+    assert p.phase_s == pytest.approx(math.exp(-task.params.alpha_s * steps * 0.01 / task.phases[0].tau), rel=1e-9)
+    z = run.command.frame[:, 2]
+    assert p.force == pytest.approx(-3.0 * z[2], abs=1e-9)          # the push, along C's z
+    assert p.desired_force == run._sp.force and p.selection_z == run._sp.selection[2]
+    # The setpoint moves on, the arm (at Q) does not: the error is the setpoint's distance
+    # from the tool on the position-controlled axes.
+    error = run.command.pose.translation - run.arm.tool_pose().translation
+    if p.selection_z < 0.5:
+        error = error - (error @ z) * z
+    assert p.position_error == pytest.approx(np.linalg.norm(error), abs=1e-12)
