@@ -1,4 +1,4 @@
-"""Command-line clients of the recorder services (`ros2 run dmp_hfpc_learning ...`)."""
+"""Command-line clients of the recorder's and the DMP server's services and action (`ros2 run dmp_hfpc_learning ...`)."""
 from __future__ import annotations
 
 import argparse
@@ -8,8 +8,12 @@ from rclpy.utilities import remove_ros_args
 
 from geometry_msgs.msg import Vector3
 
+from tqdm import tqdm
+
+from dmp_hfpc_msgs.action import ExecuteTask as ExecuteTaskAction
 from dmp_hfpc_msgs.msg import ControllerState, HybridCommand
-from dmp_hfpc_msgs.srv import ExecuteTask, LearnTask, ListTasks, SegmentDemonstration, StartRecording, StopRecording
+from dmp_hfpc_msgs.srv import LearnTask, ListTasks, SegmentDemonstration, StartRecording, StopRecording
+from dmp_hfpc_ros.action_cli import run_action_client
 from dmp_hfpc_ros.service_cli import run_client
 
 
@@ -69,8 +73,32 @@ def learn(argv: list[str] | None = None) -> None:
                         timeout=args.timeout, wait=args.wait, args=argv))
 
 
+class ExecuteProgress:
+    """A progress bar (stderr) of an execute action's feedback: phases done, and the
+    phase, the force along C's z against the desired one, S_z and the position error."""
+
+    def __init__(self) -> None:
+        self.bar: tqdm | None = None
+
+    def __call__(self, feedback) -> None:
+        if self.bar is None:
+            self.bar = tqdm(total=feedback.phase_count, unit="phase", file=sys.stderr, dynamic_ncols=True,
+                            bar_format="{l_bar}{bar}| {n:.2f}/{total} phases [{elapsed}] {postfix}")
+        # Within a phase: 1 - s (s falls from 1 to exp(-alpha_s), ~0.007, over the demonstrated time).
+        self.bar.n = feedback.phase_index + min(1.0, max(0.0, 1.0 - feedback.phase_s))
+        self.bar.set_postfix_str(
+            f"{feedback.phase_name} ({feedback.phase_type}, {feedback.status}) F_z {feedback.force:+.2f} N of "
+            f"{feedback.desired_force:+.2f}, S_z {feedback.selection_z:.2f}, error {feedback.position_error * 1e3:.1f} mm",
+            refresh=False)
+        self.bar.refresh()
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
 def execute(argv: list[str] | None = None) -> None:
-    parser = _parser("Execute a learned task (answers when it has finished).")
+    parser = _parser("Execute a learned task, with a progress bar; Ctrl-C cancels it (the arm is then held).")
     parser.add_argument("--task", required=True)
     parser.add_argument("--tau", type=float, default=0.0,
                         help="s of the first phase; 0 = as demonstrated; 0.5-4x the demonstrated, "
@@ -81,19 +109,22 @@ def execute(argv: list[str] | None = None) -> None:
     parser.add_argument("--goal-offset", type=float, nargs=3, default=[0.0, 0.0, 0.0], metavar=("X", "Y", "Z"))
     parser.add_argument("--start-time", type=float, default=0.0,
                         help="s of sim time to start at (e.g. reset_scene's stamp plus a margin); 0 = at once")
-    parser.add_argument("--service", default="/dmp_server/execute")
+    parser.add_argument("--action", default="/dmp_server/execute_task")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(timeout=600.0)
     argv = sys.argv if argv is None else argv
     args = parser.parse_args(remove_ros_args(argv)[1:])
-    request = ExecuteTask.Request(task_name=args.task, tau=args.tau, frame_mode=args.frame,
+    goal = ExecuteTaskAction.Goal(task_name=args.task, tau=args.tau, frame_mode=args.frame,
                                   force_mode=args.force_mode, halting_dimensions=args.halting,
                                   goal_offset=Vector3(x=args.goal_offset[0], y=args.goal_offset[1],
                                                       z=args.goal_offset[2]), start_time=args.start_time)
     # A run needs the server and the controller: either leaving ends the wait, named.
     watch = {"/hybrid_controller/command": (HybridCommand, "the DMP server (dmp_server)"),
              "/hybrid_controller/state": (ControllerState, "the hybrid controller (hybrid_controller)")}
-    sys.exit(run_client(ExecuteTask, args.service, request, timeout=args.timeout, wait=args.wait, args=argv,
-                        watch=watch))
+    progress = ExecuteProgress()
+    sys.exit(run_action_client(ExecuteTaskAction, args.action, goal, timeout=args.timeout, wait=args.wait,
+                               args=argv, watch=watch, on_feedback=None if args.no_progress else progress,
+                               on_end=progress.close))
 
 
 def list_tasks(argv: list[str] | None = None) -> None:

@@ -1,6 +1,11 @@
 """DMP trajectory / constraint-frame server: learns tasks from bags and executes them.
 
 Services (/dmp_server/...): learn (LearnTask), execute (ExecuteTask), list_tasks (ListTasks).
+Action: /dmp_server/execute_task (dmp_hfpc_msgs/action/ExecuteTask), the primary way to
+execute: feedback at FEEDBACK_PERIOD s of wall time (TaskRun.progress), and cancel, which
+ends the run and holds the arm where it is.  The execute service is the same execution
+without them, answering when it ends.  One run at a time: a second goal or request is
+answered at once, refused, with the reason in its message.
 While executing it hosts a dmp_hfpc.task_run.TaskRun: each arm state with the
 F/T reading of the same step (`state_input`, as the controller's: /arm_state, or
 /joint_states paired with `wrench_topic`) is one tick of the run, and on the run's
@@ -21,6 +26,7 @@ import multiprocessing
 import os
 import threading
 import time
+import traceback
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
@@ -28,6 +34,7 @@ from datetime import datetime
 from pathlib import Path
 
 import numpy as np
+from rclpy.action import ActionServer, CancelResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
@@ -41,7 +48,8 @@ from dmp_hfpc.supervisor import MODE_NAMES
 from dmp_hfpc.task import learn_task, load_task, save_task, task_file
 from dmp_hfpc.task_executor import EXTENSION_PARAMETERS, Extensions, configured_extensions, tau_scale_for
 from dmp_hfpc.task_plausibility import arm_reach, check_plausible
-from dmp_hfpc.task_run import SETPOINT_RATE, TIMEOUT_FACTOR, TaskRun, write_log
+from dmp_hfpc.task_run import SETPOINT_RATE, TIMEOUT_FACTOR, RunProgress, TaskRun, write_log
+from dmp_hfpc_msgs.action import ExecuteTask as ExecuteTaskAction
 from dmp_hfpc_msgs.msg import ControllerState, ExecutionMetrics, HybridCommand, PhaseInfo
 from dmp_hfpc_msgs.srv import ExecuteTask, LearnTask, ListTasks, SetControlMode
 from dmp_hfpc_ros.conversions import PHASE_TYPE_CODES, decode, fill_command, stamp_from_ns, stamp_from_seconds, stamp_ns
@@ -252,6 +260,9 @@ class DmpServer(Node):
 
 
 WORKER_START_TIMEOUT = 30.0    # s
+FEEDBACK_PERIOD = 0.1          # s of wall time between an execute action's feedback messages
+REFUSED = "refused"            # the result's status of a goal that never ran
+CANCELLED = "aborted: cancelled by the client"
 ANSWER_LINGER = 0.2          # s a shutdown waits, after an aborted run's answer was sent, for DDS to deliver it
 
 
@@ -270,6 +281,8 @@ class DmpServices(Node):
         self.answers = Answers()
         self.answers.serve(self, LearnTask, "/dmp_server/learn", self._on_learn, callback_group=group)
         self.answers.serve(self, ExecuteTask, "/dmp_server/execute", self._on_execute, callback_group=group)
+        self.execute_action = ActionServer(self, ExecuteTaskAction, "/dmp_server/execute_task", self._on_execute_goal,
+                                           cancel_callback=lambda _: CancelResponse.ACCEPT, callback_group=group)
         self.answers.serve(self, ListTasks, "/dmp_server/list_tasks", self._on_list, callback_group=group)
         self._worker: ProcessPoolExecutor | None = None
         self._worker_lock = threading.Lock()
@@ -375,12 +388,45 @@ class DmpServices(Node):
         return response
 
     def _on_execute(self, request: ExecuteTask.Request, response: ExecuteTask.Response):
+        self._execute(request, response)
+        return response
+
+    def _on_execute_goal(self, goal_handle):
+        """The execute action: the service's execution with feedback and cancel."""
+        result = ExecuteTaskAction.Result()
+
+        def feedback(p: RunProgress) -> None:
+            goal_handle.publish_feedback(ExecuteTaskAction.Feedback(
+                stamp=stamp_from_seconds(p.time), status=p.status, phase_index=p.phase_index,
+                phase_count=p.phase_count, phase_name=p.phase_name, phase_type=p.phase_type, phase_s=p.phase_s,
+                force=p.force, desired_force=p.desired_force, selection_z=p.selection_z,
+                position_error=p.position_error))
+        try:
+            result.status = self._execute(goal_handle.request, result, feedback,
+                                          lambda: goal_handle.is_cancel_requested)
+        except Exception as exc:  # noqa: BLE001 - as guarded() does for the services
+            self.get_logger().error(f"execute_task failed:\n{traceback.format_exc()}")
+            result.success, result.status = False, "error"
+            result.message = f"internal error in execute_task: {type(exc).__name__}: {exc}"
+        if goal_handle.is_cancel_requested and result.message.startswith(CANCELLED):
+            goal_handle.canceled()
+        elif result.success:
+            goal_handle.succeed()
+        else:
+            goal_handle.abort()
+        return result
+
+    def _execute(self, request, response, feedback=None, cancelled=None) -> str:
+        """Run the task a request or goal names (ExecuteTask's fields) and fill response
+        (success, message, metrics, log_path); feedback(RunProgress) is called every
+        FEEDBACK_PERIOD s while it runs, and cancelled() asked as often (True ends the run,
+        aborted, and the arm is held).  Returns the run's status, or REFUSED."""
         s = self.server
         with s.lock:
             if s.run is not None:
                 response.success, response.message = False, (
                     "refused: another execute is running; wait for it to answer")
-                return response
+                return REFUSED
             try:
                 path = self._task_path(request.task_name)
                 if not path.is_file():
@@ -399,7 +445,7 @@ class DmpServices(Node):
                                      f"{s.latest_time:.3f} s)")
             except (ValueError, OSError) as exc:          # ImplausibleTask is a ValueError
                 response.success, response.message = False, f"execute refused: {exc}"
-                return response
+                return REFUSED
             run = Run(task_run, threading.Event(), max(start, 0.0))
             s.run = run
         limit = task_run.limit
@@ -407,10 +453,16 @@ class DmpServices(Node):
             ok, message = s.set_mode(ControllerState.MODE_HYBRID, run.start)
             if not ok:
                 response.success, response.message = False, f"execute refused: {message}"
-                return response
+                return REFUSED
             # Sim time can run slower than wall time; allow a generous wall budget.
-            if not run.done.wait(timeout=max(60.0, 20.0 * limit)):
-                s._finish(run, "timeout", "no joint states arrived: is the simulator running?")
+            budget = time.monotonic() + max(60.0, 20.0 * limit)
+            while not run.done.wait(timeout=FEEDBACK_PERIOD):
+                if cancelled is not None and cancelled():
+                    s._finish(run, "aborted", CANCELLED)
+                elif time.monotonic() > budget:
+                    s._finish(run, "timeout", "no joint states arrived: is the simulator running?")
+                elif feedback is not None and (progress := task_run.progress()) is not None:
+                    feedback(progress)
             if running() and not s.controller_gone():   # at shutdown it may be gone already
                 s.set_mode(ControllerState.MODE_HOLD)
             response.success = task_run.status == "done"
@@ -420,12 +472,12 @@ class DmpServices(Node):
             said = task_run.message if task_run.message.startswith(task_run.status) else (
                 f"{task_run.status}: {task_run.message}")
             s.get_logger().info(f"execute {request.task_name!r}: {said}")
-            return response
+            return task_run.status
         finally:
             with s.lock:
                 s.run = None
 
-    def _report_log(self, name: str, status: str, log, response: ExecuteTask.Response) -> None:
+    def _report_log(self, name: str, status: str, log, response) -> None:
         """Replay the run's log, save it and fill the response's metrics, in the worker
         process: in this one the replay's half second of Python would starve the
         composed 1 kHz loop of the GIL (it measured a 0.5 s step)."""
@@ -475,6 +527,7 @@ def start_services(server: DmpServer):
             time.sleep(ANSWER_LINGER)
         thread.join(timeout=1.0)
         service_executor.shutdown(timeout_sec=0.0)
+        services.execute_action.destroy()
         services.destroy_node()
     return stop_services
 

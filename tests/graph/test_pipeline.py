@@ -422,13 +422,94 @@ def test_a_mode_change_during_an_execute_aborts_the_run(graph, learned, node):
     node.destroy_client(client)
 
 
+def _norm(w) -> float:
+    return float(np.linalg.norm([w.force.x, w.force.y, w.force.z]))
+
+
+@pytest.mark.timeout(2 * ONE_RUN)
+def test_the_execute_action_gives_feedback_refuses_a_second_goal_and_cancel_holds_without_a_spike(graph, learned, node):
+    """The execute action (primary): feedback at about 10 Hz of wall time through the
+    phases, with the force along C's z near the desired in contact; a second goal while
+    one runs ends at once, refused, saying why; a cancel in contact ends the run
+    (CANCELED, status aborted, its log saved) and the controller holds the arm where it
+    is: the tool stays within 5 mm, and the contact force after the cancel stays below
+    what it was before it plus 2 N (the hold presses no harder than force control did)."""
+    import rclpy
+    from action_msgs.msg import GoalStatus
+    from geometry_msgs.msg import WrenchStamped
+    from rclpy.action import ActionClient
+    from dmp_hfpc_msgs.action import ExecuteTask
+    from dmp_hfpc_msgs.msg import ControllerState
+    _reset_to_start(node)
+    client = ActionClient(node, ExecuteTask, "/dmp_server/execute_task")
+    assert client.wait_for_server(timeout_sec=20)
+    feedback, states, forces = [], [], []
+    subs = [node.create_subscription(ControllerState, "/hybrid_controller/state", states.append, 1000),
+            node.create_subscription(WrenchStamped, "/sim/contact_wrench",
+                                     lambda m: forces.append(_norm(m.wrench)), 1000)]
+
+    def spin_until(done, limit=ONE_RUN):
+        end = time.monotonic() + limit
+        while not done():
+            assert time.monotonic() < end, f"timed out; feedback so far: {feedback[-1:]}"
+            rclpy.spin_once(node, timeout_sec=0.05)
+    try:
+        sent = client.send_goal_async(ExecuteTask.Goal(task_name=TASK),
+                                      feedback_callback=lambda m: feedback.append((time.monotonic(), m.feedback)))
+        spin_until(sent.done, 30)
+        goal = sent.result()
+        assert goal.accepted
+        spin_until(lambda: feedback and feedback[-1][1].status == "running")
+        second = client.send_goal_async(ExecuteTask.Goal(task_name=TASK))
+        spin_until(second.done, 30)
+        refused = second.result().get_result_async()
+        spin_until(refused.done, 30)
+        r2 = refused.result()
+        assert r2.status == GoalStatus.STATUS_ABORTED and not r2.result.success
+        assert r2.result.status == "refused" and "another execute is running" in r2.result.message
+        # Into contact, then a second of force control.
+        spin_until(lambda: feedback[-1][1].phase_type == "in_contact" and feedback[-1][1].selection_z < 0.5)
+        _sim_time(node, 1.0)
+        before = max(forces[-200:])
+        del forces[:], states[:]
+        at_cancel = feedback[-1][1]
+        cancelling = goal.cancel_goal_async()
+        result = goal.get_result_async()
+        spin_until(result.done, 60)
+        r = result.result()
+        assert cancelling.done() and r.status == GoalStatus.STATUS_CANCELED
+        assert not r.result.success and r.result.status == "aborted", r.result.message
+        assert r.result.message.startswith("aborted: cancelled by the client") and r.result.log_path.endswith(".npz")
+        _sim_time(node, 1.0)
+        held = [st for st in states if st.mode == ControllerState.MODE_HOLD]
+        assert len(held) > 50, f"{len(held)} held states of {len(states)} after the cancel"
+        p = np.array([[st.tool_pose.position.x, st.tool_pose.position.y, st.tool_pose.position.z] for st in states])
+        assert np.linalg.norm(p - p[0], axis=1).max() < 0.005
+        assert max(forces) < before + 2.0, (max(forces), before)
+    finally:
+        for sub in subs:
+            node.destroy_subscription(sub)
+        client.destroy()
+    # The feedback: ~10 Hz of wall time, the phases in order, s in (0, 1].
+    times = np.array([t for t, _ in feedback])
+    rate = (len(times) - 1) / (times[-1] - times[0])
+    assert 5.0 < rate < 15.0, rate
+    phases = [f.phase_index for _, f in feedback]
+    assert phases == sorted(phases) and phases[0] == 0 and at_cancel.phase_index >= 1
+    assert all(0.0 < f.phase_s <= 1.0 and f.phase_count == 3 for _, f in feedback)
+    pressing = [f for _, f in feedback if f.phase_type == "in_contact" and f.selection_z < 0.5]
+    assert np.mean([abs(f.force - f.desired_force) for f in pressing]) < 1.5
+    assert all(f.position_error < 0.02 for _, f in feedback)
+
+
 def _execute_cli_until_in_contact(node, states):
     """Start `ros2 run dmp_hfpc_learning execute` and spin (filling `states`, the
     ControllerStates) until the run is 4.2 s in: pressing on the sandpaper."""
     import rclpy
     from dmp_hfpc_msgs.msg import ControllerState
+    # Its own session: a test can send Ctrl-C's SIGINT to it (and to ros2 run's child) alone.
     cli = subprocess.Popen(["ros2", "run", "dmp_hfpc_learning", "execute", "--task", TASK],
-                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
     end = time.monotonic() + 120.0
     while not any(s.mode == ControllerState.MODE_HYBRID for s in states[-50:]):
         if cli.poll() is not None or time.monotonic() > end:
@@ -437,6 +518,29 @@ def _execute_cli_until_in_contact(node, states):
         rclpy.spin_once(node, timeout_sec=0.05)
     _sim_time(node, 4.2)
     return cli
+
+
+@pytest.mark.timeout(ONE_RUN)
+def test_the_execute_client_shows_progress_and_ctrl_c_cancels_the_run(graph, learned, node):
+    """`ros2 run dmp_hfpc_learning execute`: a progress bar of the phases while it runs;
+    Ctrl-C in contact cancels the goal, and the client prints the run's result (aborted:
+    cancelled) and exits 1; the server is free for the next goal."""
+    import os
+    from dmp_hfpc_msgs.msg import ControllerState
+    from dmp_hfpc_msgs.srv import ListTasks
+    _reset_to_start(node)
+    states = []
+    sub = node.create_subscription(ControllerState, "/hybrid_controller/state", states.append, 1000)
+    try:
+        cli = _execute_cli_until_in_contact(node, states)
+        os.killpg(cli.pid, signal.SIGINT)
+        out, _ = cli.communicate(timeout=60)
+    finally:
+        node.destroy_subscription(sub)
+    assert cli.returncode == 1, out[-2000:]
+    assert "cancelling the goal" in out and "message: aborted: cancelled by the client" in out, out[-2000:]
+    assert re.search(r"\d\.\d\d/3 phases", out) and "F_z" in out, out[-2000:]       # the bar
+    assert call(node, ListTasks, "/dmp_server/list_tasks", ListTasks.Request()).success
 
 
 def _restart(graph, node, name: str) -> None:
