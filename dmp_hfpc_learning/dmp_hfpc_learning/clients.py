@@ -83,7 +83,7 @@ class ExecuteProgress:
     def __call__(self, feedback) -> None:
         if self.bar is None:
             self.bar = tqdm(total=feedback.phase_count, unit="phase", file=sys.stderr, dynamic_ncols=True,
-                            bar_format="{l_bar}{bar}| {n:.2f}/{total} phases [{elapsed}] {postfix}")
+                            bar_format="{l_bar}{bar}| {n:.2f}/{total} phases [{elapsed}]{postfix}")
         # Within a phase: 1 - s (s falls from 1 to exp(-alpha_s), ~0.007, over the demonstrated time).
         self.bar.n = feedback.phase_index + min(1.0, max(0.0, 1.0 - feedback.phase_s))
         self.bar.set_postfix_str(
