@@ -26,6 +26,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "srv/SetControlMode.srv"
   "srv/RunDemonstration.srv"
   "action/ExecuteTask.action"
+  "action/RunDemonstration.action"
   DEPENDENCIES builtin_interfaces std_msgs geometry_msgs action_msgs
 )
 

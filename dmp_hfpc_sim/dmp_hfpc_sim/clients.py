@@ -1,4 +1,4 @@
-"""Command-line clients of the simulator bridge's services."""
+"""Command-line clients of the simulator bridge's services and its demonstrate action."""
 from __future__ import annotations
 
 import argparse
@@ -7,8 +7,11 @@ import sys
 from rclpy.utilities import remove_ros_args
 
 from std_srvs.srv import Trigger
+from tqdm import tqdm
 
-from dmp_hfpc_msgs.srv import ResetScene, RunDemonstration
+from dmp_hfpc_msgs.action import RunDemonstration as RunDemonstrationAction
+from dmp_hfpc_msgs.srv import ResetScene
+from dmp_hfpc_ros.action_cli import run_action_client
 from dmp_hfpc_ros.service_cli import run_client
 
 
@@ -33,16 +36,28 @@ def reset_scene(argv: list[str] | None = None) -> None:
 
 
 def run_demonstration(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description="Start the simulated kinesthetic demonstrator.")
+    parser = argparse.ArgumentParser(description="Run the simulated kinesthetic demonstrator to its end, with a "
+                                                 "progress bar; Ctrl-C cancels it (the hand lets go of the arm).")
     parser.add_argument("task", help='"slide", "bowl", "straight_down" or "angled"')
     parser.add_argument("--duration", type=float, default=0.0, help="s of sim time; 0 = the script's")
-    parser.add_argument("--service", default="/sim/run_demonstration")
+    parser.add_argument("--action", default="/sim/demonstrate")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--wait", type=float, default=10.0)
-    parser.add_argument("--timeout", type=float, default=30.0)
+    parser.add_argument("--timeout", type=float, default=600.0, help="s of wall time for the demonstration")
     argv = sys.argv if argv is None else argv
     args = parser.parse_args(remove_ros_args(argv)[1:])
-    request = RunDemonstration.Request(task=args.task, duration=args.duration)
-    sys.exit(run_client(RunDemonstration, args.service, request, timeout=args.timeout, wait=args.wait, args=argv))
+    goal = RunDemonstrationAction.Goal(task=args.task, duration=args.duration)
+    bar: list = []
+
+    def progress(feedback) -> None:
+        if not bar:
+            bar.append(tqdm(total=round(feedback.duration, 2), unit="s", file=sys.stderr, dynamic_ncols=True,
+                            bar_format="{l_bar}{bar}| {n:.2f}/{total} s of sim time [{elapsed}]"))
+        bar[0].n = round(min(feedback.elapsed, feedback.duration), 2)
+        bar[0].refresh()
+    sys.exit(run_action_client(RunDemonstrationAction, args.action, goal, timeout=args.timeout, wait=args.wait,
+                               args=argv, on_feedback=None if args.no_progress else progress,
+                               on_end=lambda: bar and bar[0].close()))
 
 
 def tare(argv: list[str] | None = None) -> None:

@@ -15,8 +15,12 @@ not published.  /sim/workspace (dmp_hfpc_msgs/Workspace, transient local): the
 scene's support surface, at start-up and after each reset_scene, for the controller's
 workspace box.
 Subscribes /hybrid_controller/effort_command (dmp_hfpc_msgs/JointEffortCommand).
-Services: /sim/reset_scene (ResetScene), /sim/run_demonstration (RunDemonstration),
-  /ft_sensor/tare (std_srvs/Trigger).  reset_scene is refused while the controller
+Action: /sim/demonstrate (dmp_hfpc_msgs/action/RunDemonstration), the primary way to
+  demonstrate: it ends when the demonstration does, with feedback every FEEDBACK_PERIOD s
+  of wall time, and a cancel lets go of the arm.  One at a time; while it runs the
+  run_demonstration service is refused, and a reset_scene ends it (aborted).
+Services: /sim/reset_scene (ResetScene), /sim/run_demonstration (RunDemonstration: starts
+  a demonstration and answers at once), /ft_sensor/tare (std_srvs/Trigger).  reset_scene is refused while the controller
   answering the arm is in hybrid mode (a run's setpoints drive it), run_demonstration
   unless it is in gravity compensation: the controller's mode comes with each of its
   commands (JointEffortCommand.mode), or from the composed controller.
@@ -44,9 +48,11 @@ import time
 import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseStamped, WrenchStamped
+from rclpy.action import ActionServer, CancelResponse
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
@@ -58,6 +64,7 @@ from dmp_hfpc.robot import ARM_JOINTS
 from dmp_hfpc.simulation import SimSession
 from dmp_hfpc.supervisor import GRAVITY_COMPENSATION, HYBRID, MODE_NAMES
 from dmp_hfpc.world import SceneConfig
+from dmp_hfpc_msgs.action import RunDemonstration as RunDemonstrationAction
 from dmp_hfpc_msgs.msg import ArmState, JointEffortCommand, Workspace
 from dmp_hfpc_msgs.srv import ResetScene, RunDemonstration
 from dmp_hfpc_ros.conversions import decode, efforts_in_order, set_wrench, stamp_from_seconds, stamp_ns
@@ -75,6 +82,7 @@ LOCAL_SPIN_EVERY = 10
 GC_SLACK = 5e-4
 GC_OVERDUE = 4
 PUBLISH_DEPTH = 1000        # messages of history per published topic (1 s at 1 kHz)
+FEEDBACK_PERIOD = 0.1       # s of wall time between a demonstration goal's feedback messages
 
 
 class SimBridge(Node):
@@ -147,6 +155,12 @@ class SimBridge(Node):
         self.create_service(ResetScene, "/sim/reset_scene", guarded(self, self._on_reset))
         self.create_service(RunDemonstration, "/sim/run_demonstration", guarded(self, self._on_demo))
         self.create_service(Trigger, "/ft_sensor/tare", guarded(self, self._on_tare))
+        # Its execute callback is a coroutine: it waits for the loop (_watch_demonstration)
+        # without holding the one thread that steps the world.
+        self.demonstrate = ActionServer(self, RunDemonstrationAction, "/sim/demonstrate", self._on_demonstrate,
+                                        cancel_callback=lambda _: CancelResponse.ACCEPT)
+        # [goal handle, Future of (how it ended, when), start s, duration s, last feedback (wall s)]
+        self._demo_goal: list | None = None
 
         self._command = None            # the newest JointEffortCommand, decoded
         self._command_wall = 0.0
@@ -325,6 +339,8 @@ class SimBridge(Node):
             if self._epoch != epoch:
                 continue            # a service reset the world while we waited: publish the new state first
             self.session.step(tau if tau is not None else self.session.safe_hold(self.damping))
+            if self._demo_goal is not None:
+                self._watch_demonstration()
             if self.mode == "lockstep":
                 collector.collect()
             now = time.monotonic()
@@ -406,19 +422,10 @@ class SimBridge(Node):
 
     def _on_demo(self, request: RunDemonstration.Request, response: RunDemonstration.Response):
         try:
-            DemoScript(request.task)                 # an unknown task is refused first
-            if not self._controller_answering():
-                # The safe hold would resist the hand, which the sensor then reads as a push.
-                raise ValueError("no controller is answering the arm's states yet, so the safe hold "
-                                 "holds the arm; start the hybrid controller in gravity compensation "
-                                 "and call again once its commands arrive")
-            if self._controller_mode != GRAVITY_COMPENSATION:
-                raise ValueError(f"the controller is in {MODE_NAMES.get(self._controller_mode, self._controller_mode)} "
-                                 "mode, which would resist the demonstrator's hand (and in hybrid mode an execute's "
-                                 "run drives the arm); set the mode to gravity_compensation first")
-            response.duration = float(self.session.start_demonstration(request.task, float(request.duration)))
-            self._replaced()
-            response.start = stamp_from_seconds(self.session.world.time)
+            if self._demo_goal is not None:
+                raise ValueError("a demonstration goal (/sim/demonstrate) is running: cancel it or let it end")
+            response.duration, start = self._start_demonstration(request.task, float(request.duration))
+            response.start = stamp_from_seconds(start)
         except ValueError as exc:
             response.success, response.message = False, f"run_demonstration refused: {exc}"
             return response
@@ -426,6 +433,77 @@ class SimBridge(Node):
         response.message = (f"demonstrating {request.task!r} for {response.duration:.2f} s of sim time; "
                             "the arm must be in gravity compensation")
         return response
+
+    def _start_demonstration(self, task: str, duration: float) -> tuple[float, float]:
+        """Start the demonstrator (ValueError naming why not); its duration and start (s, sim)."""
+        DemoScript(task)                 # an unknown task is refused first
+        if not self._controller_answering():
+            # The safe hold would resist the hand, which the sensor then reads as a push.
+            raise ValueError("no controller is answering the arm's states yet, so the safe hold "
+                             "holds the arm; start the hybrid controller in gravity compensation "
+                             "and call again once its commands arrive")
+        if self._controller_mode != GRAVITY_COMPENSATION:
+            raise ValueError(f"the controller is in {MODE_NAMES.get(self._controller_mode, self._controller_mode)} "
+                             "mode, which would resist the demonstrator's hand (and in hybrid mode an execute's "
+                             "run drives the arm); set the mode to gravity_compensation first")
+        length = float(self.session.start_demonstration(task, duration))
+        self._replaced()
+        return length, self.session.world.time
+
+    async def _on_demonstrate(self, goal_handle):
+        """The demonstrate action: start, then wait (a coroutine, resumed by the loop's
+        _watch_demonstration) for the demonstration's end, a cancel or a reset."""
+        result = RunDemonstrationAction.Result()
+        request = goal_handle.request
+        try:
+            if self._demo_goal is not None:
+                raise ValueError("another demonstration goal is running: cancel it or let it end")
+            result.duration, start = self._start_demonstration(request.task, float(request.duration))
+        except ValueError as exc:
+            result.success, result.message = False, f"demonstrate refused: {exc}"
+            goal_handle.abort()
+            return result
+        result.start = stamp_from_seconds(start)
+        ended = Future()
+        self._demo_goal = [goal_handle, ended, start, result.duration, 0.0]
+        try:
+            how, at = await ended
+        finally:
+            self._demo_goal = None
+        result.end = stamp_from_seconds(at)
+        held = f"{at - start:.2f} s of the {result.duration:.2f} s"
+        if how == "cancelled":
+            result.message = f"cancelled: the demonstrator let go of the arm after {held}"
+            goal_handle.canceled()
+        elif how == "done":
+            result.success = True
+            result.message = f"demonstrated {request.task!r}: {result.duration:.2f} s of sim time"
+            goal_handle.succeed()
+        else:
+            result.message = f"aborted: the demonstration ended after {held} ({how})"
+            goal_handle.abort()
+        self.get_logger().info(f"demonstrate {request.task!r}: {result.message}")
+        return result
+
+    def _watch_demonstration(self) -> None:
+        """After each step while a demonstration goal runs: end it (done, cancelled, or
+        replaced by a reset) or send its feedback."""
+        goal_handle, ended, start, duration, last = self._demo_goal
+        if ended.done():
+            return
+        now = self.session.world.time
+        elapsed = self.session.demonstration_elapsed()
+        if goal_handle.is_cancel_requested:
+            self.session.stop_demonstration()
+            ended.set_result(("cancelled", now))
+        elif elapsed is None:
+            # The session lets go once the script's time is over; before it, a reset did.
+            finished = now - start >= duration - 1.5 * self.dt
+            ended.set_result(("done" if finished else "the scene was reset (reset_scene)", now))
+        elif time.monotonic() - last >= FEEDBACK_PERIOD:
+            self._demo_goal[4] = time.monotonic()
+            goal_handle.publish_feedback(RunDemonstrationAction.Feedback(
+                stamp=stamp_from_seconds(now), elapsed=elapsed, duration=duration))
 
     def _replaced(self) -> None:
         """The state was replaced mid-step: move the clock on one step so that no command
@@ -458,6 +536,7 @@ def serve(node: SimBridge, executor=None, on_exit=None, hosted=()) -> None:
         node.get_logger().info(pauses.summary())
         if on_exit is not None:
             on_exit()
+        node.demonstrate.destroy()
         for other in (*hosted, node):
             other.destroy_node()
         rclpy.try_shutdown()

@@ -191,6 +191,14 @@ class SimSession:
     def demonstrating(self) -> bool:
         return self.demonstrator is not None
 
+    def demonstration_elapsed(self) -> float | None:
+        """s of sim time since the demonstrator took the arm; None when none pushes."""
+        return None if self.demonstrator is None else self.world.time - self._demo_start
+
+    def stop_demonstration(self) -> None:
+        """Let go of the arm: the demonstrator's hand stops pushing from the next step."""
+        self.demonstrator = None
+
     def tare(self) -> np.ndarray:
         """Zero the sensor's bias from the recent readings; the tool must be free."""
         if np.linalg.norm(self.world.contact_force()) > TARE_MAX_CONTACT:

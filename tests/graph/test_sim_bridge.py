@@ -269,3 +269,71 @@ def test_tare_removes_the_bias(start_node, rclpy_node):
     np.testing.assert_allclose(f.mean(axis=0)[:2], 0.0, atol=0.02)
     np.testing.assert_allclose(biased.mean(axis=0) - f.mean(axis=0), [0.5, -0.5, 1.0], atol=0.01)
     assert sim.alive()
+
+
+def test_the_demonstrate_action_gives_feedback_and_a_cancel_lets_go_of_the_arm(start_node, rclpy_node):
+    """The demonstrate action: aborted, saying why, while no controller answers; then
+    feedback at about 10 Hz of wall time, its elapsed sim time growing; while it runs the
+    run_demonstration service is refused; a cancel while the hand presses the tool onto
+    the table (the slide's 3 N) ends it CANCELED and lets go of the arm: in gravity
+    compensation the contact force falls below 1 N within 0.5 s of sim time."""
+    from action_msgs.msg import GoalStatus
+    from geometry_msgs.msg import WrenchStamped
+    from rclpy.action import ActionClient
+    from dmp_hfpc_msgs.action import RunDemonstration as Demonstrate
+    from dmp_hfpc_msgs.srv import RunDemonstration
+    sim = _sim(start_node, "start_pose:=slide")
+    client = ActionClient(rclpy_node, Demonstrate, "/sim/demonstrate")
+    assert client.wait_for_server(timeout_sec=30)
+    feedback = []
+
+    def send():
+        sent = client.send_goal_async(Demonstrate.Goal(task="slide"),
+                                      feedback_callback=lambda m: feedback.append((time.monotonic(), m.feedback)))
+        _spin_until(rclpy_node, sent.done, "the goal's answer")
+        return sent.result()
+
+    def result_of(goal):
+        done = goal.get_result_async()
+        _spin_until(rclpy_node, done.done, "the goal's result")
+        return done.result()
+    alone = result_of(send())
+    assert alone.status == GoalStatus.STATUS_ABORTED and "no controller is answering" in alone.result.message
+    ctl = _controller(start_node)
+    _wait_for_lockstep(rclpy_node, sim)
+    contact = Collector(rclpy_node, WrenchStamped, "/sim/contact_wrench")
+    end = time.monotonic() + 30.0
+    while True:                           # until the controller's first commands have come
+        goal = send()
+        if goal.accepted and not feedback and time.monotonic() < end:
+            _spin(rclpy_node, 0.3)
+            if not feedback:
+                r = result_of(goal)
+                assert "no controller is answering" in r.result.message, r.result.message
+                continue
+        break
+    assert goal.accepted and feedback, "no demonstration started"
+
+    def pressing():
+        recent = [np.linalg.norm([m.wrench.force.x, m.wrench.force.y, m.wrench.force.z]) for _, m in contact.items[-20:]]
+        return len(recent) == 20 and min(recent) > 2.0
+    _spin_until(rclpy_node, pressing, "the hand pressing the tool onto the table")
+    refused = call(rclpy_node, RunDemonstration, "/sim/run_demonstration", RunDemonstration.Request(task="slide"))
+    assert not refused.success and "a demonstration goal (/sim/demonstrate) is running" in refused.message
+    goal.cancel_goal_async()
+    r = result_of(goal)
+    assert r.status == GoalStatus.STATUS_CANCELED and not r.result.success
+    assert r.result.message.startswith("cancelled: the demonstrator let go of the arm"), r.result.message
+    let_go = _ns(r.result.end)
+    _spin_until(rclpy_node, lambda: _ns(contact.items[-1][1].header.stamp) > let_go + 1_000_000_000,
+                "1 s of sim time after the cancel")
+    after = [np.linalg.norm([m.wrench.force.x, m.wrench.force.y, m.wrench.force.z]) for _, m in contact.items
+             if _ns(m.header.stamp) > let_go + 500_000_000]
+    assert after and max(after) < 1.0, max(after)
+    times = np.array([t for t, _ in feedback])
+    assert 5.0 < (len(times) - 1) / (times[-1] - times[0]) < 15.0
+    elapsed = [f.elapsed for _, f in feedback]
+    assert elapsed == sorted(elapsed) and elapsed[-1] > 3.0 and feedback[0][1].duration == r.result.duration
+    client.destroy()
+    ctl.stop()
+    sim.stop()

@@ -262,3 +262,24 @@ def test_a_state_without_the_monitors_reads_the_same_and_restarts_the_low_pass()
     assert not np.allclose(st.wrench_filtered, st.wrench, atol=1e-3)     # the full one filters the noise
     again = lean.state()
     np.testing.assert_allclose(again.wrench_filtered, again.wrench, rtol=1e-12, atol=1e-12)
+
+
+def test_a_demonstration_tells_its_time_and_lets_go_when_stopped():
+    """SimSession.demonstration_elapsed counts the sim time since the hand took the arm;
+    stop_demonstration lets go: no push on the wrist from the next step on."""
+    from dmp_hfpc.simulation import SimSession
+    s = SimSession()
+    assert s.demonstration_elapsed() is None
+    duration = s.start_demonstration("slide")
+    assert s.demonstrating and s.demonstration_elapsed() == 0.0
+    wrist = s.world._wrist
+    for _ in range(1000):
+        q = s.world.joint_positions()
+        s.arm.update(q, s.world.joint_velocities())
+        s.step(s.arm.holding_torque(q))
+    assert s.demonstration_elapsed() == pytest.approx(1.0, abs=1e-9) and 1.0 < duration
+    assert np.linalg.norm(s.world.data.xfrc_applied[wrist, :3]) > 0.1          # the hand pushes
+    s.stop_demonstration()
+    assert not s.demonstrating and s.demonstration_elapsed() is None
+    s.step(s.arm.holding_torque(s.world.joint_positions()))
+    np.testing.assert_array_equal(s.world.data.xfrc_applied[wrist], 0.0)
