@@ -44,6 +44,7 @@ from __future__ import annotations
 
 import gc
 import time
+import traceback
 
 import numpy as np
 import rclpy
@@ -451,8 +452,20 @@ class SimBridge(Node):
         return length, self.session.world.time
 
     async def _on_demonstrate(self, goal_handle):
-        """The demonstrate action: start, then wait (a coroutine, resumed by the loop's
-        _watch_demonstration) for the demonstration's end, a cancel or a reset."""
+        """The demonstrate action, its unforeseen errors answered (as guarded() does for
+        the services): raised out of an action's coroutine, they would end the loop."""
+        try:
+            return await self._demonstrate(goal_handle)
+        except Exception as exc:  # noqa: BLE001 - the point is to catch everything
+            self.get_logger().error(f"demonstrate failed:\n{traceback.format_exc()}")
+            if goal_handle.is_active:
+                goal_handle.abort()
+            return RunDemonstrationAction.Result(
+                success=False, message=f"internal error in demonstrate: {type(exc).__name__}: {exc}")
+
+    async def _demonstrate(self, goal_handle):
+        """Start, then wait (a coroutine, resumed by the loop's _watch_demonstration) for
+        the demonstration's end, a cancel or a reset."""
         result = RunDemonstrationAction.Result()
         request = goal_handle.request
         try:
