@@ -15,6 +15,7 @@ import pytest
 from rosbags.highlevel import AnyReader
 
 from dmp_hfpc.bag import BagWriter, make_typestore, reliable_qos
+from dmp_hfpc.experiments.runner import node_parameters
 
 from .conftest import NodeProcess, call
 
@@ -431,9 +432,11 @@ def test_the_execute_action_gives_feedback_refuses_a_second_goal_and_cancel_hold
     """The execute action (primary): feedback at about 10 Hz of wall time through the
     phases, with the force along C's z near the desired in contact; a second goal while
     one runs ends at once, refused, saying why; a cancel in contact ends the run
-    (CANCELED, status aborted, its log saved) and the controller holds the arm where it
-    is: the tool stays within 5 mm, and the contact force after the cancel stays below
-    what it was before it plus 2 N (the hold presses no harder than force control did)."""
+    (CANCELED, status aborted, its log saved) and the controller holds the arm: the tool
+    stops within what the sliding tool covers while the last setpoint is extrapolated
+    (command_timeout) and the hold brakes it (50 ms), plus 2 mm; and the contact force
+    after the cancel stays below what it was before it plus 2 N (the hold presses no
+    harder than force control did)."""
     import rclpy
     from action_msgs.msg import GoalStatus
     from geometry_msgs.msg import WrenchStamped
@@ -471,6 +474,11 @@ def test_the_execute_action_gives_feedback_refuses_a_second_goal_and_cancel_hold
         spin_until(lambda: feedback[-1][1].phase_type == "in_contact" and feedback[-1][1].selection_z < 0.5)
         _sim_time(node, 1.0)
         before = max(forces[-200:])
+        a, b = states[-21], states[-1]                    # the tool's mean speed over the last ~0.1 s
+        speed = np.linalg.norm([b.tool_pose.position.x - a.tool_pose.position.x,
+                                b.tool_pose.position.y - a.tool_pose.position.y,
+                                b.tool_pose.position.z - a.tool_pose.position.z]) / (
+            (b.header.stamp.sec - a.header.stamp.sec) + (b.header.stamp.nanosec - a.header.stamp.nanosec) * 1e-9)
         del forces[:], states[:]
         at_cancel = feedback[-1][1]
         cancelling = goal.cancel_goal_async()
@@ -484,7 +492,9 @@ def test_the_execute_action_gives_feedback_refuses_a_second_goal_and_cancel_hold
         held = [st for st in states if st.mode == ControllerState.MODE_HOLD]
         assert len(held) > 50, f"{len(held)} held states of {len(states)} after the cancel"
         p = np.array([[st.tool_pose.position.x, st.tool_pose.position.y, st.tool_pose.position.z] for st in states])
-        assert np.linalg.norm(p - p[0], axis=1).max() < 0.005
+        command_timeout = node_parameters("controller.yaml", "hybrid_controller")["command_timeout"]
+        stop = speed * (command_timeout + 0.05) + 0.002
+        assert np.linalg.norm(p - p[0], axis=1).max() < stop, (speed, stop)
         assert max(forces) < before + 2.0, (max(forces), before)
     finally:
         for sub in subs:
