@@ -433,8 +433,9 @@ def test_the_execute_action_gives_feedback_refuses_a_second_goal_and_cancel_hold
     phases, with the force along C's z near the desired in contact; a second goal while
     one runs ends at once, refused, saying why; a cancel in contact ends the run
     (CANCELED, status aborted, its log saved) and the controller holds the arm: the tool
-    stops within what the sliding tool covers while the last setpoint is extrapolated
-    (command_timeout) and the hold brakes it (50 ms), plus 2 mm; and the contact force
+    comes to rest within what it covers at its speed until the server sees the cancel
+    (FEEDBACK_PERIOD), while the last setpoint is extrapolated (command_timeout) and while
+    the hold brakes it (50 ms), plus 2 mm; and the contact force
     after the cancel stays below what it was before it plus 2 N (the hold presses no
     harder than force control did)."""
     import rclpy
@@ -492,9 +493,14 @@ def test_the_execute_action_gives_feedback_refuses_a_second_goal_and_cancel_hold
         held = [st for st in states if st.mode == ControllerState.MODE_HOLD]
         assert len(held) > 50, f"{len(held)} held states of {len(states)} after the cancel"
         p = np.array([[st.tool_pose.position.x, st.tool_pose.position.y, st.tool_pose.position.z] for st in states])
+        # The server sees the cancel at its next feedback poll (FEEDBACK_PERIOD s of wall
+        # time, less of sim time: the graph runs below real time), the controller then
+        # extrapolates the last setpoint for command_timeout, and the hold brakes (50 ms).
+        from dmp_hfpc_learning.dmp_server_node import FEEDBACK_PERIOD
         command_timeout = node_parameters("controller.yaml", "hybrid_controller")["command_timeout"]
-        stop = speed * (command_timeout + 0.05) + 0.002
+        stop = speed * (FEEDBACK_PERIOD + command_timeout + 0.05) + 0.002
         assert np.linalg.norm(p - p[0], axis=1).max() < stop, (speed, stop)
+        assert np.linalg.norm(p[-20:] - p[-1], axis=1).max() < 5e-4            # at rest, held
         assert max(forces) < before + 2.0, (max(forces), before)
     finally:
         for sub in subs:
