@@ -6,18 +6,23 @@
 # running.  --realtime runs the graph in realtime mode (1 kHz of wall clock, as a real
 # arm's driver would) instead of lockstep; --separate runs each node in its own
 # process (default: the 1 kHz loop's three nodes composed in one, scripts/graph.sh).
+# --foxglove also starts the live view (scripts/viz.sh): open the Foxglove app, connect
+# to ws://localhost:8765 and import config/foxglove_layout.json; the view is recorded
+# into OUTPUT_DIR/live_view.mcap, which the same layout opens afterwards.
 # In realtime mode the 1 kHz process asks for what the machine grants of SCHED_FIFO
 # and polling idle CPUs (realtime_priority, cpu_dma_latency: dmp_hfpc_ros/scheduling.py).
 set -uo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 MODE=lockstep
 TOPOLOGY=()
+FOXGLOVE=0
 ARGS=()
 for arg in "$@"; do
     case "$arg" in
         --realtime) MODE=realtime ;;
         --separate) TOPOLOGY=(--separate) ;;
-        -*) echo "usage: demo.sh [--realtime] [--separate] [OUTPUT_DIR]" >&2; exit 2 ;;
+        --foxglove) FOXGLOVE=1 ;;
+        -*) echo "usage: demo.sh [--realtime] [--separate] [--foxglove] [OUTPUT_DIR]" >&2; exit 2 ;;
         *) ARGS+=("$arg") ;;
     esac
 done
@@ -30,6 +35,7 @@ mkdir -p "$OUT"
 OUT="$(cd "$OUT" && pwd)"
 cd "$OUT" || exit 1
 export DMP_HFPC_GRAPH_LOGS="$OUT/graph_logs"
+mkdir -p "$DMP_HFPC_GRAPH_LOGS"
 SCHEDULING=()
 if [ "$MODE" = realtime ]; then
     read -r -a SCHEDULING <<<"$(python -m dmp_hfpc_ros.scheduling)"
@@ -38,12 +44,20 @@ echo "demo.sh: the graph in $MODE mode${TOPOLOGY[*]:+, one process per node}${SC
 "$ROOT/scripts/graph.sh" "${TOPOLOGY[@]+"${TOPOLOGY[@]}"}" -p surface:=sandpaper -p start_pose:=slide -p mode:="$MODE" \
     "${SCHEDULING[@]+"${SCHEDULING[@]}"}" &
 GRAPH=$!
+VIEW=
+if [ "$FOXGLOVE" = 1 ]; then
+    rm -f "$OUT/live_view.mcap"
+    "$ROOT/scripts/viz.sh" -p mcap_path:="$OUT/live_view.mcap" >"$DMP_HFPC_GRAPH_LOGS/viz.log" 2>&1 &
+    VIEW=$!
+    echo "demo.sh: live view: open Foxglove, connect to ws://localhost:8765, import $ROOT/config/foxglove_layout.json"
+fi
 python "$ROOT/scripts/demo_pipeline.py" "$OUT"
 status=$?
+[ -n "$VIEW" ] && kill -TERM "$VIEW" 2>/dev/null && wait "$VIEW" 2>/dev/null
 kill -TERM "$GRAPH" 2>/dev/null
 wait "$GRAPH" 2>/dev/null
 if [ "$status" -ne 0 ]; then
     echo "demo.sh: FAILED (node logs in $OUT/graph_logs)" >&2
     exit "$status"
 fi
-echo "demo.sh: done; report in $OUT/report.md"
+echo "demo.sh: done; report in $OUT/report.md${VIEW:+; the live view recorded in $OUT/live_view.mcap}"

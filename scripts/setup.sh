@@ -139,7 +139,7 @@ export CMAKE_PREFIX_PATH="$VENV${CMAKE_PREFIX_PATH:+:$CMAKE_PREFIX_PATH}"
 export AMENT_PREFIX_PATH="$VENV${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
 export LD_LIBRARY_PATH="$VENV/lib${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"
 export _ROS_WHEELS_BOOTSTRAP_COMPLETE=1
-PACKAGES=(dmp_hfpc_msgs dmp_hfpc_ros dmp_hfpc_sim dmp_hfpc_control dmp_hfpc_learning dmp_hfpc_bringup)
+PACKAGES=(dmp_hfpc_msgs dmp_hfpc_ros dmp_hfpc_sim dmp_hfpc_control dmp_hfpc_learning dmp_hfpc_bringup dmp_hfpc_viz)
 BUILD_STAMP="$ROOT/install/.dmp_hfpc_build_stamp"
 build_hash="$( (cd "$ROOT" && find "${PACKAGES[@]}" config -type f -not -name '*.pyc' -print0 \
                 | sort -z | xargs -0 sha256sum; echo "$pip_hash") | sha256sum | cut -d' ' -f1)"

@@ -15,6 +15,7 @@ import numpy as np
 from ament_index_python.packages import get_package_share_directory
 from builtin_interfaces.msg import Time
 
+from dmp_hfpc.cdmp import matrix_from_quat
 from dmp_hfpc.contact import BREAKING_CONTACT, IN_CONTACT, MAKING_CONTACT
 from dmp_hfpc.control import HybridCommandSet
 from dmp_hfpc.execution import command_from_values
@@ -79,6 +80,11 @@ def _quaternion(q) -> tuple[float, float, float, float]:
         raise ValueError(f"quaternion (x, y, z, w) = ({q.x}, {q.y}, {q.z}, {q.w}) is not a rotation "
                          f"(norm {norm:.3g}, a unit quaternion's is 1)")
     return values
+
+
+def rotation_matrix(q) -> np.ndarray:
+    """(3, 3) of a geometry_msgs/Quaternion; ValueError as _quaternion."""
+    return matrix_from_quat(np.array(_quaternion(q)))
 
 
 def command_from_msg(msg: HybridCommand) -> HybridCommandSet:

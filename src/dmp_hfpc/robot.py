@@ -134,6 +134,18 @@ def baxter_urdf() -> Path:
 
 
 @functools.cache
+def urdf_joints() -> tuple[tuple[str, str], ...]:
+    """(parent link, child link) of every joint of baxter_urdf_text(), in the file's order."""
+    root = ET.fromstring(baxter_urdf_text())
+    return tuple((j.find("parent").get("link"), j.find("child").get("link")) for j in root.findall("joint"))
+
+
+def urdf_package_dirs() -> dict[str, Path]:
+    """Where the URDF's package:// mesh URIs point: package name -> its directory."""
+    return {"example-robot-data": baxter_urdf().parents[3]}
+
+
+@functools.cache
 def _arm_model() -> pin.Model:
     """The right arm's joints of the URDF (the others locked at neutral), built once per
     process (~13 ms) and copied by each BaxterArm, which adds its tool."""
@@ -222,6 +234,22 @@ class BaxterArm:
             pin.updateFramePlacement(m, d, sensor_frame)
             position[k], rotation[k], sensor[k] = base_p_tool, base_R_tool, base_R_sensor
         return position, rotation, sensor
+
+    def link_transforms(self, q: np.ndarray) -> list[tuple[str, str, pin.SE3]]:
+        """(parent, child, parent_T_child) for every joint of the URDF, as robot_state_publisher
+        publishes them on /tf, then the hand's "ft_sensor" and "tool" frames, at q (7,) rad.
+        Uses its own Pinocchio data: the controller's update() is left as it was."""
+        if not hasattr(self, "_link_pairs"):
+            frame = self.model.getFrameId
+            hand = frame(HAND_FRAME)
+            self._link_pairs = [(parent, child, frame(parent, pin.BODY), frame(child, pin.BODY))
+                                for parent, child in urdf_joints()]
+            self._link_pairs += [(HAND_FRAME, "ft_sensor", hand, self.sensor_frame),
+                                 (HAND_FRAME, "tool", hand, self.tool_frame)]
+            self._link_data = self.model.createData()
+        d = self._link_data
+        pin.framesForwardKinematics(self.model, d, np.asarray(q, dtype=float))
+        return [(parent, child, d.oMf[i].actInv(d.oMf[j])) for parent, child, i, j in self._link_pairs]
 
     def contact_wrench(self, reading: np.ndarray) -> np.ndarray:
         """(6,) tool-on-environment wrench, base axes, from a tared F/T reading (6,) in
