@@ -111,3 +111,25 @@ def test_a_weak_valid_force_still_gives_a_unit_z_and_the_force_along_it():
 def test_bad_force_demos_raise(forces, tools, match):
     with pytest.raises(ValueError, match=match):
         frames_from_forces(forces, tools)
+
+
+def test_a_force_of_exactly_min_force_is_valid():
+    """min_force is the least valid magnitude (below it the direction is noise)."""
+    forces = np.array([[0.0, 0.0, -0.5], [0.0, 0.0, -0.25], [0.0, 0.0, -2.0]])     # 0.5 N is exact in binary
+    frames, valid = frames_from_forces(forces, np.tile(DOWN_TOOL, (3, 1)), min_force=0.5)
+    np.testing.assert_array_equal(valid, [True, False, True])
+
+
+def test_every_force_near_the_tools_y_takes_the_tools_x_as_candidate():
+    """No valid frame has a usable y (each force is within parallel_angle of the tool's y):
+    the tool's x is the candidate, so C's y is the tool's x wherever it is orthogonal to z."""
+    n = 20
+    tilt = np.deg2rad(5.0)              # toward the tool's z: inside the 10 degree cone
+    tool_R = matrix_from_quat(DOWN_TOOL)
+    tool_x, tool_y, tool_z = tool_R.T
+    forces = 3.0 * np.tile(np.cos(tilt) * tool_y + np.sin(tilt) * tool_z, (n, 1))
+    frames, valid = frames_from_forces(forces, np.tile(DOWN_TOOL, (n, 1)))
+    assert valid.all()
+    _check_right_handed(frames)
+    np.testing.assert_allclose(frames[:, :, 1], np.tile(tool_x, (n, 1)), atol=1e-12)
+    np.testing.assert_allclose(frames[:, :, 2], forces / 3.0, atol=1e-12)
