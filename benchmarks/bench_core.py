@@ -14,7 +14,7 @@ from dmp_hfpc.control import HybridCommandSet, HybridController
 from dmp_hfpc.control_kernel import CompiledHybridController, compile_kernel
 from dmp_hfpc.constraint_frame import force_demo
 from dmp_hfpc.dmp import DMP, DMPParameters, fit_weights
-from dmp_hfpc.robot import BaxterArm
+from dmp_hfpc.robot import Arm
 from dmp_hfpc.task import learn_task
 from dmp_hfpc.task_executor import FORCE_MODES, TaskExecutor
 from tests.unit.demos import contact_demo, min_jerk, rotation
@@ -77,7 +77,7 @@ def main() -> None:
     except ImportError as exc:
         print(f"movement_primitives not available ({exc}); ours: {ours_p * 1e3:.4f} mm, {ours_o:.4f} deg")
 
-    arm = BaxterArm()
+    arm = Arm()
     q = np.array([0.5, -0.2, 0.0, 1.9, 0.0, 0.9, 0.0])
     arm.update(q, np.zeros(7))
     cmd = HybridCommandSet(pose=arm.tool_pose().copy(), selection=np.array([1, 1, 0, 1, 1, 1.0]),

@@ -16,11 +16,11 @@ from dmp_hfpc import simulation, supervisor, task_run
 from dmp_hfpc.experiments.catalogue import EXPERIMENTS
 from dmp_hfpc.experiments.runner import Runner
 from dmp_hfpc.experiments.sweep import run_experiments
-from dmp_hfpc.robot import BaxterArm
+from dmp_hfpc.robot import Arm
 
 # The loop's parts as simulation.execute_task calls them, timed in place (no copy of the loop).
 PARTS = {"state": (simulation.SimSession, "state"), "run (DMP server's share)": (task_run.TaskRun, "tick"),
-         "wrench": (BaxterArm, "contact_wrench"), "kinematics (place)": (BaxterArm, "place"),
+         "wrench": (Arm, "contact_wrench"), "kinematics (place)": (Arm, "place"),
          "supervisor: update, wrench, law": (supervisor.ControlSupervisor, "tick_sensed"),
          "physics": (simulation.SimSession, "step")}
 

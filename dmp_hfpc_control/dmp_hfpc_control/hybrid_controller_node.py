@@ -46,7 +46,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from dmp_hfpc.control import GAIN_NAMES, SETPOINT_EVALUATIONS, HybridCommandSet, HybridGains
 from dmp_hfpc.envelope import ENVELOPE_NAMES, MotionEnvelope
-from dmp_hfpc.robot import ARM_JOINTS, BaxterArm
+from dmp_hfpc.robot import ARM_JOINTS, Arm
 from dmp_hfpc.supervisor import SETTABLE_MODES, ControlSupervisor, TickResult
 from dmp_hfpc_msgs.msg import ControllerState, HybridCommand, JointEffortCommand, Workspace
 from dmp_hfpc_msgs.srv import SetControlMode
@@ -95,7 +95,7 @@ class HybridControllerNode(Node):
         evaluation = str(self.get_parameter("setpoint_evaluation").value)
         if evaluation not in SETPOINT_EVALUATIONS:
             raise ValueError(f"setpoint_evaluation must be one of {SETPOINT_EVALUATIONS}, got {evaluation!r}")
-        self.arm = BaxterArm()
+        self.arm = Arm()
         envelope = MotionEnvelope.from_parameters({n: self.get_parameter(n).value for n in ENVELOPE_NAMES})
         self.supervisor = ControlSupervisor(self.arm, gains, command_timeout=float(
             self.get_parameter("command_timeout").value), mode=SETTABLE_MODES[initial], evaluation=evaluation,

@@ -43,7 +43,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from dmp_hfpc.demonstration import load_bag
 from dmp_hfpc.dmp import DMPParameters
-from dmp_hfpc.robot import ARM_JOINTS, BaxterArm
+from dmp_hfpc.robot import ARM_JOINTS, Arm
 from dmp_hfpc.supervisor import MODE_NAMES
 from dmp_hfpc.task import learn_task, load_task, save_task, task_file
 from dmp_hfpc.task_executor import EXTENSION_PARAMETERS, Extensions, configured_extensions, tau_scale_for
@@ -63,7 +63,7 @@ def learn_from_bag(bag_path: str, name: str, params: DMPParameters, wrench_topic
                    start_time: float = 0.0):
     """Segment the bag's demonstration (from start_time, s of its stamps), learn the
     task (dmp_hfpc.task.Task) and check its rollout (ImplausibleTask); in the worker."""
-    demo = load_bag(bag_path, wrench_topic=wrench_topic, arm=BaxterArm(), start_time=start_time)
+    demo = load_bag(bag_path, wrench_topic=wrench_topic, arm=Arm(), start_time=start_time)
     task = learn_task(name, demo, params, metadata={"source": bag_path, "start_time": start_time})
     check_plausible(task)
     return task
@@ -142,7 +142,7 @@ class DmpServer(Node):
         self.run: Run | None = None
         # The runs' arm model, built once: parsing the URDF holds the GIL ~13 ms, a stall
         # of the composed 1 kHz loop if it were done at each execute.
-        self.arm = BaxterArm()
+        self.arm = Arm()
         self.latest_time = 0.0                    # s, the newest state's stamp
         self._pairing = StatePairing()
         self._index = None

@@ -26,7 +26,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from dmp_hfpc.live_view import ControllerView, LiveView
-from dmp_hfpc.robot import ARM_JOINTS, BaxterArm
+from dmp_hfpc.robot import ARM_JOINTS, Arm
 from dmp_hfpc_msgs.msg import ControllerState, Workspace
 from dmp_hfpc_ros.conversions import decode, rotation_matrix, stamp_ns, wrench_values
 from dmp_hfpc_ros.spinning import init, spin_events
@@ -48,7 +48,7 @@ class FoxgloveView(Node):
             raise ValueError(f"parameter rate must be a positive number of states per second, got {rate}")
         if mcap_path and Path(mcap_path).exists():
             raise ValueError(f"parameter mcap_path: {mcap_path} exists; the view records into a new file")
-        self.view = LiveView(BaxterArm(), host=host, port=port, period=1.0 / rate, force_scale=force_scale,
+        self.view = LiveView(Arm(), host=host, port=port, period=1.0 / rate, force_scale=force_scale,
                              mcap_path=Path(mcap_path) if mcap_path else None)
         self._warned: set[str] = set()
         self._joint_index: dict[str, int] | None = None

@@ -6,7 +6,7 @@
     tau_f = J^T Omega(I - S) (Kf (F_d - F) + KI sum_{t - Dt}^{t} (F_d - F) dt)        (4)
 
 Lambda = (J M^-1 J^T)^-1, J# = M^-1 J^T Lambda.  C dq + g: Coriolis and gravity
-less Baxter's shoulder spring (robot.GravitySpring).  tau_0 is a low-gain joint PD
+less Baxter's shoulder spring (robot_description.GravitySpring).  tau_0 is a low-gain joint PD
 towards a posture.  The sum in eq. 4 is read as an integral over the last
 `integral_window` seconds (samples times dt): with the paper's KI = 70, a plain
 sum of 1 kHz samples would command tens of kN.
@@ -41,7 +41,7 @@ import pinocchio as pin
 from scipy.linalg.lapack import dposv
 from scipy.spatial.transform import Rotation
 
-from .robot import BaxterArm
+from .robot import Arm
 
 SINGULAR_DAMPING = 1e-6
 _EYE6 = np.eye(6)
@@ -193,13 +193,13 @@ class ControlOutput:
 
 
 class HybridController:
-    """eq. 1-4 on a BaxterArm; keeps the windowed force integral between ticks.
+    """eq. 1-4 on a Arm; keeps the windowed force integral between ticks.
 
     The reference: written for reading, in numpy.  The hosts run
     control_kernel.CompiledHybridController, the same law in one compiled call,
     pinned to this one by tests/unit/test_control_kernel.py."""
 
-    def __init__(self, arm: BaxterArm, gains: HybridGains = HybridGains(), dt: float = 1e-3,
+    def __init__(self, arm: Arm, gains: HybridGains = HybridGains(), dt: float = 1e-3,
                  posture: np.ndarray | None = None):
         self.arm, self.gains, self.dt = arm, gains, dt
         self.posture = np.zeros(arm.nq) if posture is None else np.asarray(posture, float)

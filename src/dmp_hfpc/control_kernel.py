@@ -33,7 +33,7 @@ import pinocchio as pin
 from numba import njit
 
 from .control import SINGULAR_DAMPING, ControlOutput, HybridCommandSet, HybridGains
-from .robot import BaxterArm
+from .robot import Arm
 
 # Offsets into the packed arrays, read by the kernel and the host alike.
 SP_POSITION, SP_ROTATION, SP_TWIST, SP_ACCEL, SP_FRAME, SP_SELECTION, SP_WRENCH, SP_BETA = 0, 3, 12, 18, 24, 33, 39, 45
@@ -307,7 +307,7 @@ class CompiledHybridController:
     The force integral's window and the stop's force average are rings of arrays
     here (deques there); reset_integral and reset_force_limit empty them alike."""
 
-    def __init__(self, arm: BaxterArm, gains: HybridGains = HybridGains(), dt: float = 1e-3,
+    def __init__(self, arm: Arm, gains: HybridGains = HybridGains(), dt: float = 1e-3,
                  posture: np.ndarray | None = None):
         self.arm, self.gains, self.dt = arm, gains, dt
         self.posture = np.zeros(arm.nq) if posture is None else np.asarray(posture, float)
@@ -376,7 +376,7 @@ def compile_kernel() -> float:
     """Compile (or load from numba's cache) the law, and the loop's smaller compiled
     helpers (compiled when their modules are imported: the F/T sensor's, the contact
     model's, the world's, the supervisor's, the run's); the seconds it took."""
-    arm = BaxterArm()
+    arm = Arm()
     start = time.perf_counter()
     CompiledHybridController(arm)
     from . import supervisor, task_run, world  # noqa: F401  (their imports compile the helpers)

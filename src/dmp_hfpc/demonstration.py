@@ -2,10 +2,10 @@
 
 A kinesthetic demonstration is recorded as joint states and F/T readings (the
 bag).  `from_robot_samples` turns those into the base-frame quantities the
-task learner needs: the tool pose by forward kinematics (robot.BaxterArm, the
+task learner needs: the tool pose by forward kinematics (robot.Arm, the
 same model the controller uses) and the contact force, i.e. the sensor reading
 with the tool's weight removed and rotated into the base frame
-(BaxterArm.contact_wrench, as the controller and the task run compute it).
+(Arm.contact_wrench, as the controller and the task run compute it).
 """
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ import numpy as np
 from .cdmp import check_quaternions, make_continuous, quat_from_matrix
 from .dmp import check_demo
 from .bag import make_typestore, read_messages
-from .robot import ARM_JOINTS, BaxterArm
+from .robot import ARM_JOINTS, Arm
 
 
 @dataclass
@@ -48,7 +48,7 @@ class Demonstration:
 
 
 def from_robot_samples(times: np.ndarray, joint_positions: np.ndarray, wrenches: np.ndarray,
-                       arm: BaxterArm | None = None, source: str = "") -> Demonstration:
+                       arm: Arm | None = None, source: str = "") -> Demonstration:
     """times (T,) s, joint positions (T, 7) rad (right_s0..right_w2), F/T readings
     (T, 6) in the sensor convention of ft_sensor.py -> a base-frame Demonstration."""
     times, joint_positions = check_demo(times, joint_positions, "joint positions")
@@ -56,7 +56,7 @@ def from_robot_samples(times: np.ndarray, joint_positions: np.ndarray, wrenches:
     if joint_positions.shape[1] != 7 or wrenches.shape[1] != 6:
         raise ValueError(f"need joint positions (T, 7) and wrenches (T, 6), got {joint_positions.shape}, "
                          f"{wrenches.shape}")
-    arm = arm or BaxterArm()
+    arm = arm or Arm()
     n = len(times)
     positions, rotations, forces = np.empty((n, 3)), np.empty((n, 3, 3)), np.empty((n, 3))
     for k in range(n):
@@ -93,7 +93,7 @@ def _check_continuous(bag, stamps: np.ndarray, start_ns: int | None) -> None:
 
 
 def load_bag(bag, joint_topic: str = "/joint_states", wrench_topic: str = "/ft_sensor/wrench",
-             arm: BaxterArm | None = None, start_time: float = 0.0) -> Demonstration:
+             arm: Arm | None = None, start_time: float = 0.0) -> Demonstration:
     """A Demonstration from a recorded bag: joint states and raw F/T readings paired
     by header stamp, from the first stamp at or after start_time (s of the stamps'
     clock; 0: the bag's start), which is then t = 0.  What a bag holds before the

@@ -47,7 +47,7 @@ libfranka's limit and discontinuity checks.
 
 What a stop does (the supervisor's SAFETY_STOP, for a violation and for the force limit
 alike): it brakes the joints, with gravity compensated and `stop_damping` (N m s/rad)
-taken implicitly (robot.BaxterArm.braking_torque), until every joint is slower than
+taken implicitly (robot.Arm.braking_torque), until every joint is slower than
 `stop_rest_speed` (rad/s), then holds the joints where they came to rest with
 `stop_stiffness` (N m/rad) on top.  The damping saturates the torques at speed: the
 stop brakes at the effort limits.  A joint-space stop is passive anywhere; the

@@ -41,10 +41,10 @@ from foxglove.messages import (ArrowPrimitive, Color, CubePrimitive, CylinderPri
 
 from .cdmp import quat_from_matrix
 from .execution import position_errors
-from .robot import BaxterArm, baxter_urdf_text, urdf_joints, urdf_package_dirs
-from .world import BASE_HEIGHT, SceneConfig
+from .robot import DEFAULT_ROBOT, Arm, urdf_joints
+from .robot_description import RobotDescription, load_description, urdf_packages
+from .world import SceneConfig
 
-BASE_FRAME = "base"
 CONSTRAINT_FRAME = "constraint_frame"
 DESCRIPTION_TOPIC, TF_TOPIC, SCENE_TOPIC, FORCES_TOPIC, PLOT_TOPIC = (
     "/robot_description", "/tf", "/scene", "/forces", "/plot")
@@ -130,7 +130,7 @@ class LiveView:
     in each period is shown; `force_scale` is the arrows' m per N.  `mcap_path`, if given, records every
     channel into a new MCAP file as well (closed by close())."""
 
-    def __init__(self, arm: BaxterArm | None = None, host: str = "127.0.0.1", port: int = 8765,
+    def __init__(self, arm: Arm | None = None, host: str = "127.0.0.1", port: int = 8765,
                  period: float = 1 / 30, force_scale: float = 0.01, mcap_path: Path | None = None,
                  name: str = "dmp_hfpc"):
         if not (np.isfinite(period) and period > 0):
@@ -139,10 +139,11 @@ class LiveView:
             raise ValueError(f"force_scale must be positive (m per N), got {force_scale}")
         if not 0 <= port <= 65535:
             raise ValueError(f"port must be in [0, 65535], got {port}")
-        self.arm = arm if arm is not None else BaxterArm()
+        self.arm = arm if arm is not None else Arm()
         self.period_ns, self.force_scale = int(round(period * 1e9)), float(force_scale)
-        self.description = baxter_urdf_text()
-        self._package_dirs = urdf_package_dirs()
+        self.description = self.arm.robot.urdf_text
+        self.base_frame = self.arm.robot.base_frame
+        self._package_dirs = urdf_packages()
         self.context = foxglove.Context()
         self._description_channel = foxglove.Channel(DESCRIPTION_TOPIC, schema=STRING_SCHEMA,
                                                      message_encoding="json", context=self.context)
@@ -191,14 +192,15 @@ class LiveView:
         top = support_max[2]
         centre = (support_min + support_max) / 2
         size = support_max - support_min
-        table = SceneEntity(frame_id=BASE_FRAME, id="table", cubes=[CubePrimitive(
+        table = SceneEntity(frame_id=self.base_frame, id="table", cubes=[CubePrimitive(
             pose=_pose((centre[0], centre[1], top - 0.01)), size=Vector3(x=size[0], y=size[1], z=0.02),
             color=Color(r=0.55, g=0.45, b=0.35, a=1.0))])
         entities = [table]
         if scene == "bowl":
-            cfg = SceneConfig(scene="bowl", table_height=top + BASE_HEIGHT)
+            base_height = self.arm.robot.base_height
+            cfg = SceneConfig(scene="bowl", base_height=base_height, table_height=top + base_height)
             bowl_centre, inner = cfg.bowl_sphere
-            entities.append(SceneEntity(frame_id=BASE_FRAME, id="bowl", lines=self._bowl_lines(
+            entities.append(SceneEntity(frame_id=self.base_frame, id="bowl", lines=self._bowl_lines(
                 bowl_centre, inner, cfg.bowl_height)))
         entities.append(self._tool_entity())
         self._scene = SceneUpdate(entities=entities)
@@ -233,7 +235,7 @@ class LiveView:
         if state.base_R_C is not None:
             base_R_C = np.asarray(state.base_R_C, float)
             self._tf.log(FrameTransforms(transforms=[FrameTransform(
-                timestamp=ts, parent_frame_id=BASE_FRAME, child_frame_id=CONSTRAINT_FRAME,
+                timestamp=ts, parent_frame_id=self.base_frame, child_frame_id=CONSTRAINT_FRAME,
                 translation=Vector3(x=p[0], y=p[1], z=p[2]), rotation=_quaternion(base_R_C))]), log_time=stamp_ns)
             arrows.append(_arrow(p, state.force_desired * base_R_C[:, 2], self.force_scale, DESIRED_COLOR))
             error = position_errors(np.asarray(state.position_error, float)[None], base_R_C[:, 2][None],
@@ -242,7 +244,7 @@ class LiveView:
                             "force_desired": float(state.force_desired), "selection_z": float(state.selection_z),
                             "position_error": float(error)}, log_time=stamp_ns)
         self._forces.log(SceneUpdate(entities=[SceneEntity(
-            timestamp=ts, frame_id=BASE_FRAME, id="forces", arrows=[a for a in arrows if a is not None])]),
+            timestamp=ts, frame_id=self.base_frame, id="forces", arrows=[a for a in arrows if a is not None])]),
             log_time=stamp_ns)
         self._maybe_resend(stamp_ns)
         return True
@@ -298,20 +300,22 @@ def _quaternion(R: np.ndarray) -> Quaternion:
     return Quaternion(x=x, y=y, z=z, w=w)
 
 
-def layout() -> fl.Layout:
-    """The layout the view is made for (config/foxglove_layout.json): the 3D scene on the
-    left, the force along C's z with the desired force, S_z and the position error plotted
-    on the right."""
+def layout(robot: RobotDescription | None = None) -> fl.Layout:
+    """The layout the view is made for (config/foxglove_layout.json, the default robot's):
+    the 3D scene on the left, the force along C's z with the desired force, S_z and the
+    position error plotted on the right."""
+    robot = robot if robot is not None else load_description(DEFAULT_ROBOT)
+    base_frame = robot.base_frame
     three_d = fl.ThreeDeePanel(title="arm, constraint frame and forces", config=fl.ThreeDeeConfig(
-        follow_tf=BASE_FRAME,
+        follow_tf=base_frame,
         topics={DESCRIPTION_TOPIC: fl.BaseRendererUrdfTopicSettings(visible=True, display_mode="visual"),
                 SCENE_TOPIC: fl.BaseRendererSceneUpdateTopicSettings(visible=True),
                 FORCES_TOPIC: fl.BaseRendererSceneUpdateTopicSettings(visible=True)},
         # Axes for C and the tool only: the links' sixty frames would hide them.
         scene=fl.BaseRendererSceneSettings(transforms=fl.BaseRendererTransforms(show_label=True, axis_size=0.1)),
         transforms={f"frame:{child}": fl.BaseRendererLayerSettingsTransform(visible=child in (CONSTRAINT_FRAME, "tool"))
-                    for _, child in urdf_joints() + (("", "ft_sensor"), ("", "tool"), ("", CONSTRAINT_FRAME))}
-        | {f"frame:{BASE_FRAME}": fl.BaseRendererLayerSettingsTransform(visible=False)},
+                    for _, child in urdf_joints(robot) + (("", "ft_sensor"), ("", "tool"), ("", CONSTRAINT_FRAME))}
+        | {f"frame:{base_frame}": fl.BaseRendererLayerSettingsTransform(visible=False)},
     ))
     plots = fl.SplitContainer(direction="column", items=[
         fl.SplitItem(content=fl.PlotPanel(title="force along C z (N)", config=fl.PlotConfig(paths=[

@@ -2,7 +2,7 @@
 and tests run.  The ROS graph runs the same pieces in separate nodes.
 
 `record_demonstration` is a kinesthetic demonstration: the controller holds the
-arm in gravity compensation (the holding torque of robot.BaxterArm) and the
+arm in gravity compensation (the holding torque of robot.Arm) and the
 demonstrator's virtual hand pushes the wrist along its script.  It returns the
 samples a recorder would store (joint states, F/T readings) and the ground truth.
 """
@@ -20,15 +20,13 @@ from .demonstrator import TOOL_DOWN, DemoScript, Demonstrator
 from .envelope import MotionEnvelope
 from .execution import ExecutionRecorder
 from .ft_sensor import LOWPASS_CUTOFF, LowPass, SensorNoise
-from .robot import BaxterArm
+from .robot import Arm
 from .task import Task
 from .supervisor import COMMAND_TIMEOUT, HOLD, HYBRID, SAFETY_STOP, ControlSupervisor
 from .task_executor import FORCE_MODES, Extensions
 from .task_run import SETPOINT_RATE, TIMEOUT_FACTOR, TaskRun, to_ns
 from .world import SceneConfig, World
 
-# Seed posture for inverse kinematics over the table: elbow up, wrist bent down.
-IK_SEED = np.array([0.3, -0.6, 0.0, 1.6, 0.0, 1.0, 0.0])
 DT = 1e-3
 
 
@@ -45,14 +43,15 @@ class Recording:
     true_forces: np.ndarray
     true_tool_positions: np.ndarray
 
-    def demonstration(self, arm: BaxterArm | None = None, source: str = "") -> Demonstration:
+    def demonstration(self, arm: Arm | None = None, source: str = "") -> Demonstration:
         return from_robot_samples(self.times, self.positions, self.readings, arm, source)
 
 
-def start_configuration(arm: BaxterArm, position: np.ndarray, rotation: np.ndarray = TOOL_DOWN,
-                        seed: np.ndarray = IK_SEED) -> np.ndarray:
-    """Joint angles (7,) with the tool at position (3,) m, rotation (3, 3), base frame."""
-    return arm.inverse_kinematics(position, rotation, seed)
+def start_configuration(arm: Arm, position: np.ndarray, rotation: np.ndarray = TOOL_DOWN,
+                        seed: np.ndarray | None = None) -> np.ndarray:
+    """Joint angles (nq,) with the tool at position (3,) m, rotation (3, 3), base frame,
+    from seed (the description's ik_seed if None)."""
+    return arm.inverse_kinematics(position, rotation, np.array(arm.robot.ik_seed) if seed is None else seed)
 
 
 def make_demonstrator(script: DemoScript, world: World) -> Demonstrator:
@@ -63,10 +62,10 @@ def make_demonstrator(script: DemoScript, world: World) -> Demonstrator:
 
 def record_demonstration(script: DemoScript, cfg: SceneConfig = SceneConfig(),
                          noise: SensorNoise | None = None, world: World | None = None,
-                         arm: BaxterArm | None = None) -> Recording:
+                         arm: Arm | None = None) -> Recording:
     """Run the script to its end in gravity compensation and return what was sensed."""
     world = world or World(cfg, noise=noise if noise is not None else SensorNoise())
-    arm = arm or BaxterArm(world.tool)
+    arm = arm or Arm(world.robot)
     demo = make_demonstrator(script, world)
     world.reset(start_configuration(arm, demo.start_position))
     n = int(round(demo.duration / DT)) + 1
@@ -118,7 +117,7 @@ class SimSession:
                  rate: float = 1.0 / DT, cutoff: float = LOWPASS_CUTOFF):
         self.noise = noise if noise is not None else SensorNoise()
         self.rate, self.cutoff = rate, cutoff
-        self.arm = BaxterArm()
+        self.arm = Arm()
         self._build(cfg)
 
     def _build(self, cfg: SceneConfig) -> None:
@@ -128,7 +127,7 @@ class SimSession:
         self._recent: deque[np.ndarray] = deque(maxlen=TARE_SAMPLES)
         self.demonstrator: Demonstrator | None = None
         self._demo_start = 0.0
-        self.efforts = np.zeros(7)
+        self.efforts = np.zeros(len(self.world.robot.joints))
 
     @property
     def cfg(self) -> SceneConfig:
@@ -150,8 +149,8 @@ class SimSession:
         cfg = self.cfg if cfg is None else cfg
         if joint_positions is not None:
             q = np.asarray(joint_positions, dtype=float)
-            if q.shape != (7,) or not np.all(np.isfinite(q)):
-                raise ValueError(f"initial_joint_positions needs 7 finite values, got {list(q)}")
+            if q.shape != (self.arm.nq,) or not np.all(np.isfinite(q)):
+                raise ValueError(f"initial_joint_positions needs {self.arm.nq} finite values, got {list(q)}")
             if np.any(q < self.arm.lower) or np.any(q > self.arm.upper):
                 raise ValueError("initial_joint_positions outside the URDF joint limits")
         if cfg != self.cfg:
@@ -212,7 +211,7 @@ class SimSession:
 
     def safe_hold(self, damping: float) -> np.ndarray:
         """Torques (7,) that hold the arm: gravity less the spring, plus joint damping
-        `damping` (N m s/rad) taken implicitly over the step (BaxterArm.braking_torque)."""
+        `damping` (N m s/rad) taken implicitly over the step (Arm.braking_torque)."""
         q, dq = self.world.joint_positions(), self.world.joint_velocities()
         self.arm.update(q, dq)
         return self.arm.braking_torque(q, dq, damping, 1.0 / self.rate)

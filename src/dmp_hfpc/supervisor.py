@@ -39,7 +39,7 @@ from numba import njit
 from .control import SETPOINT_EVALUATIONS, ControlOutput, HybridCommandSet, HybridController, HybridGains
 from .control_kernel import CompiledHybridController, log3, rotation_after
 from .envelope import MotionEnvelope
-from .robot import ARM_JOINTS, BaxterArm
+from .robot import Arm
 
 GRAVITY_COMPENSATION, HOLD, HYBRID, SAFETY_STOP = 0, 1, 2, 3
 MODE_NAMES = {GRAVITY_COMPENSATION: "gravity_compensation", HOLD: "hold", HYBRID: "hybrid",
@@ -154,7 +154,7 @@ def _tick_measures(setpoint, previous, controlled, twist, error, base_R_C, selec
 
 
 class ControlSupervisor:
-    def __init__(self, arm: BaxterArm, gains: HybridGains = HybridGains(), dt: float = 1e-3,
+    def __init__(self, arm: Arm, gains: HybridGains = HybridGains(), dt: float = 1e-3,
                  command_timeout: float = COMMAND_TIMEOUT, posture: np.ndarray | None = None,
                  mode: int = GRAVITY_COMPENSATION, evaluation: str = "extrapolate",
                  envelope: MotionEnvelope = MotionEnvelope(), reference_law: bool = False):
@@ -391,7 +391,7 @@ class ControlSupervisor:
                                m[M_OVERTRAVEL], m[M_TOOL_ANGULAR_SPEED])
         # The joint speeds and the box are gated here; their checks say which joint, which axis.
         if not reason and not m[M_JOINT_SPEED_RATIO] <= env.max_joint_speed_ratio:
-            reason = env.joint_speed_violation(dq, arm.velocity_limit, ARM_JOINTS)
+            reason = env.joint_speed_violation(dq, arm.velocity_limit, arm.robot.joints)
         if not reason and m[M_OUTSIDE]:
             reason = env.workspace_violation(arm.base_p_tool, self._box)
         return reason

@@ -46,8 +46,8 @@ def arm_reach() -> Reach:
     (right_s0) whose radius is the sum of the joint-to-joint offsets down to the tool
     centre, a bound no configuration can pass."""
     import pinocchio as pin
-    from .robot import BaxterArm
-    arm = BaxterArm()
+    from .robot import Arm
+    arm = Arm()
     model = arm.model
     data = model.createData()
     pin.forwardKinematics(model, data, pin.neutral(model))

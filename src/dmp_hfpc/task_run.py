@@ -37,7 +37,7 @@ from numba import njit
 from .control import SETPOINT_EVALUATIONS, HybridCommandSet, poses_at
 from .execution import ExecutionRecorder, command_from_setpoint, metrics, position_errors
 from .ft_sensor import contact_wrenches
-from .robot import BaxterArm
+from .robot import Arm
 from .task import Task
 from .task_executor import FORCE_MODES, Extensions, Setpoint, TaskExecutor
 
@@ -94,7 +94,7 @@ class RunLog:
         return len(self.t_ns)
 
 
-def replay(log: RunLog, arm: BaxterArm, into: ExecutionRecorder | None = None, start: int = 0) -> ExecutionRecorder:
+def replay(log: RunLog, arm: Arm, into: ExecutionRecorder | None = None, start: int = 0) -> ExecutionRecorder:
     """The log's ticks from `start` on, with their kinematics (the tool pose and contact
     wrench from each tick's joints and reading on `arm`, and the command as the
     controller evaluated it there, control.poses_at), added to `into` (a new recorder
@@ -121,7 +121,7 @@ def write_log(log: RunLog, status: str, path: Path) -> dict[str, float]:
     """Replay the log on a new arm model, save it as `path` (npz: the status and the
     recorder's arrays) and return its execution.metrics; for a host that does this in
     another process than its loop."""
-    recorder = replay(log, BaxterArm())
+    recorder = replay(log, Arm())
     m = metrics(recorder)
     path.parent.mkdir(parents=True, exist_ok=True)
     np.savez_compressed(path, status=status, **recorder.arrays())
@@ -175,7 +175,7 @@ class TaskRun:
     def __init__(self, task: Task, extensions: Extensions = FORCE_MODES["ours"], frame_mode: str = "learned",
                  tau_scale: float = 1.0, goal_offset: np.ndarray | None = None,
                  setpoint_rate: float = SETPOINT_RATE, timeout_factor: float = TIMEOUT_FACTOR,
-                 settle_time: float = SETTLE_TIME, evaluation: str = "extrapolate", arm: BaxterArm | None = None):
+                 settle_time: float = SETTLE_TIME, evaluation: str = "extrapolate", arm: Arm | None = None):
         if not (math.isfinite(setpoint_rate) and 0.0 < setpoint_rate <= 1e4):
             raise ValueError(f"setpoint_rate must be in (0, 10000] Hz, got {setpoint_rate}")
         if not (math.isfinite(timeout_factor) and timeout_factor > 0):
@@ -191,7 +191,7 @@ class TaskRun:
         self._make()                                  # validates every parameter now
         self.limit = timeout_factor * tau_scale * sum(p.tau for p in task.phases) + 1.0
         self.settle_ns = to_ns(settle_time)
-        self.arm = arm or BaxterArm()
+        self.arm = arm or Arm()
         self._recorder = ExecutionRecorder()
         self._replayed = 0                            # ticks of the log already in _recorder
         # Arrays, not Python objects: nothing for the garbage collector to scan in the loop.

@@ -1,26 +1,28 @@
-"""The MuJoCo world: Baxter built from its URDF, the wrist F/T sensor and tool,
-and the paper's scenes (a table with a plastic or sandpaper surface, a bowl).
+"""The MuJoCo world: the described arm (Baxter's right arm by default) built from
+its URDF, the wrist F/T sensor and tool, and the paper's scenes (a table with a
+plastic or sandpaper surface, a bowl).
 
-Building.  The URDF (robot.baxter_urdf_text, right gripper removed) is parsed
-by Pinocchio; every Pinocchio joint becomes a MuJoCo body at the joint's
-placement, carrying the joint's inertia (Pinocchio has already merged the
-URDF's fixed links into it), so both simulators see the same kinematics and
-inertias by construction.  The right arm's seven joints are hinges with the
-URDF's limits, damping (0.7 N m s/rad) and a torque motor limited to the
-effort limit; every other joint (left arm, head) is welded at zero.  The .DAE
-meshes do not load, so collision and visual geometry are the URDF's own
-primitives (cylinders, spheres, boxes).  The arm's links do not collide
-(visual only); the tool's sphere collides with the scene.
+Building.  The description's URDF (robot_description: Baxter's without the right
+gripper) is parsed by Pinocchio; every Pinocchio joint becomes a MuJoCo body at
+the joint's placement, carrying the joint's inertia (Pinocchio has already merged
+the URDF's fixed links into it), so both simulators see the same kinematics and
+inertias by construction.  The description's joints are hinges about the URDF's
+axes with its limits, damping (Baxter's: 0.7 N m s/rad) and a torque motor limited
+to the effort limit; every other joint (Baxter's left arm and head) is welded at
+zero.  The .DAE meshes do not load, so collision and visual geometry are the URDF's
+own primitives (cylinders, spheres, boxes).  The arm's links do not collide (visual
+only); the tool's sphere collides with the scene.
 
-Tool.  Below the right hand (`right_hand_link`) sits the F/T sensor body (part
-of the wrist), and under its sensing plane the tool body: the steel shaft and
-the plastic sphere (robot.ToolSpec, the same masses as the controller's
-model).  MuJoCo force and torque sensors on the site "ft_sensor" at the sensing
+Tool.  At the description's sensor mount on the flange (Baxter's `right_hand_link`)
+sits the F/T sensor body (part of the wrist), and under its sensing plane the tool
+body: the steel shaft and the plastic sphere (robot_description.ToolSpec, the same
+masses as the controller's model).  MuJoCo force and torque sensors on the site "ft_sensor" at the sensing
 plane measure what passes from the tool to the wrist; `sensor_reading` turns
 that into the convention of ft_sensor.py and adds noise and bias.
 
-Frames: MuJoCo's world has the floor at z = 0; Baxter's base sits at
-BASE_HEIGHT above it with the same axes.  Everything this module returns is in
+Frames: MuJoCo's world has the floor at z = 0; the arm's base sits at its
+description's base_height (Baxter's: BASE_HEIGHT, on its pedestal) above it with
+the same axes.  Everything this module returns is in
 the base frame (the robot's), like the controller's.
 
 Contact: the sphere's contact with the table or bowl is the compliant model
@@ -43,10 +45,11 @@ import pinocchio as pin
 from numba import njit
 
 from .ft_sensor import SensorNoise, cross3, weight_reading
-from .robot import ARM_JOINTS, HAND_FRAME, GravitySpring, ToolSpec, baxter_urdf_text
+from .robot import DEFAULT_ROBOT, sensor_placement
+from .robot_description import RobotDescription, load_description
 from .surface_contact import ContactModel, Plane, SphericalBowl, _contact_force
 
-BASE_HEIGHT = 0.93                 # m, Baxter's base above the floor (on its pedestal)
+BASE_HEIGHT = load_description(DEFAULT_ROBOT).base_height   # m, the default arm's base above the floor
 TIMESTEP = 1e-3                    # s
 SURFACES = {
     # Coulomb friction of the ABS sphere on the surface.  Smooth plastic on
@@ -72,6 +75,7 @@ class SceneConfig:
     bowl_height: float = -0.05                                # m, rim plane above the sphere's centre
     bowl_thickness: float = 0.005                             # m, half the wall
     friction_scale: float = 1.0                               # x the surface's friction (perturbations)
+    base_height: float = BASE_HEIGHT                          # m, the arm's base above the floor (World sets its arm's)
 
     def __post_init__(self) -> None:
         if self.scene not in SCENES:
@@ -86,7 +90,7 @@ class SceneConfig:
     @property
     def surface_z(self) -> float:
         """Height of the table top in the base frame (m)."""
-        return self.table_height - BASE_HEIGHT
+        return self.table_height - self.base_height
 
     @property
     def support_surface(self) -> tuple[np.ndarray, np.ndarray]:
@@ -196,17 +200,29 @@ _GEOM_TYPES = {"cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER, "sphere": mujoco.mjtG
                "box": mujoco.mjtGeom.mjGEOM_BOX}
 
 
-def build_spec(cfg: SceneConfig = SceneConfig(), tool: ToolSpec = ToolSpec(),
-               spring: GravitySpring | None = GravitySpring()) -> mujoco.MjSpec:
-    """The whole world as an MjSpec (see the module docstring)."""
+def _hinge_axis(joint: pin.JointModel) -> list[float]:
+    """The axis (3,) of a revolute joint of Pinocchio's, in its frame."""
+    kind = joint.shortname()
+    axes = {"JointModelRX": [1.0, 0.0, 0.0], "JointModelRY": [0.0, 1.0, 0.0], "JointModelRZ": [0.0, 0.0, 1.0]}
+    if kind in axes:
+        return axes[kind]
+    if kind == "JointModelRevoluteUnaligned":
+        return [float(v) for v in joint.extract().axis]
+    raise ValueError(f"joint type {kind} is not a revolute joint")
+
+
+def build_spec(cfg: SceneConfig = SceneConfig(), robot: RobotDescription | None = None) -> mujoco.MjSpec:
+    """The whole world as an MjSpec (see the module docstring), with the described arm
+    (the default robot's if None) at robot.base_height above the floor."""
+    robot = robot if robot is not None else load_description(DEFAULT_ROBOT)
     spec = mujoco.MjSpec.from_string(_scene_xml(cfg))
-    urdf = baxter_urdf_text()
+    urdf = robot.urdf_text
     model = pin.buildModelFromXML(urdf)
-    base = spec.worldbody.add_body(name="base", pos=[0.0, 0.0, BASE_HEIGHT])
-    base.add_geom(name="pedestal", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.18, BASE_HEIGHT / 2],
-                  pos=[0.0, 0.0, -BASE_HEIGHT / 2], rgba=[0.2, 0.2, 0.22, 1], contype=0, conaffinity=0)
-    base.add_geom(name="torso", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.14, 0.16, 0.3], pos=[-0.02, 0.0, 0.3],
-                  rgba=[0.6, 0.1, 0.1, 1], contype=0, conaffinity=0)
+    base = spec.worldbody.add_body(name="base", pos=[0.0, 0.0, robot.base_height])
+    kinds = {"box": mujoco.mjtGeom.mjGEOM_BOX, "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER}
+    for visual in robot.base_visuals:
+        base.add_geom(name=visual.name, type=kinds[visual.type], size=list(visual.size), pos=list(visual.pos),
+                      rgba=list(visual.rgba), contype=0, conaffinity=0)
     bodies = {0: base}
     for j in range(1, model.njoints):
         name = model.names[j]
@@ -218,13 +234,14 @@ def build_spec(cfg: SceneConfig = SceneConfig(), tool: ToolSpec = ToolSpec(),
         I = inertia.inertia
         body.fullinertia = [I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]]
         body.explicitinertial = True
-        if name in ARM_JOINTS:
+        if name in robot.joints:
             idx = model.idx_vs[j]
-            body.add_joint(name=name, type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0.0, 0.0, 1.0],
+            body.add_joint(name=name, type=mujoco.mjtJoint.mjJNT_HINGE, axis=_hinge_axis(model.joints[j]),
                            range=[model.lowerPositionLimit[model.idx_qs[j]], model.upperPositionLimit[model.idx_qs[j]]],
                            limited=mujoco.mjtLimited.mjLIMITED_TRUE, damping=[float(model.damping[idx]), 0.0, 0.0],
                            armature=0.0)
         bodies[j] = body
+    spring = robot.spring
     if spring is not None:
         joint = spec.joint(spring.joint)
         joint.stiffness = [spring.stiffness, 0.0, 0.0]   # MuJoCo 4: polynomial coefficients
@@ -239,8 +256,8 @@ def build_spec(cfg: SceneConfig = SceneConfig(), tool: ToolSpec = ToolSpec(),
             body.add_geom(name=f"{frame.name}_{k}", type=_GEOM_TYPES[kind], size=size, pos=pos, quat=quat,
                           rgba=[0.75, 0.15, 0.15, 1] if "right" in frame.name else [0.5, 0.5, 0.5, 1],
                           contype=0, conaffinity=0, mass=0.0)
-    _add_tool(spec, model, bodies, tool)
-    for name in ARM_JOINTS:
+    _add_tool(spec, model, bodies, robot)
+    for name in robot.joints:
         lim = float(model.effortLimit[model.idx_vs[model.getJointId(name)]])
         act = spec.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
         act.set_to_motor()
@@ -249,10 +266,11 @@ def build_spec(cfg: SceneConfig = SceneConfig(), tool: ToolSpec = ToolSpec(),
     return spec
 
 
-def _add_tool(spec: mujoco.MjSpec, model: pin.Model, bodies: dict, tool: ToolSpec) -> None:
-    hand = model.frames[model.getFrameId(HAND_FRAME)]
-    wrist = bodies[hand.parentJoint]
-    pos, quat = _placement_pose(hand.placement)
+def _add_tool(spec: mujoco.MjSpec, model: pin.Model, bodies: dict, robot: RobotDescription) -> None:
+    tool = robot.tool
+    flange = model.frames[model.getFrameId(robot.flange_frame)]
+    wrist = bodies[flange.parentJoint]
+    pos, quat = _placement_pose(flange.placement * sensor_placement(robot))
     sensor_mass, sensor_com, sensor_I = tool.bodies()[0]
     sensor = wrist.add_body(name="ft_sensor_body", pos=pos, quat=quat)
     sensor.mass = sensor_mass
@@ -337,27 +355,31 @@ def _push_contact(site_xpos, xipos, cvel, subtree_com, ids, base, rows, params, 
 class World:
     """A compiled scene with the arm: step with torques, read joints, sensor and tool."""
 
-    def __init__(self, cfg: SceneConfig = SceneConfig(), tool: ToolSpec = ToolSpec(),
-                 spring: GravitySpring | None = GravitySpring(), noise: SensorNoise | None = None):
-        self.cfg, self.tool = cfg, tool
-        self.spec = build_spec(cfg, tool, spring)
+    def __init__(self, cfg: SceneConfig = SceneConfig(), robot: RobotDescription | None = None,
+                 noise: SensorNoise | None = None):
+        self.robot = robot = robot if robot is not None else load_description(DEFAULT_ROBOT)
+        # The scene's heights above the floor are in this arm's base frame.
+        self.cfg = cfg = cfg.with_updates(base_height=robot.base_height)
+        self.tool = tool = robot.tool
+        self.spec = build_spec(cfg, robot)
         self.model = self.spec.compile()
         self.data = mujoco.MjData(self.model)
         m = self.model
-        self._qadr = _index([m.jnt_qposadr[m.joint(n).id] for n in ARM_JOINTS])
-        self._vadr = _index([m.jnt_dofadr[m.joint(n).id] for n in ARM_JOINTS])
-        self._act = _index([m.actuator(n).id for n in ARM_JOINTS])
+        joints = robot.joints
+        self._qadr = _index([m.jnt_qposadr[m.joint(n).id] for n in joints])
+        self._vadr = _index([m.jnt_dofadr[m.joint(n).id] for n in joints])
+        self._act = _index([m.actuator(n).id for n in joints])
         self._force_adr = m.sensor_adr[m.sensor("ft_force").id]
         self._torque_adr = m.sensor_adr[m.sensor("ft_torque").id]
         self._site = m.site("ft_sensor").id
         self._tool_site = m.site("tool").id
-        self._wrist = m.body("right_w2").id
+        self._wrist = int(m.body_parentid[m.body("ft_sensor_body").id])    # the flange's body
         self._tool_body = m.body("tool").id
-        self._base = np.array([0.0, 0.0, BASE_HEIGHT])
+        self._base = np.array([0.0, 0.0, robot.base_height])
         self.noise = noise if noise is not None else SensorNoise(force_sigma=0.0, torque_sigma=0.0)
         self.effort_limit = m.actuator_ctrlrange[self._act, 1].copy()
         self.effort_floor = -self.effort_limit
-        self._act_index = np.array([m.actuator(n).id for n in ARM_JOINTS], dtype=np.int64)
+        self._act_index = np.array([m.actuator(n).id for n in joints], dtype=np.int64)
         self.tool_mass = float(m.body_mass[self._tool_body])
         self.tool_com = m.body_ipos[self._tool_body].copy()
         self.contact = ContactModel(scene_surfaces(cfg), tool.sphere_radius)
@@ -385,15 +407,16 @@ class World:
         return float(self.data.time)
 
     def reset(self, q: np.ndarray, dq: np.ndarray | None = None) -> None:
-        """Put the arm at rest at q (7,) rad.  Time keeps running (ROS sim time must not
+        """Put the arm at rest at q (nq,) rad.  Time keeps running (ROS sim time must not
         jump back, and a command for an old state must never match a new one).
 
         The sensor then reads the arm held still (qacc = 0: the tool's weight): the torques
         of the first step are not known yet, and mj_forward without them reads the tool
         falling (0.6 N sideways and a third of its weight at the slide's start)."""
         q = np.asarray(q, dtype=float)
-        if q.shape != (7,) or not np.all(np.isfinite(q)):
-            raise ValueError(f"initial configuration must be 7 finite joint angles, got {q}")
+        n = len(self.robot.joints)
+        if q.shape != (n,) or not np.all(np.isfinite(q)):
+            raise ValueError(f"initial configuration must be {n} finite joint angles, got {q}")
         now = self.data.time
         mujoco.mj_resetData(self.model, self.data)
         self.data.time = now
@@ -407,9 +430,9 @@ class World:
         self._contact_force[:] = 0.0
 
     def step(self, tau: np.ndarray, wrist_wrench: np.ndarray | None = None) -> np.ndarray:
-        """One physics step with arm torques (7,) N m, clipped to the effort limits, and an
+        """One physics step with arm torques (nq,) N m, clipped to the effort limits, and an
         optional external wrench (6,) on the wrist (base axes, at the sensor origin).
-        Returns the torques applied (7,), clipped."""
+        Returns the torques applied (nq,), clipped."""
         m, d, xfrc = self.model, self.data, self._xfrc
         applied = _clip_into(np.asarray(tau, dtype=float), self.effort_floor, self.effort_limit, self._ctrl,
                              self._act_index)

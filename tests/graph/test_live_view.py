@@ -18,7 +18,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from dmp_hfpc.live_view import CONSTRAINT_FRAME, DESCRIPTION_TOPIC, FORCES_TOPIC, PLOT_TOPIC, SCENE_TOPIC, TF_TOPIC
-from dmp_hfpc.robot import ARM_JOINTS, BaxterArm
+from dmp_hfpc.robot import ARM_JOINTS, Arm
 
 from ..foxglove_client import FoxgloveClient, decode
 from .test_pipeline import ROOT
@@ -177,7 +177,7 @@ def test_the_view_shows_the_graphs_values_to_a_foxglove_client(start_node, rclpy
     # The links: a tree rooted at the base, whose tool is where Pinocchio puts it at Q.
     transforms = {t.child_frame_id: (t.parent_frame_id, _se3(t)) for t in link_messages[-1][1].transforms}
     root, base_T_tool = _tool_from_transforms(transforms)
-    arm = BaxterArm()
+    arm = Arm()
     arm.place(Q)
     assert root == "base"
     np.testing.assert_allclose(base_T_tool.translation, arm.base_p_tool, atol=1e-9)

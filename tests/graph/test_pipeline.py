@@ -784,7 +784,7 @@ def test_a_thousand_random_commands_keep_the_tool_in_a_5_cm_ball(graph, node):
     from dmp_hfpc_msgs.srv import SetControlMode
     from geometry_msgs.msg import WrenchStamped
     from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from dmp_hfpc.robot import BaxterArm
+    from dmp_hfpc.robot import Arm
     from dmp_hfpc.simulation import start_configuration
     envelope = MotionEnvelope()
     overtravel = envelope.max_force_overtravel
@@ -797,7 +797,7 @@ def test_a_thousand_random_commands_keep_the_tool_in_a_5_cm_ball(graph, node):
         longest of the six in MuJoCo, from the hold pose moving at v along +-x, y, z."""
         from dmp_hfpc.supervisor import HYBRID, SAFETY_STOP, ControlSupervisor
         from dmp_hfpc.world import World
-        arm = BaxterArm()
+        arm = Arm()
         q0 = start_configuration(arm, hold_p)
         arm.update(q0, np.zeros(7))
         accel = (arm.jacobian() @ arm.mass_matrix_inverse())[:3]
@@ -805,7 +805,7 @@ def test_a_thousand_random_commands_keep_the_tool_in_a_5_cm_ball(graph, node):
         v = envelope.max_tool_speed + a_sat * 1e-3
         braking = 0.0
         for direction in np.vstack([np.eye(3), -np.eye(3)]):
-            world, sup = World(), ControlSupervisor(BaxterArm(), posture=q0, envelope=envelope)
+            world, sup = World(), ControlSupervisor(Arm(), posture=q0, envelope=envelope)
             world.reset(q0, np.linalg.pinv(arm.jacobian()[:3]) @ (v * direction))
             start = None
             for k in range(500):

@@ -11,7 +11,7 @@ import time
 import numpy as np
 import pytest
 
-from dmp_hfpc.robot import ARM_JOINTS, BaxterArm
+from dmp_hfpc.robot import ARM_JOINTS, Arm
 
 from .test_watchdogs import READING, _base_wrench, _wrench_base
 
@@ -96,7 +96,7 @@ def test_the_controller_drives_a_ros2_control_effort_interface(start_node, robot
                       "-p", "sync_setpoints:=false", "-p", "state_decimation:=1"], "controller")
     # Gravity compensation (the initial mode): the holding torque at Q, in the effort
     # controller's joint order.
-    holding = BaxterArm().holding_torque(Q)
+    holding = Arm().holding_torque(Q)
     expected = holding[[ARM_JOINTS.index(n) for n in EFFORT_JOINTS]]
     robot.run_until(lambda: len(robot.commands) >= 50, "50 effort commands")
     for command in robot.commands[-20:]:

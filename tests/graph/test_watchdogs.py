@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from dmp_hfpc.ft_sensor import contact_wrench
-from dmp_hfpc.robot import ARM_JOINTS, BaxterArm
+from dmp_hfpc.robot import ARM_JOINTS, Arm
 from dmp_hfpc.task import learn_task, save_task
 
 from ..unit.demos import contact_demo
@@ -120,7 +120,7 @@ def sim(rclpy_node):
 def _base_wrench(reading):
     """The contact wrench (base) the controller should compute for a reading at Q."""
     import pinocchio as pin
-    arm = BaxterArm()
+    arm = Arm()
     pin.forwardKinematics(arm.model, arm.data, Q)
     sensor_R = pin.updateFramePlacement(arm.model, arm.data, arm.sensor_frame).rotation
     return contact_wrench(reading, sensor_R, arm.tool.mass_below_sensor, arm.tool.com_below_sensor)
@@ -184,7 +184,7 @@ def _hybrid_with_a_publisher(start_node, sim, rclpy_node, *params):
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     ctl = _controller(start_node, "initial_mode:=hybrid", "sync_setpoints:=false", "command_timeout:=100.0", *params)
     _wait_for_controller(sim)
-    arm = BaxterArm()
+    arm = Arm()
     arm.update(Q, np.zeros(7))
     here = arm.tool_pose().copy()
     q_tool = pin.Quaternion(here.rotation)
@@ -229,7 +229,7 @@ def test_a_setpoint_a_metre_away_is_a_safety_stop_that_holds_the_measured_pose(s
     the arm is, with the reason in ControllerState."""
     from dmp_hfpc_msgs.msg import ControllerState
     ctl, here, tool_xyzw, pub = _hybrid_with_a_publisher(start_node, sim, rclpy_node)
-    arm = BaxterArm()
+    arm = Arm()
     try:
         pub.publish(_command(sim.k * 1_000_000, here.translation + np.array([1.0, 0.0, 0.0]), tool_xyzw))
         sim.spin_until(lambda: sim.states[sim.step()].mode == ControllerState.MODE_SAFETY_STOP,
@@ -283,7 +283,7 @@ def test_the_workspace_comes_from_the_simulators_scene(start_node, sim, rclpy_no
 
 
 def test_a_robots_workspace_is_a_parameter(start_node, sim, rclpy_node):
-    arm = BaxterArm()
+    arm = Arm()
     arm.update(Q, np.zeros(7))
     p = arm.tool_pose().translation
     surface = [p[0] + 0.1, p[1] - 0.2, p[2] - 0.1, p[0] + 0.5, p[1] + 0.2, p[2] - 0.1]    # the tool 5 cm short in x
@@ -311,7 +311,7 @@ def test_a_silent_simulator_trips_the_state_watchdog(start_node, sim):
     # No more states: the watchdog sends one gravity-only command for the last state.
     sim.spin_until(lambda: len(sim.effort_log) > answered, "the watchdog's command", limit=10.0)
     stamp, effort = sim.effort_log[answered]
-    arm = BaxterArm()
+    arm = Arm()
     arm.update(Q, np.zeros(7))
     np.testing.assert_allclose(effort, arm.holding_torque(Q), atol=1e-12)
     assert "no joint state for" in ctl.output()
@@ -326,10 +326,10 @@ def task_dir(tmp_path):
     start, 1.2 m away, the run set off at up to 1.2 m/s, which the envelope's
     feedforward limit stops first."""
     from dmp_hfpc.cdmp import quat_from_matrix
-    from dmp_hfpc.robot import BaxterArm
+    from dmp_hfpc.robot import Arm
     from dmp_hfpc.task import Demonstration
     demo = contact_demo(duration_scale=2.0)
-    arm = BaxterArm()
+    arm = Arm()
     arm.place(Q)
     tool = arm.tool_pose()
     here = Demonstration(demo.times, demo.positions - demo.positions[0] + tool.translation,

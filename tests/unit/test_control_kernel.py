@@ -12,7 +12,7 @@ import pytest
 
 from dmp_hfpc import control_kernel as K
 from dmp_hfpc.control import HybridCommandSet, HybridController, HybridGains
-from dmp_hfpc.robot import BaxterArm
+from dmp_hfpc.robot import Arm
 from dmp_hfpc.supervisor import HOLD, HYBRID, SAFETY_STOP, ControlSupervisor
 
 Q = np.array([0.3, -0.5, 0.1, 1.2, 0.0, 0.8, 0.1])
@@ -60,7 +60,7 @@ def test_the_compiled_law_matches_the_reference_tick_by_tick(gains):
     """2,000 ticks: new setpoints every 7, evaluated at growing ages, random states and
     wrenches, the rings wrapping (short windows), resets, saturation and the stop."""
     rng = np.random.default_rng(1)
-    arms = BaxterArm(), BaxterArm()
+    arms = Arm(), Arm()
     reference = HybridController(arms[0], gains, posture=Q)
     compiled = K.CompiledHybridController(arms[1], gains, posture=Q)
     arms[0].update(Q, np.zeros(7))
@@ -93,7 +93,7 @@ def test_the_compiled_law_matches_the_reference_tick_by_tick(gains):
 
 
 def test_a_non_finite_state_is_refused_and_changes_nothing():
-    arm = BaxterArm()
+    arm = Arm()
     compiled = K.CompiledHybridController(arm, posture=Q)
     arm.update(Q, np.zeros(7))
     cmd = HybridCommandSet(pose=arm.tool_pose().copy(), selection=np.array([1, 1, 0, 1, 1, 1.0]),
@@ -109,11 +109,11 @@ def test_supervisors_on_either_law_tick_alike_into_the_envelope_stop():
     """The hosts' path: hold, hybrid setpoints evaluated between their stamps, then a
     setpoint 10 cm away, which the motion envelope stops."""
     rng = np.random.default_rng(2)
-    sups = [ControlSupervisor(BaxterArm(), reference_law=ref) for ref in (True, False)]
+    sups = [ControlSupervisor(Arm(), reference_law=ref) for ref in (True, False)]
     for sup in sups:
         sup.tick(0.0, Q, np.zeros(7), np.zeros(6))
         sup.set_mode(HOLD)
-    arm = BaxterArm()
+    arm = Arm()
     arm.update(Q, np.zeros(7))
     start = arm.tool_pose().copy()
     for k in range(1, 400):

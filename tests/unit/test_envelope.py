@@ -7,7 +7,7 @@ import pytest
 
 from dmp_hfpc.control import HybridCommandSet
 from dmp_hfpc.envelope import MotionEnvelope
-from dmp_hfpc.robot import BaxterArm
+from dmp_hfpc.robot import Arm
 from dmp_hfpc.supervisor import HYBRID, SAFETY_STOP, ControlSupervisor
 
 Q = np.array([0.5, -0.2, 0.0, 1.9, 0.0, 0.9, 0.0])
@@ -16,7 +16,7 @@ ZERO = np.zeros(7)
 
 @pytest.fixture()
 def sup():
-    s = ControlSupervisor(BaxterArm(), posture=Q, mode=HYBRID)
+    s = ControlSupervisor(Arm(), posture=Q, mode=HYBRID)
     return s
 
 
@@ -203,9 +203,9 @@ def _in_mujoco(start: np.ndarray, setpoint, envelope: MotionEnvelope = MotionEnv
     from dmp_hfpc.simulation import start_configuration
     from dmp_hfpc.world import World
     world = World()
-    q0 = start_configuration(BaxterArm(), start)
+    q0 = start_configuration(Arm(), start)
     world.reset(q0)
-    sup = ControlSupervisor(BaxterArm(), posture=q0, mode=HYBRID, envelope=envelope)
+    sup = ControlSupervisor(Arm(), posture=q0, mode=HYBRID, envelope=envelope)
     if support is not None:
         sup.set_support_surface(*support)
     t, farthest, stopped, here, at_stop = 0.0, 0.0, None, None, None
@@ -230,7 +230,7 @@ def _braking_distance(envelope: MotionEnvelope, q: np.ndarray, dq: np.ndarray) -
     compensated, M dq/dt = -D dq (Coriolis and clipping neglected): dq(t) = exp(-D M^-1 t)
     dq(0), whose norm decays at least as exp(-D t / lambda_max(M)); so the tool's
     travel is at most |J_lin| |dq(0)| lambda_max(M) / D."""
-    arm = BaxterArm()
+    arm = Arm()
     arm.update(q, dq)
     slowest = np.linalg.eigvalsh(arm.mass_matrix()).max()
     return np.linalg.norm(arm.jacobian()[:3], 2) * np.linalg.norm(dq) * slowest / envelope.stop_damping
@@ -380,7 +380,7 @@ def test_the_workspace_is_a_box_about_the_support_surface():
             f"motion envelope: tool at {axis} = {value:.3f} m, outside the workspace [{low:.3f}, {high:.3f}] m "
             "about the support surface")
     assert "outside the workspace" in env.workspace_violation([np.nan, -0.35, 0.0], box)
-    sup = ControlSupervisor(BaxterArm())
+    sup = ControlSupervisor(Arm())
     with pytest.raises(ValueError, match="lower corner .* above its upper corner"):
         sup.set_support_surface([0.0, 0.0, 0.0], [1.0, -1.0, 0.0])
     with pytest.raises(ValueError, match="two finite corners"):
@@ -423,7 +423,7 @@ def test_the_tick_measures_are_the_envelopes_checks_inputs():
     from dmp_hfpc.robot import ARM_JOINTS
     from dmp_hfpc.supervisor import (M_JOINT_SPEED_RATIO, M_OUTSIDE, M_OVERTRAVEL, M_POSITION_ERROR, M_STEP,
                                      M_TOOL_ANGULAR_SPEED, M_TOOL_SPEED, MEASURES, _tick_measures, force_overtravel)
-    env, arm = MotionEnvelope(), BaxterArm()
+    env, arm = MotionEnvelope(), Arm()
     box = env.workspace_box((np.array([0.35, -0.8, -0.16]), np.array([1.05, 0.1, -0.16])))
     rng = np.random.default_rng(5)
     m = np.zeros(MEASURES)

@@ -11,7 +11,8 @@ from mcap.reader import make_reader
 
 from dmp_hfpc.live_view import (CONSTRAINT_FRAME, FORCES_TOPIC, PLOT_TOPIC, TF_TOPIC, ControllerView, LiveView,
                                 layout, resolve_package_uri)
-from dmp_hfpc.robot import BaxterArm, urdf_package_dirs
+from dmp_hfpc.robot import Arm
+from dmp_hfpc.robot_description import urdf_packages
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -26,7 +27,7 @@ def test_the_shipped_layout_is_the_one_the_view_is_made_for():
 
 
 def test_package_uris_resolve_inside_their_package_only(tmp_path):
-    dirs = urdf_package_dirs()
+    dirs = urdf_packages()
     mesh = "package://example-robot-data/robots/baxter_description/meshes/base/PEDESTAL.DAE"
     assert resolve_package_uri(mesh, dirs).read_bytes().startswith(b"<?xml")
     assert resolve_package_uri("package://example-robot-data/../../../../etc/passwd", dirs) is None
@@ -49,7 +50,7 @@ def test_bad_settings_are_refused_by_name(kwargs, message):
 
 def test_the_recording_holds_the_first_state_of_each_period(tmp_path):
     path = tmp_path / "view.mcap"
-    arm = BaxterArm()
+    arm = Arm()
     view = LiveView(arm, port=0, period=0.05, mcap_path=path)
     q = np.array([0.3, -0.4, 0.1, 1.5, -0.2, 0.8, 0.4])
     base_R_C = np.diag([1.0, -1.0, -1.0])             # C's z straight down

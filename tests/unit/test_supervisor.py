@@ -6,7 +6,7 @@ import pytest
 
 from dmp_hfpc.control import HybridCommandSet
 from dmp_hfpc.envelope import MotionEnvelope
-from dmp_hfpc.robot import BaxterArm
+from dmp_hfpc.robot import Arm
 from dmp_hfpc.supervisor import (GRAVITY_COMPENSATION, HOLD, HYBRID, JOINT_JUMP, SAFETY_STOP,
                                  ControlSupervisor)
 
@@ -17,7 +17,7 @@ ZERO = np.zeros(7)
 @pytest.fixture()
 def sup():
     # Posture = Q: at Q the null-space PD adds nothing, so a hold torque is the holding torque.
-    return ControlSupervisor(BaxterArm(), posture=Q)
+    return ControlSupervisor(Arm(), posture=Q)
 
 
 def _pose(arm, q):
@@ -145,7 +145,7 @@ def test_rearming_after_a_safety_stop_starts_from_zero_force(sup):
 def test_a_setpoint_is_extrapolated_along_its_twist_and_acceleration_or_held():
     import pinocchio as pin
     from dmp_hfpc.control import command_at
-    arm = BaxterArm()
+    arm = Arm()
     pose = _pose(arm, Q)
     cmd = HybridCommandSet(pose=pose, twist=np.array([0.1, -0.2, 0.05, 0.3, 0.0, -0.1]),
                            accel=np.array([1.0, 0.5, -2.0, 0.0, 2.0, 0.0]), selection=np.array([1, 1, 0, 1, 1, 1.0]))
@@ -225,11 +225,11 @@ def test_the_supervisor_follows_the_setpoint_between_setpoints(sup):
     for k in range(10):
         r = sup.tick(0.1 + k * 1e-3, Q, ZERO, np.zeros(6))
         np.testing.assert_allclose(r.output.error[:3], [0.1 * k * 1e-3, 0.0, 0.0], atol=1e-12)
-    held = ControlSupervisor(BaxterArm(), posture=Q, evaluation="hold", mode=HYBRID)
+    held = ControlSupervisor(Arm(), posture=Q, evaluation="hold", mode=HYBRID)
     held.set_command(cmd, 0.1, 0.11)
     np.testing.assert_allclose(held.tick(0.105, Q, ZERO, np.zeros(6)).output.error[:3], 0.0, atol=1e-12)
     with pytest.raises(ValueError, match="setpoint evaluation"):
-        ControlSupervisor(BaxterArm(), evaluation="linear")
+        ControlSupervisor(Arm(), evaluation="linear")
 
 
 def test_a_setpoint_is_due_on_the_first_hybrid_tick_then_when_announced(sup):
@@ -301,7 +301,7 @@ def test_a_watchdog_fault_stops_a_run_with_its_reason_and_holds_the_next_joints(
 
 def test_tick_sensed_is_tick_on_the_contact_wrench_of_the_reading(sup):
     reading = np.array([1.0, -2.0, 3.0, 0.1, -0.05, 0.02])
-    other = ControlSupervisor(BaxterArm(), posture=Q)
+    other = ControlSupervisor(Arm(), posture=Q)
     for s in (sup, other):
         s.tick(0.0, Q, ZERO, np.zeros(6))
         s.set_mode(HYBRID)
@@ -338,7 +338,7 @@ def test_the_tool_speed_limits_see_every_axis(axis):
     """A joint velocity that moves the tool along (or about) one base axis alone, at 1.2
     times the envelope's limit, is stopped on the right limit."""
     envelope = MotionEnvelope()
-    sup = ControlSupervisor(BaxterArm(), posture=Q, envelope=envelope)
+    sup = ControlSupervisor(Arm(), posture=Q, envelope=envelope)
     sup.arm.update(Q, ZERO)
     J = sup.arm.jacobian()
     limit = envelope.max_tool_speed if axis < 3 else envelope.max_tool_angular_speed
@@ -355,7 +355,7 @@ def test_the_tool_speed_limits_see_every_axis(axis):
 
 def test_the_posture_given_is_the_null_space_posture():
     posture = Q + np.array([0.2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
-    sup = ControlSupervisor(BaxterArm(), posture=posture)
+    sup = ControlSupervisor(Arm(), posture=posture)
     np.testing.assert_array_equal(sup.controller.posture, posture)
 
 
@@ -372,7 +372,7 @@ def test_a_joint_jump_while_stale_or_stopped_holds_where_the_arm_now_is(sup):
     assert sup.tick(0.001, Q, ZERO, np.zeros(6)).command_stale          # no setpoint: the stale hold
     r = sup.tick(0.002, teleported, ZERO, np.zeros(6))
     assert r.command_stale and np.abs(r.output.error).max() < 1e-9      # held at the new pose
-    s2 = ControlSupervisor(BaxterArm(), posture=Q)
+    s2 = ControlSupervisor(Arm(), posture=Q)
     assert _stop(s2, np.array([0.0, 0.0, -60.0, 0.0, 0.0, 0.0]))[-1].mode == SAFETY_STOP
     r = s2.tick(0.02, teleported, ZERO, np.zeros(6))
     # The stop holds the joints where they are after the jump: no pull back to the old ones.
@@ -405,7 +405,7 @@ def test_the_turn_between_held_setpoints_is_not_extrapolated():
     fast the old one's angular velocity (extrapolated, 8 rad/s over 4-6 ms would be 32-48
     mrad, past the 10 mrad limit)."""
     envelope = MotionEnvelope(max_setpoint_angular_speed=10.0)
-    sup = ControlSupervisor(BaxterArm(), posture=Q, evaluation="hold", envelope=envelope)
+    sup = ControlSupervisor(Arm(), posture=Q, evaluation="hold", envelope=envelope)
     sup.tick(0.0, Q, ZERO, np.zeros(6))
     sup.set_mode(HYBRID)
     here = _pose(sup.arm, Q)
@@ -418,12 +418,12 @@ def test_the_turn_between_held_setpoints_is_not_extrapolated():
 
 
 def test_a_supervisor_made_in_hold_or_hybrid_works_from_its_first_tick():
-    held = ControlSupervisor(BaxterArm(), posture=Q, mode=HOLD)
+    held = ControlSupervisor(Arm(), posture=Q, mode=HOLD)
     r = held.tick(0.0, Q, ZERO, np.zeros(6))
     assert r.mode == HOLD and np.abs(r.output.error).max() < 1e-9 and r.safety_reason == ""
-    hybrid = ControlSupervisor(BaxterArm(), posture=Q, mode=HYBRID)
+    hybrid = ControlSupervisor(Arm(), posture=Q, mode=HYBRID)
     assert hybrid.setpoint_due(0.0)
-    fresh = ControlSupervisor(BaxterArm(), posture=Q)
+    fresh = ControlSupervisor(Arm(), posture=Q)
     assert fresh.set_mode(HYBRID) == "hybrid"             # before any state: nothing to latch, nothing refused
     assert fresh.setpoint_due(0.0)
 

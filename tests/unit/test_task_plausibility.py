@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from dmp_hfpc.envelope import MotionEnvelope
-from dmp_hfpc.robot import BaxterArm
+from dmp_hfpc.robot import Arm
 from dmp_hfpc.task import learn_task
 from dmp_hfpc.task_executor import TAU_SCALE_RANGE
 from dmp_hfpc.task_plausibility import ImplausibleTask, arm_reach, check_plausible, phase_violation
@@ -26,7 +26,7 @@ def test_the_reach_bounds_every_configuration():
     """No joint configuration puts the tool centre outside the ball (random q within
     the joint limits), and the bound is not loose by more than the straight arm."""
     reach = arm_reach()
-    arm = BaxterArm()
+    arm = Arm()
     rng = np.random.default_rng(0)
     distances = []
     for _ in range(500):

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from dmp_hfpc.ft_sensor import weight_reading
-from dmp_hfpc.robot import BaxterArm
+from dmp_hfpc.robot import Arm
 from dmp_hfpc.task import learn_task
 from dmp_hfpc.task_executor import FORCE_MODES
 from dmp_hfpc.task_run import SETTLE_TIME, TaskRun, to_ns
@@ -26,7 +26,7 @@ def task():
 @pytest.fixture(scope="module")
 def free():
     """The reading of the tool in free space at Q: a contact wrench of zero."""
-    arm = BaxterArm()
+    arm = Arm()
     arm.place(Q)
     return weight_reading(arm.data.oMf[arm.sensor_frame].rotation, arm.tool.mass_below_sensor,
                           arm.tool.com_below_sensor)
@@ -209,7 +209,7 @@ def test_the_log_holds_each_ticks_contact_force_between_setpoints_too(task, free
     push = lambda k: np.array([0.0, 0.0, -0.01 * k, 0.0, 0.0, 0.0])   # N, sensor axes
     _feed(run, times, lambda k: free + push(k))
     log = run.recorder.arrays()
-    arm = BaxterArm()
+    arm = Arm()
     arm.place(Q)
     expected = np.array([arm.contact_wrench(free + push(k))[:3] for k in range(300, 300 + len(log["times"]))])
     np.testing.assert_allclose(log["force"], expected, atol=1e-12)
@@ -236,7 +236,7 @@ def test_the_log_is_arrays_that_replay_to_the_recorder_in_another_process(task, 
     sent = pickle.dumps(log)
     assert len(sent) < 1.2 * sum(v.nbytes for v in vars(log).values() if isinstance(v, np.ndarray)) + 1000
     assert all(isinstance(v, (np.ndarray, tuple, str)) for v in vars(log).values())
-    there = replay(pickle.loads(sent), BaxterArm()).arrays()
+    there = replay(pickle.loads(sent), Arm()).arrays()
     here = run.recorder.arrays()
     assert set(there) == set(here)
     for key in here:

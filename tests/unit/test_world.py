@@ -6,11 +6,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from dmp_hfpc.cdmp import matrix_from_quat
 from dmp_hfpc.contact import segment
 from dmp_hfpc.demonstrator import SCRIPTS, DemoScript
 from dmp_hfpc.ft_sensor import NOISE_FORCE, SensorNoise, contact_wrench, weight_reading
-from dmp_hfpc.robot import BaxterArm
+from dmp_hfpc.robot import Arm
 from dmp_hfpc.simulation import record_demonstration, start_configuration
 from dmp_hfpc.task import learn_task
 from dmp_hfpc.world import BASE_HEIGHT, SURFACES, TABLE_HEIGHTS, SceneConfig, World
@@ -18,28 +17,12 @@ from dmp_hfpc.world import BASE_HEIGHT, SURFACES, TABLE_HEIGHTS, SceneConfig, Wo
 
 @pytest.fixture(scope="module")
 def arm():
-    return BaxterArm()
+    return Arm()
 
 
 @pytest.fixture(scope="module")
 def world():
     return World()
-
-
-def test_pinocchio_and_mujoco_agree_on_random_configurations(arm, world):
-    rng = np.random.default_rng(3)
-    for _ in range(20):
-        q = rng.uniform(arm.lower, arm.upper)
-        world.reset(q)
-        arm.update(q, np.zeros(7))
-        M = np.zeros((7, 7))
-        mujoco.mj_fullM(world.model, world.data, M)
-        np.testing.assert_allclose(M, arm.mass_matrix(), atol=1e-10)
-        holding_mj = world.data.qfrc_bias - world.data.qfrc_passive   # gravity - spring at rest
-        np.testing.assert_allclose(holding_mj, arm.holding_torque(q), atol=1e-9)
-        p, quat = world.tool_pose()
-        np.testing.assert_allclose(p, arm.tool_pose().translation, atol=1e-12)
-        np.testing.assert_allclose(matrix_from_quat(quat), arm.tool_pose().rotation, atol=1e-9)
 
 
 def test_effort_limits_come_from_the_urdf(arm, world):

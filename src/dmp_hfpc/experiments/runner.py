@@ -28,7 +28,7 @@ from ..demonstrator import DemoScript
 from ..dmp import DMPParameters
 from ..execution import metrics
 from ..ft_sensor import SensorNoise
-from ..robot import BaxterArm
+from ..robot import Arm
 from ..simulation import SimSession, execute_task, record_demonstration
 from ..task import Task, learn_task
 from ..task_executor import EXTENSION_PARAMETERS, Extensions, configured_extensions, tau_scale_for
@@ -157,7 +157,7 @@ class Runner:
             raise ValueError(f"setpoint_rate must be in (0, 10000] Hz, got {self.setpoint_rate}")
         if self.evaluation not in SETPOINT_EVALUATIONS:
             raise ValueError(f"setpoint evaluation must be one of {SETPOINT_EVALUATIONS}, got {self.evaluation!r}")
-        self.arm = BaxterArm()
+        self.arm = Arm()
         self._learned: dict = {}
         self._settings = {"config_dir": config_dir, "setpoint_rate": setpoint_rate, "evaluation": evaluation}
 

@@ -8,7 +8,7 @@ from sensor_msgs.msg import JointState
 
 import numpy as np
 
-from dmp_hfpc.robot import ARM_JOINTS, BaxterArm
+from dmp_hfpc.robot import ARM_JOINTS, Arm
 from dmp_hfpc_msgs.msg import JointEffortCommand
 from dmp_hfpc_ros.spinning import spin_events
 
@@ -16,7 +16,7 @@ from dmp_hfpc_ros.spinning import spin_events
 def main() -> None:
     rclpy.init()
     node = Node("hold_controller")
-    arm = BaxterArm()
+    arm = Arm()
     qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
     pub = node.create_publisher(JointEffortCommand, "/hybrid_controller/effort_command", qos)
     cmd = JointEffortCommand()
