@@ -132,6 +132,74 @@ def test_world_frame_projects_the_learned_force(task):
     np.testing.assert_allclose(a.wrench[:3], [0.0, 0.0, -a.force], atol=1e-12)
 
 
+def test_the_world_frame_stays_put_while_the_tool_turns(turning_task):
+    ex = TaskExecutor(turning_task, FORCE_MODES["open_loop"], frame_mode="world")
+    for _ in range(4000):                      # into the slide, the tool turned ~40 deg
+        sp = ex.step(np.zeros(3))
+    assert angle_between(np.array(sp.orientation), np.array((0.0, 1.0, 0.0, 0.0))) > np.deg2rad(20)
+    assert sp.frame == (0.0, 1.0, 0.0, 0.0)
+
+
+def test_ies_beta_may_be_anything_in_the_closed_unit_interval():
+    assert Extensions(ies_beta=0.0).ies_beta == 0.0 and Extensions(ies_beta=1.0).ies_beta == 1.0
+    for bad in (-0.01, 1.01):
+        with pytest.raises(ValueError, match="ies_beta"):
+            Extensions(ies_beta=bad)
+
+
+def test_the_contact_window_is_the_learned_one_in_the_executors_steps(task):
+    """task.window is in sensor samples (SAMPLE_TIME); at 250 Hz it is a quarter as many
+    steps, and a new noise level keeps it."""
+    fast, slow = TaskExecutor(task), TaskExecutor(task, dt=4e-3)
+    assert fast.classifier.window == task.window
+    assert slow.classifier.window == max(1, round(task.window / 4))
+    slow.set_noise_level(0.7)
+    assert slow.classifier.window == max(1, round(task.window / 4))
+
+
+def test_the_configured_alpha_nc_and_epsilon_reach_their_extensions(task):
+    """eq. 13's alpha_nc pulls a goal off g0 back where sigma = 0 (here, before contact),
+    and the push moves epsilon ahead."""
+    ext = replace(FORCE_MODES["ours"], alpha_nc=7.0, epsilon=0.013)
+    ex = TaskExecutor(task, ext)
+    ex.g[0] += 0.01
+    g0x, gx = ex.g0[0], ex.g[0]
+    ex.step(np.zeros(3))
+    assert ex.g[0] == pytest.approx(gx + 7.0 * (g0x - gx) * DT, rel=1e-12)
+    assert ex._push.epsilon == 0.013
+    # eq. 14 reads the gap along the learned contact direction.
+    assert ex._incremental.direction == tuple(ex.phase.contact_direction)
+
+
+@pytest.mark.parametrize("mode", ["phase_halting", "ours"])
+def test_halting_and_the_dynamic_goal_leave_the_in_contact_phase_alone(task, mode):
+    """In contact (pressing 3 N) the phase runs its tau and the goal stays the learned one."""
+    ext = replace(force_mode(mode), alpha_f=4.0)
+    ex = TaskExecutor(task, ext)
+    ex._start_phase(1, np.array(task.phases[1].position.y0), np.zeros(3), task.phases[1].orientation.q0, None,
+                    task.phases[1].force.y0[0])
+    press = np.array([0.0, 0.0, -3.0])
+    for _ in range(task.window + 1):
+        ex.step(press)                      # contact classified
+    for _ in range(50):
+        s, g = ex.s, list(ex.g)
+        ex.step(press)
+        assert ex.s == pytest.approx(s * math.exp(-task.params.alpha_s / ex.tau * DT), rel=1e-12)
+        assert ex.g == g == ex.g0
+
+
+def test_an_incremental_approach_ends_on_s_z_and_the_free_gap_not_on_the_goal_distance(task):
+    """S_z at most SELECTION_DONE and the free dimensions within FREE_GOAL_REACHED end the
+    making-contact phase, though |y - g| along the contact direction is above GOAL_REACHED."""
+    ex, _ = _to_contact(task, FORCE_MODES["ours"], TABLE_Z + 0.03)
+    n = np.array(ex.phase.contact_direction)
+    ex.y = list(np.array(ex.g) + 5e-4 * n)         # 0.5 mm along n: not "reached" by GOAL_REACHED
+    ex.selection_z = 0.005
+    assert math.dist(ex.y, ex.g) > 1e-4 and ex._phase_over()
+    ex.selection_z = 0.02
+    assert not ex._phase_over()
+
+
 def test_halting_axes_and_bad_input(task):
     ext = Extensions().with_halting_axes(["x", "z"])
     assert ext.halting_dims == (True, False, True)
@@ -400,6 +468,12 @@ def test_every_setpoint_field_is_the_primitives_state(turning_task):
                                        np.multiply(sp.angular_velocity, DT), atol=1e-12)
             np.testing.assert_allclose(np.subtract(sp.angular_velocity, prev.angular_velocity),
                                        np.multiply(sp.angular_acceleration, DT), atol=1e-12)
+            # x and y are never halted here (z is), so their scale tau is the same on both ticks.
+            np.testing.assert_allclose(np.subtract(sp.linear_velocity, prev.linear_velocity)[:2],
+                                       np.multiply(sp.linear_acceleration, DT)[:2], atol=1e-15)
+        # The desired wrench: the desired force along C's z, no torque.
+        z = matrix_from_quat(np.array(sp.frame))[:, 2]
+        np.testing.assert_allclose(sp.wrench, [*(sp.force * z), 0.0, 0.0, 0.0], atol=1e-12)
         phase = turning_task.phases[sp.phase_index]
         assert (sp.phase_name, sp.phase_type) == (phase.name, phase.type) and sp.frame == ex.cf.q
         s_z = {"making_contact": ex.selection_z, "in_contact": 0.0, "breaking_contact": 1.0}[sp.phase_type]
@@ -443,10 +517,13 @@ def test_the_free_gap_is_the_distance_across_the_contact_direction(task):
     assert ex._free_gap() == pytest.approx(0.002, rel=1e-9)
 
 
-def test_the_sliding_phase_follows_a_lower_surface(task):
+@pytest.mark.parametrize("phases, goal_offset", [(3, None), (2, None), (3, (0.0, 0.0, -0.03))])
+def test_the_sliding_phase_follows_a_lower_surface(task, phases, goal_offset):
     """After contact 3 cm below the demonstration, the in-contact phase's position goal
-    is 3 cm lower too (along the contact direction, ~z)."""
-    ex, log = run(task, "ours", surface=TABLE_Z - 0.03, max_time=60.0)
+    is 3 cm lower too (along the contact direction, ~z), in a task that ends in contact
+    too; a goal offset that already expected the surface lower is not counted twice."""
+    task = replace(task, phases=task.phases[:phases])
+    ex, log = run(task, "ours", surface=TABLE_Z - 0.03, max_time=60.0, goal_offset=goal_offset)
     sliding = [sp for sp in log if sp.phase_type == "in_contact"]
     assert sliding[-1].position[2] == pytest.approx(task.phases[1].position.goal[2] - 0.03, abs=2e-3)
 
