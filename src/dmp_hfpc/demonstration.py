@@ -49,14 +49,15 @@ class Demonstration:
 
 def from_robot_samples(times: np.ndarray, joint_positions: np.ndarray, wrenches: np.ndarray,
                        arm: Arm | None = None, source: str = "") -> Demonstration:
-    """times (T,) s, joint positions (T, 7) rad (right_s0..right_w2), F/T readings
-    (T, 6) in the sensor convention of ft_sensor.py -> a base-frame Demonstration."""
+    """times (T,) s, joint positions (T, nq) rad (the arm's joints, in its description's
+    order; Baxter's right_s0..right_w2 by default), F/T readings (T, 6) in the sensor
+    convention of ft_sensor.py -> a base-frame Demonstration."""
     times, joint_positions = check_demo(times, joint_positions, "joint positions")
     _, wrenches = check_demo(times, wrenches, "wrenches")
-    if joint_positions.shape[1] != 7 or wrenches.shape[1] != 6:
-        raise ValueError(f"need joint positions (T, 7) and wrenches (T, 6), got {joint_positions.shape}, "
-                         f"{wrenches.shape}")
     arm = arm or Arm()
+    if joint_positions.shape[1] != arm.nq or wrenches.shape[1] != 6:
+        raise ValueError(f"need joint positions (T, {arm.nq}) and wrenches (T, 6), got {joint_positions.shape}, "
+                         f"{wrenches.shape}")
     n = len(times)
     positions, rotations, forces = np.empty((n, 3)), np.empty((n, 3, 3)), np.empty((n, 3))
     for k in range(n):

@@ -25,6 +25,7 @@ from .task import Task
 from .supervisor import COMMAND_TIMEOUT, HOLD, HYBRID, SAFETY_STOP, ControlSupervisor
 from .task_executor import FORCE_MODES, Extensions
 from .task_run import SETPOINT_RATE, TIMEOUT_FACTOR, TaskRun, to_ns
+from .robot_description import RobotDescription
 from .world import SceneConfig, World
 
 DT = 1e-3
@@ -62,14 +63,15 @@ def make_demonstrator(script: DemoScript, world: World) -> Demonstrator:
 
 def record_demonstration(script: DemoScript, cfg: SceneConfig = SceneConfig(),
                          noise: SensorNoise | None = None, world: World | None = None,
-                         arm: Arm | None = None) -> Recording:
-    """Run the script to its end in gravity compensation and return what was sensed."""
-    world = world or World(cfg, noise=noise if noise is not None else SensorNoise())
+                         arm: Arm | None = None, robot: RobotDescription | None = None) -> Recording:
+    """Run the script to its end in gravity compensation and return what was sensed
+    (on the described arm, the default robot's if None, unless a world is given)."""
+    world = world or World(cfg, robot, noise=noise if noise is not None else SensorNoise())
     arm = arm or Arm(world.robot)
     demo = make_demonstrator(script, world)
     world.reset(start_configuration(arm, demo.start_position))
-    n = int(round(demo.duration / DT)) + 1
-    rec = Recording(np.empty(n), np.empty((n, 7)), np.empty((n, 7)), np.empty((n, 7)), np.empty((n, 6)),
+    n, nq = int(round(demo.duration / DT)) + 1, arm.nq
+    rec = Recording(np.empty(n), np.empty((n, nq)), np.empty((n, nq)), np.empty((n, nq)), np.empty((n, 6)),
                     np.empty((n, 3)), np.empty((n, 3)))
     for k in range(n):
         q, dq = world.joint_positions(), world.joint_velocities()
@@ -114,14 +116,14 @@ class SimSession:
     tare, 1.5 Hz low-pass), named start poses, the demonstrator, and the safe hold."""
 
     def __init__(self, cfg: SceneConfig = SceneConfig(), noise: SensorNoise | None = None,
-                 rate: float = 1.0 / DT, cutoff: float = LOWPASS_CUTOFF):
+                 rate: float = 1.0 / DT, cutoff: float = LOWPASS_CUTOFF, robot: RobotDescription | None = None):
         self.noise = noise if noise is not None else SensorNoise()
         self.rate, self.cutoff = rate, cutoff
-        self.arm = Arm()
+        self.arm = Arm(robot)
         self._build(cfg)
 
     def _build(self, cfg: SceneConfig) -> None:
-        self.world = World(cfg, noise=self.noise)
+        self.world = World(cfg, self.arm.robot, noise=self.noise)
         self.lowpass = LowPass(self.rate, self.cutoff)
         self.offset = np.zeros(6)          # tare: subtracted from every reading
         self._recent: deque[np.ndarray] = deque(maxlen=TARE_SAMPLES)
@@ -275,9 +277,9 @@ def execute_task(session: SimSession, task: Task, extensions: Extensions | None 
     oscillate into the force limit within a second of contact (measured here);
     filtered=True reproduces that."""
     extensions = extensions or FORCE_MODES["ours"]
-    run = TaskRun(task, extensions, frame_mode, tau_scale, goal_offset, setpoint_rate, timeout_factor,
-                  evaluation=evaluation)
     arm = session.arm
+    run = TaskRun(task, extensions, frame_mode, tau_scale, goal_offset, setpoint_rate, timeout_factor,
+                  evaluation=evaluation, arm=Arm(arm.robot))
     if start_joints is None:
         first = task.phases[0]
         start = first.position.y0 + (0 if goal_offset is None else goal_offset) + (

@@ -195,7 +195,7 @@ class TaskRun:
         self._recorder = ExecutionRecorder()
         self._replayed = 0                            # ticks of the log already in _recorder
         # Arrays, not Python objects: nothing for the garbage collector to scan in the loop.
-        self._ticks = _Rows({"elapsed": ((), float), "t_ns": ((), np.int64), "q": ((7,), float),
+        self._ticks = _Rows({"elapsed": ((), float), "t_ns": ((), np.int64), "q": ((self.arm.nq,), float),
                              "reading": ((6,), float), "command": ((), np.int64), "command_ns": ((), np.int64)})
         self._commands = _Rows({"row": ((COMMAND_WIDTH,), float)}, capacity=1024)
         self.executor: TaskExecutor | None = None

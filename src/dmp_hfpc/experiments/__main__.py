@@ -1,5 +1,5 @@
 """python -m dmp_hfpc.experiments [--seeds N] [--only NAME ...] [--out DIR] [--workers N | --cluster ADDRESS]
-[--map] [--map-seeds N] [--setpoint-rate HZ] [--evaluation E]"""
+[--map] [--map-seeds N] [--setpoint-rate HZ] [--evaluation E] [--robot NAME]"""
 from __future__ import annotations
 
 import argparse
@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from ..control import SETPOINT_EVALUATIONS
+from ..robot import DEFAULT_ROBOT
 from .catalogue import EXPERIMENTS, STEADY_TOLERANCE
 from .report_writer import write_report
 from .runner import Runner
@@ -48,6 +49,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="setpoints per second of sim time (default: config/dmp_server.yaml's)")
     parser.add_argument("--evaluation", choices=SETPOINT_EVALUATIONS, default=None,
                         help="the setpoint between setpoints (default: config/controller.yaml's)")
+    parser.add_argument("--robot", default=None,
+                        help=f"the arm, a description in config/robots (default: {DEFAULT_ROBOT})")
     args = parser.parse_args(argv)
     names = args.only or list(EXPERIMENTS)
     unknown = [n for n in names if n not in EXPERIMENTS]
@@ -62,8 +65,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.cluster is not None and args.workers != 1:
         parser.error("give --workers or --cluster, not both: a cluster's workers are its own")
     try:
-        runner = Runner(setpoint_rate=args.setpoint_rate, evaluation=args.evaluation)
-    except ValueError as exc:
+        runner = Runner(setpoint_rate=args.setpoint_rate, evaluation=args.evaluation, robot=args.robot)
+    except ValueError as exc:      # DescriptionError is one
         parser.error(str(exc))
     try:
         sweeps = run_experiments([EXPERIMENTS[n] for n in names], args.seeds, runner, args.workers,
@@ -73,7 +76,8 @@ def main(argv: list[str] | None = None) -> int:
     except ClusterError as exc:
         print(f"python -m dmp_hfpc.experiments: {exc}", file=sys.stderr)
         return 2
-    path = write_report(sweeps, args.out, args.seeds, f"Setpoints at {runner.setpoint_rate:g} Hz of sim time, "
+    path = write_report(sweeps, args.out, args.seeds, f"The arm: {runner.robot.name} (config/robots/"
+                        f"{runner.robot.source.name}). Setpoints at {runner.setpoint_rate:g} Hz of sim time, "
                         f"evaluated by the 1 kHz controller with {runner.evaluation!r}", appendix)
     print(f"report: {path}")
     return 0

@@ -28,7 +28,8 @@ from ..demonstrator import DemoScript
 from ..dmp import DMPParameters
 from ..execution import metrics
 from ..ft_sensor import SensorNoise
-from ..robot import Arm
+from ..robot import DEFAULT_ROBOT, Arm
+from ..robot_description import load_description
 from ..simulation import SimSession, execute_task, record_demonstration
 from ..task import Task, learn_task
 from ..task_executor import EXTENSION_PARAMETERS, Extensions, configured_extensions, tau_scale_for
@@ -140,8 +141,9 @@ class Runner:
     """Runs trials; demonstrations and learned tasks are cached per (script, scene)."""
 
     def __init__(self, config_dir: Path = CONFIG_DIR, setpoint_rate: float | None = None,
-                 evaluation: str | None = None):
-        """setpoint_rate (Hz) and evaluation ("hold" | "extrapolate") override the config's."""
+                 evaluation: str | None = None, robot: str | None = None):
+        """setpoint_rate (Hz) and evaluation ("hold" | "extrapolate") override the config's;
+        robot names a description in config/robots (the default robot's if None)."""
         self.gains = configured_gains(config_dir)
         controller = node_parameters("controller.yaml", "hybrid_controller", config_dir)
         # The motion envelope as the controller node reads it.
@@ -157,9 +159,11 @@ class Runner:
             raise ValueError(f"setpoint_rate must be in (0, 10000] Hz, got {self.setpoint_rate}")
         if self.evaluation not in SETPOINT_EVALUATIONS:
             raise ValueError(f"setpoint evaluation must be one of {SETPOINT_EVALUATIONS}, got {self.evaluation!r}")
-        self.arm = Arm()
+        self.robot = load_description(robot if robot is not None else DEFAULT_ROBOT)
+        self.arm = Arm(self.robot)
         self._learned: dict = {}
-        self._settings = {"config_dir": config_dir, "setpoint_rate": setpoint_rate, "evaluation": evaluation}
+        self._settings = {"config_dir": config_dir, "setpoint_rate": setpoint_rate, "evaluation": evaluation,
+                          "robot": robot}
 
     def settings(self) -> dict:
         """The arguments that build a Runner like this one (for worker processes)."""
@@ -176,7 +180,7 @@ class Runner:
     def learned(self, setup: Setup) -> tuple[Task, Demonstration]:
         key = (setup.script, setup.demo_scene)
         if key not in self._learned:
-            rec = record_demonstration(setup.script, setup.demo_scene, noise=SensorNoise(seed=0))
+            rec = record_demonstration(setup.script, setup.demo_scene, noise=SensorNoise(seed=0), robot=self.robot)
             demo = rec.demonstration(self.arm, source=f"{setup.script.task} on {setup.demo_scene}")
             task = learn_task(setup.script.task, demo, DMPParameters(alpha_z=self.alpha_z, n_basis=self.n_basis))
             self._learned[key] = (task, demo)
@@ -188,7 +192,7 @@ class Runner:
         sim = self.sim
         noise = SensorNoise(float(sim["noise_force"]), float(sim["noise_torque"]), np.array(sim["bias"], float),
                             seed=perturbation.seed)
-        session = SimSession(scene, noise=noise, cutoff=float(sim["filter_cutoff"]))
+        session = SimSession(scene, noise=noise, cutoff=float(sim["filter_cutoff"]), robot=self.robot)
         tau_scale = 1.0 if condition.tau is None else tau_scale_for(task, condition.tau)
         start = time.perf_counter()
         # The sensor is tared in free space before each run, as the graph's demo does.
