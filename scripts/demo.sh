@@ -8,7 +8,8 @@
 # process (default: the 1 kHz loop's three nodes composed in one, scripts/graph.sh).
 # --foxglove also starts the live view (scripts/viz.sh): open the Foxglove app, connect
 # to ws://localhost:8765 and import config/foxglove_layout.json; the view is recorded
-# into OUTPUT_DIR/live_view.mcap, which the same layout opens afterwards.
+# into OUTPUT_DIR/live_view.mcap, which the same layout opens afterwards.  --robot NAME
+# runs it on another arm (a description in config/robots: panda, ur5; default baxter).
 # In realtime mode the 1 kHz process asks for what the machine grants of SCHED_FIFO
 # and polling idle CPUs (realtime_priority, cpu_dma_latency: dmp_hfpc_ros/scheduling.py).
 set -uo pipefail
@@ -16,16 +17,22 @@ ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 MODE=lockstep
 TOPOLOGY=()
 FOXGLOVE=0
+ROBOT=()
 ARGS=()
+expect_robot=0
 for arg in "$@"; do
+    if [ "$expect_robot" = 1 ]; then ROBOT=(-p "robot:=$arg"); expect_robot=0; continue; fi
     case "$arg" in
+        --robot) expect_robot=1 ;;
+        --robot=*) ROBOT=(-p "robot:=${arg#--robot=}") ;;
         --realtime) MODE=realtime ;;
         --separate) TOPOLOGY=(--separate) ;;
         --foxglove) FOXGLOVE=1 ;;
-        -*) echo "usage: demo.sh [--realtime] [--separate] [--foxglove] [OUTPUT_DIR]" >&2; exit 2 ;;
+        -*) echo "usage: demo.sh [--realtime] [--separate] [--foxglove] [--robot NAME] [OUTPUT_DIR]" >&2; exit 2 ;;
         *) ARGS+=("$arg") ;;
     esac
 done
+[ "$expect_robot" = 1 ] && { echo "demo.sh: --robot needs a name (config/robots/<name>.yaml)" >&2; exit 2; }
 set -- "${ARGS[@]+"${ARGS[@]}"}"
 bash "$ROOT/scripts/setup.sh" || exit 1
 # shellcheck disable=SC1091
@@ -41,13 +48,13 @@ if [ "$MODE" = realtime ]; then
     read -r -a SCHEDULING <<<"$(python -m dmp_hfpc_ros.scheduling)"
 fi
 echo "demo.sh: the graph in $MODE mode${TOPOLOGY[*]:+, one process per node}${SCHEDULING[*]:+ (${SCHEDULING[*]})}; output in $OUT"
-"$ROOT/scripts/graph.sh" "${TOPOLOGY[@]+"${TOPOLOGY[@]}"}" -p surface:=sandpaper -p start_pose:=slide -p mode:="$MODE" \
+"$ROOT/scripts/graph.sh" "${TOPOLOGY[@]+"${TOPOLOGY[@]}"}" -p surface:=sandpaper -p start_pose:=slide -p mode:="$MODE" "${ROBOT[@]+"${ROBOT[@]}"}" \
     "${SCHEDULING[@]+"${SCHEDULING[@]}"}" &
 GRAPH=$!
 VIEW=
 if [ "$FOXGLOVE" = 1 ]; then
     rm -f "$OUT/live_view.mcap"
-    "$ROOT/scripts/viz.sh" -p mcap_path:="$OUT/live_view.mcap" >"$DMP_HFPC_GRAPH_LOGS/viz.log" 2>&1 &
+    "$ROOT/scripts/viz.sh" -p mcap_path:="$OUT/live_view.mcap" "${ROBOT[@]+"${ROBOT[@]}"}" >"$DMP_HFPC_GRAPH_LOGS/viz.log" 2>&1 &
     VIEW=$!
     echo "demo.sh: live view: open Foxglove, connect to ws://localhost:8765, import $ROOT/config/foxglove_layout.json"
 fi

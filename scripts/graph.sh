@@ -6,7 +6,8 @@
 # current directory (bags/, tasks/ and logs/ are created there).  Ctrl-C or SIGTERM
 # stops every node (with SIGTERM, which rclpy handles: a backgrounded script ignores
 # SIGINT); a process that dies takes the others down.  Extra arguments go to the
-# simulator (e.g. -p surface:=sandpaper -p mode:=realtime).
+# simulator (e.g. -p surface:=sandpaper -p mode:=realtime); -p robot:=NAME (an arm in
+# config/robots) goes to every node.
 set -uo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 SEPARATE=0
@@ -33,6 +34,13 @@ trap stop INT TERM EXIT
 # In realtime the simulator does not wait for anyone, so neither does the controller.
 controller_args=()
 case " $* " in *" mode:=realtime "*) controller_args=(-p sync_setpoints:=false) ;; esac
+# The arm (-p robot:=NAME, a description in config/robots) is every node's.
+robot_args=()
+previous=""
+for arg in "$@"; do
+    case "$previous $arg" in "-p robot:="*) robot_args=(-p "$arg") ;; esac
+    previous="$arg"
+done
 # Separate, the controller's process is a 1 kHz loop too: it gets the same SCHED_FIFO priority.
 if [ "$SEPARATE" = 1 ]; then
     previous=""
@@ -43,13 +51,14 @@ if [ "$SEPARATE" = 1 ]; then
 fi
 if [ "$SEPARATE" = 1 ]; then
     "$ROOT/scripts/sim.sh" "$@" >"$LOGS/sim.log" 2>&1 & pids+=($!)
-    "$ROOT/scripts/controller.sh" "${controller_args[@]}" >"$LOGS/controller.log" 2>&1 & pids+=($!)
-    "$ROOT/scripts/dmp_server.sh" >"$LOGS/dmp_server.log" 2>&1 & pids+=($!)
-    "$ROOT/scripts/recorder.sh" >"$LOGS/recorder.log" 2>&1 & pids+=($!)
+    "$ROOT/scripts/controller.sh" "${controller_args[@]+"${controller_args[@]}"}" "${robot_args[@]+"${robot_args[@]}"}" \
+        >"$LOGS/controller.log" 2>&1 & pids+=($!)
+    "$ROOT/scripts/dmp_server.sh" "${robot_args[@]+"${robot_args[@]}"}" >"$LOGS/dmp_server.log" 2>&1 & pids+=($!)
+    "$ROOT/scripts/recorder.sh" "${robot_args[@]+"${robot_args[@]}"}" >"$LOGS/recorder.log" 2>&1 & pids+=($!)
     echo "[graph] up: sim ${pids[0]}, controller ${pids[1]}, dmp_server ${pids[2]}, recorder ${pids[3]}; logs in $LOGS"
 else
     "$ROOT/scripts/loop.sh" "$@" "${controller_args[@]}" >"$LOGS/loop.log" 2>&1 & pids+=($!)
-    "$ROOT/scripts/recorder.sh" >"$LOGS/recorder.log" 2>&1 & pids+=($!)
+    "$ROOT/scripts/recorder.sh" "${robot_args[@]+"${robot_args[@]}"}" >"$LOGS/recorder.log" 2>&1 & pids+=($!)
     echo "[graph] up: loop (sim, controller, dmp_server) ${pids[0]}, recorder ${pids[1]}; logs in $LOGS"
 fi
 wait -n "${pids[@]}"

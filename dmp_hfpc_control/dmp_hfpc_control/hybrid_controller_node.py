@@ -46,11 +46,12 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from dmp_hfpc.control import GAIN_NAMES, SETPOINT_EVALUATIONS, HybridCommandSet, HybridGains
 from dmp_hfpc.envelope import ENVELOPE_NAMES, MotionEnvelope
-from dmp_hfpc.robot import ARM_JOINTS, Arm
+from dmp_hfpc.robot import Arm
 from dmp_hfpc.supervisor import SETTABLE_MODES, ControlSupervisor, TickResult
 from dmp_hfpc_msgs.msg import ControllerState, HybridCommand, JointEffortCommand, Workspace
 from dmp_hfpc_msgs.srv import SetControlMode
 from std_msgs.msg import Float64MultiArray
+from dmp_hfpc_ros.robot_parameter import declare_robot
 from dmp_hfpc_ros.conversions import command_from_msg, decode, set_wrench, stamp_from_ns, stamp_ns
 from dmp_hfpc_ros.liveliness import announcing
 from dmp_hfpc_ros.pairing import STATE_INPUTS, StatePairing, subscribe_state_input
@@ -85,7 +86,8 @@ class HybridControllerNode(Node):
         self.declare_parameter("setpoint_evaluation", "extrapolate")
         self.declare_parameter("support_surface", Parameter.Type.DOUBLE_ARRAY)
         self.declare_parameter("effort_command_topic", "")
-        self.declare_parameter("effort_command_joints", list(ARM_JOINTS))
+        self.robot = declare_robot(self)
+        self.declare_parameter("effort_command_joints", list(self.robot.joints))
         if not local:                  # composed, the process is the simulator's to schedule
             declare_scheduling(self)
         gains = HybridGains.from_parameters({n: self.get_parameter(n).value for n in GAIN_NAMES})
@@ -95,7 +97,7 @@ class HybridControllerNode(Node):
         evaluation = str(self.get_parameter("setpoint_evaluation").value)
         if evaluation not in SETPOINT_EVALUATIONS:
             raise ValueError(f"setpoint_evaluation must be one of {SETPOINT_EVALUATIONS}, got {evaluation!r}")
-        self.arm = Arm()
+        self.arm = Arm(self.robot)
         envelope = MotionEnvelope.from_parameters({n: self.get_parameter(n).value for n in ENVELOPE_NAMES})
         self.supervisor = ControlSupervisor(self.arm, gains, command_timeout=float(
             self.get_parameter("command_timeout").value), mode=SETTABLE_MODES[initial], evaluation=evaluation,
@@ -132,7 +134,7 @@ class HybridControllerNode(Node):
         self._reading = np.zeros(6)               # the last finite reading
         self._state = ControllerState()
         self._effort = JointEffortCommand()
-        self._effort.name = list(ARM_JOINTS)
+        self._effort.name = list(self.robot.joints)
         self._index = None
         self._last_state_wall = None
         self._last_q = None
@@ -150,19 +152,19 @@ class HybridControllerNode(Node):
 
     def _effort_array_output(self, qos):
         """The ros2_control output (publisher, index of each of effort_command_joints in
-        ARM_JOINTS), or (None, None) without an effort_command_topic; ValueError for a
+        the robot's joints), or (None, None) without an effort_command_topic; ValueError for a
         joint list that is not the arm's joints, each once."""
         topic = str(self.get_parameter("effort_command_topic").value)
         if not topic:
             return None, None
         joints = list(self.get_parameter("effort_command_joints").value)
-        if sorted(joints) != sorted(ARM_JOINTS):
-            raise ValueError(f"effort_command_joints must name the arm's joints {list(ARM_JOINTS)} once each, "
+        if sorted(joints) != sorted(self.robot.joints):
+            raise ValueError(f"effort_command_joints must name the arm's joints {list(self.robot.joints)} once each, "
                              f"in the effort controller's order; got {joints}")
         self._effort_array = Float64MultiArray()
         self.get_logger().info(f"torques also on {topic} (std_msgs/Float64MultiArray, joints {joints})")
         return (self.create_publisher(Float64MultiArray, topic, qos),
-                np.array([ARM_JOINTS.index(n) for n in joints]))
+                np.array([self.robot.joints.index(n) for n in joints]))
 
     def _publish_effort_array(self, tau: np.ndarray) -> None:
         if self.pub_effort_array is not None and self.pub_effort_array.get_subscription_count():
@@ -249,9 +251,9 @@ class HybridControllerNode(Node):
     def _joint_arrays(self, msg):
         if self._index is None or len(self._index) != len(msg.name):
             where = {n: i for i, n in enumerate(msg.name)}
-            if not all(n in where for n in ARM_JOINTS):
+            if not all(n in where for n in self.robot.joints):
                 return None
-            self._index = [where[n] for n in ARM_JOINTS]
+            self._index = [where[n] for n in self.robot.joints]
         q = np.array(msg.position)[self._index]
         dq = np.array(msg.velocity)[self._index] if len(msg.velocity) == len(msg.name) else np.zeros(7)
         return q, dq
@@ -266,7 +268,7 @@ class HybridControllerNode(Node):
 
     def answer_state(self, t_ns: int, q: np.ndarray, dq: np.ndarray, reading: np.ndarray) -> TickResult:
         """In process (local): the torques for the state stamped t_ns (ns) with joints q,
-        dq (7,) in ARM_JOINTS order and the raw F/T reading (6,), sensor axes."""
+        dq (nq,) in the robot's joint order and the raw F/T reading (6,), sensor axes."""
         return self._tick(t_ns, q, dq, self._keep_finite(reading), time.perf_counter())
 
     def _tick(self, t_ns: int, q: np.ndarray, dq: np.ndarray, reading: np.ndarray, start: float) -> TickResult:

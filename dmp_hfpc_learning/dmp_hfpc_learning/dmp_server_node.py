@@ -43,7 +43,8 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from dmp_hfpc.demonstration import load_bag
 from dmp_hfpc.dmp import DMPParameters
-from dmp_hfpc.robot import ARM_JOINTS, Arm
+from dmp_hfpc.robot import Arm
+from dmp_hfpc.robot_description import RobotDescription
 from dmp_hfpc.supervisor import MODE_NAMES
 from dmp_hfpc.task import learn_task, load_task, save_task, task_file
 from dmp_hfpc.task_executor import EXTENSION_PARAMETERS, Extensions, configured_extensions, tau_scale_for
@@ -55,18 +56,25 @@ from dmp_hfpc_msgs.srv import ExecuteTask, LearnTask, ListTasks, SetControlMode
 from dmp_hfpc_ros.conversions import PHASE_TYPE_CODES, decode, fill_command, stamp_from_ns, stamp_from_seconds, stamp_ns
 from dmp_hfpc_ros.liveliness import LEASE, Watch, announcing
 from dmp_hfpc_ros.pairing import STATE_INPUTS, StatePairing, subscribe_state_input
+from dmp_hfpc_ros.robot_parameter import declare_robot
 from dmp_hfpc_ros.service_guard import Answers
 from dmp_hfpc_ros.spinning import STOP_POLL, init, running, spin_events
 
 
 def learn_from_bag(bag_path: str, name: str, params: DMPParameters, wrench_topic: str,
-                   start_time: float = 0.0):
-    """Segment the bag's demonstration (from start_time, s of its stamps), learn the
-    task (dmp_hfpc.task.Task) and check its rollout (ImplausibleTask); in the worker."""
-    demo = load_bag(bag_path, wrench_topic=wrench_topic, arm=Arm(), start_time=start_time)
+                   start_time: float = 0.0, robot: RobotDescription | None = None):
+    """Segment the bag's demonstration (from start_time, s of its stamps) on the described
+    arm, learn the task (dmp_hfpc.task.Task) and check its rollout (ImplausibleTask); in
+    the worker."""
+    demo = load_bag(bag_path, wrench_topic=wrench_topic, arm=Arm(robot), start_time=start_time)
     task = learn_task(name, demo, params, metadata={"source": bag_path, "start_time": start_time})
-    check_plausible(task)
+    check_plausible(task, reach=arm_reach(robot))
     return task
+
+
+def check_task(task, tau_scale: float, name: str, robot: RobotDescription | None = None) -> None:
+    """check_plausible within the described arm's reach; in the worker."""
+    check_plausible(task, tau_scale, name, reach=arm_reach(robot))
 
 
 def leave_loop_scheduling(cpus: set[int]) -> None:
@@ -142,7 +150,8 @@ class DmpServer(Node):
         self.run: Run | None = None
         # The runs' arm model, built once: parsing the URDF holds the GIL ~13 ms, a stall
         # of the composed 1 kHz loop if it were done at each execute.
-        self.arm = Arm()
+        self.robot = declare_robot(self)
+        self.arm = Arm(self.robot)
         self.latest_time = 0.0                    # s, the newest state's stamp
         self._pairing = StatePairing()
         self._index = None
@@ -223,14 +232,14 @@ class DmpServer(Node):
             if reading is not None and run is not None and not run.task_run.finished and self.latest_time >= run.start:
                 if self._index is None or len(self._index) != len(msg.name):
                     try:
-                        self._index = [list(msg.name).index(n) for n in ARM_JOINTS]
+                        self._index = [list(msg.name).index(n) for n in self.robot.joints]
                     except ValueError:
                         self._finish(run, "error", "joint states lack the right-arm joints")
                         return
                 self._tick(run, stamp, np.array(msg.position)[self._index], reading)
 
     def tick_state(self, t_ns: int, q: np.ndarray, reading: np.ndarray) -> None:
-        """In process (local): the state stamped t_ns (ns), joints q (7,) in ARM_JOINTS
+        """In process (local): the state stamped t_ns (ns), joints q (nq,) in the robot's joint order
         order, raw F/T reading (6,), sensor axes."""
         self.latest_time = t_ns * 1e-9
         run = self.run
@@ -295,7 +304,7 @@ class DmpServices(Node):
         subscriptions lose meanwhile is old states (StatePairing hands those out without
         a reading)."""
         try:
-            self._start_worker().submit(arm_reach).result(timeout=WORKER_START_TIMEOUT)
+            self._start_worker().submit(arm_reach, self.server.robot).result(timeout=WORKER_START_TIMEOUT)
         except Exception as exc:  # noqa: BLE001 - any failure to start is reported the same way
             self.get_logger().error(f"the worker process did not start within {WORKER_START_TIMEOUT:.0f} s "
                                     f"({type(exc).__name__}: {exc}): learn and execute will fail until it does")
@@ -313,7 +322,7 @@ class DmpServices(Node):
         info = path.stat()
         key = (str(path), info.st_mtime_ns, info.st_size, tau_scale)
         if key not in self._plausible:
-            self.run_in_worker(check_plausible, task, tau_scale, name)
+            self.run_in_worker(check_task, task, tau_scale, name, self.server.robot)
             self._plausible.add(key)
 
     def run_in_worker(self, fn, *args):
@@ -358,7 +367,7 @@ class DmpServices(Node):
                                  "(LearnTask.overwrite, learn --overwrite) or choose another name")
             params = DMPParameters(alpha_z=float(s.param("alpha_z")), n_basis=int(s.param("n_basis")))
             task = self.run_in_worker(learn_from_bag, request.bag_path, request.task_name, params,
-                                      str(s.param("wrench_topic")), float(request.start_time))
+                                      str(s.param("wrench_topic")), float(request.start_time), s.robot)
             save_task(task, path)
         except (ValueError, OSError) as exc:       # BagError and TaskFormatError are ValueErrors
             response.success, response.message = False, f"learn failed: {exc}"
@@ -484,7 +493,9 @@ class DmpServices(Node):
         path = self.server.log_dir / f"{name}_{datetime.now().strftime('%Y%m%d_%H%M%S_%f')}.npz"
         try:
             # At shutdown the worker is going and the loop has stopped: replay here.
-            m = self.run_in_worker(write_log, log, status, path) if running() else write_log(log, status, path)
+            robot = self.server.robot
+            m = (self.run_in_worker(write_log, log, status, path, robot) if running()
+                 else write_log(log, status, path, robot))
         except (OSError, ValueError) as exc:
             response.message += f" (its log and metrics were not computed: {exc})"
             return

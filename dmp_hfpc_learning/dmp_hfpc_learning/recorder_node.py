@@ -28,7 +28,9 @@ from dmp_hfpc_msgs.srv import SegmentDemonstration, StartRecording, StopRecordin
 
 from dmp_hfpc.contact import WINDOW, segment
 from dmp_hfpc.demonstration import load_bag, save_segments
+from dmp_hfpc.robot import Arm
 from dmp_hfpc_msgs.msg import PhaseInfo
+from dmp_hfpc_ros.robot_parameter import declare_robot
 from dmp_hfpc_ros.service_guard import guarded
 from dmp_hfpc_ros.spinning import init, spin_events
 
@@ -59,6 +61,7 @@ class Recorder(Node):
         self.create_service(SegmentDemonstration, "~/segment", guarded(self, self._on_segment))
         self.declare_parameter("window", WINDOW)
         self.declare_parameter("wrench_topic", "/ft_sensor/wrench")
+        self.arm = Arm(declare_robot(self))        # the segmentation's forces, from the joints and readings
         self.create_timer(float(self.get_parameter("discovery_period").value), self._discover)
 
     # -- services ---------------------------------------------------------
@@ -155,7 +158,7 @@ class Recorder(Node):
 
     def _on_segment(self, request: SegmentDemonstration.Request, response: SegmentDemonstration.Response):
         try:
-            demo = load_bag(request.bag_path, wrench_topic=str(self.get_parameter("wrench_topic").value))
+            demo = load_bag(request.bag_path, wrench_topic=str(self.get_parameter("wrench_topic").value), arm=self.arm)
             window = int(request.window) if request.window > 0 else int(self.get_parameter("window").value)
             segments, mu0, _ = segment(demo.times, demo.forces, request.mu_0 if request.mu_0 > 0 else None, window)
             path = save_segments(request.bag_path, demo, segments, mu0, window)

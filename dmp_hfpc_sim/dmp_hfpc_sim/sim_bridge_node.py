@@ -61,13 +61,13 @@ from std_srvs.srv import Trigger
 
 from dmp_hfpc.demonstrator import DemoScript
 from dmp_hfpc.ft_sensor import SensorNoise
-from dmp_hfpc.robot import ARM_JOINTS
 from dmp_hfpc.simulation import SimSession
 from dmp_hfpc.supervisor import GRAVITY_COMPENSATION, HYBRID, MODE_NAMES
 from dmp_hfpc.world import SceneConfig
 from dmp_hfpc_msgs.action import RunDemonstration as RunDemonstrationAction
 from dmp_hfpc_msgs.msg import ArmState, JointEffortCommand, Workspace
 from dmp_hfpc_msgs.srv import ResetScene, RunDemonstration
+from dmp_hfpc_ros.robot_parameter import declare_robot
 from dmp_hfpc_ros.conversions import decode, efforts_in_order, set_wrench, stamp_from_seconds, stamp_ns
 from dmp_hfpc_ros.pairing import ARM_STATE_TOPIC
 from dmp_hfpc_ros.scheduling import apply_scheduling, declare_scheduling
@@ -120,7 +120,8 @@ class SimBridge(Node):
                             np.array(self._param("bias"), float), int(self._param("seed")))
         cfg = SceneConfig(scene=self._param("scene"), surface=self._param("surface"),
                           table_height=float(self._param("table_height")))
-        self.session = SimSession(cfg, noise, self.rate, float(self._param("filter_cutoff")))
+        self.robot = declare_robot(self)
+        self.session = SimSession(cfg, noise, self.rate, float(self._param("filter_cutoff")), robot=self.robot)
         self.session.reset(start_pose=self._param("start_pose"))
         self.command_timeout = float(self._param("command_timeout"))
         self.lockstep_timeout = float(self._param("lockstep_timeout"))
@@ -166,7 +167,7 @@ class SimBridge(Node):
         self._command = None            # the newest JointEffortCommand, decoded
         self._command_wall = 0.0
         self._controller_mode: int | None = None    # of the newest answer (supervisor's codes)
-        self._index = {name: i for i, name in enumerate(ARM_JOINTS)}
+        self._index = {name: i for i, name in enumerate(self.robot.joints)}
         self.watchdog_trips = 0
         self._epoch = 0             # bumped by every service that replaces the world's state
         self._msgs = self._preallocate()
@@ -193,7 +194,7 @@ class SimBridge(Node):
 
     def _preallocate(self):
         js, arm = JointState(), ArmState()
-        js.name = arm.name = list(ARM_JOINTS)
+        js.name = arm.name = list(self.robot.joints)
         w, wf, c = WrenchStamped(), WrenchStamped(), WrenchStamped()
         w.header.frame_id = wf.header.frame_id = arm.header.frame_id = "ft_sensor"
         c.header.frame_id = "base"
@@ -209,7 +210,7 @@ class SimBridge(Node):
         self._controller_mode = int(self._command.mode)
 
     def _torques(self, msg) -> np.ndarray | None:
-        return None if msg is None else efforts_in_order(msg.name, msg.effort, self._index, len(ARM_JOINTS))
+        return None if msg is None else efforts_in_order(msg.name, msg.effort, self._index, len(self.robot.joints))
 
     # -- the loop ---------------------------------------------------------------------------------
 

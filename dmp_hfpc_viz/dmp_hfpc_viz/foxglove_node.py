@@ -26,9 +26,10 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from dmp_hfpc.live_view import ControllerView, LiveView
-from dmp_hfpc.robot import ARM_JOINTS, Arm
+from dmp_hfpc.robot import Arm
 from dmp_hfpc_msgs.msg import ControllerState, Workspace
 from dmp_hfpc_ros.conversions import decode, rotation_matrix, stamp_ns, wrench_values
+from dmp_hfpc_ros.robot_parameter import declare_robot
 from dmp_hfpc_ros.spinning import init, spin_events
 
 
@@ -48,7 +49,8 @@ class FoxgloveView(Node):
             raise ValueError(f"parameter rate must be a positive number of states per second, got {rate}")
         if mcap_path and Path(mcap_path).exists():
             raise ValueError(f"parameter mcap_path: {mcap_path} exists; the view records into a new file")
-        self.view = LiveView(Arm(), host=host, port=port, period=1.0 / rate, force_scale=force_scale,
+        self.robot = declare_robot(self)
+        self.view = LiveView(Arm(self.robot), host=host, port=port, period=1.0 / rate, force_scale=force_scale,
                              mcap_path=Path(mcap_path) if mcap_path else None)
         self._warned: set[str] = set()
         self._joint_index: dict[str, int] | None = None
@@ -73,13 +75,13 @@ class FoxgloveView(Node):
         names = tuple(msg.name)
         if names != self._names:
             index = {name: i for i, name in enumerate(names)}
-            missing = [j for j in ARM_JOINTS if j not in index]
+            missing = [j for j in self.robot.joints if j not in index]
             self._names, self._joint_index = names, None if missing else index
             if missing:
                 self._warn_once("joints", f"/joint_states lacks the arm's joints {missing}: the links are not shown")
         if self._joint_index is None:
             return
-        q = np.array([msg.position[self._joint_index[j]] for j in ARM_JOINTS])
+        q = np.array([msg.position[self._joint_index[j]] for j in self.robot.joints])
         if not np.all(np.isfinite(q)):
             self._warn_once("nan joints", "a /joint_states message has a non-finite position: not shown")
             return

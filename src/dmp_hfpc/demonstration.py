@@ -18,7 +18,7 @@ import numpy as np
 from .cdmp import check_quaternions, make_continuous, quat_from_matrix
 from .dmp import check_demo
 from .bag import make_typestore, read_messages
-from .robot import ARM_JOINTS, Arm
+from .robot import Arm
 
 
 @dataclass
@@ -106,6 +106,8 @@ def load_bag(bag, joint_topic: str = "/joint_states", wrench_topic: str = "/ft_s
     if not (math.isfinite(start_time) and start_time >= 0.0):
         raise ValueError(f"start_time must be finite and non-negative, got {start_time}")
     start_ns = round(start_time * 1e9)
+    arm = arm or Arm()
+    arm_joints = arm.robot.joints
     joints: dict[int, np.ndarray] = {}
     wrenches: dict[int, np.ndarray] = {}
     for m in read_messages(bag, make_typestore(), [joint_topic, wrench_topic]):
@@ -113,9 +115,9 @@ def load_bag(bag, joint_topic: str = "/joint_states", wrench_topic: str = "/ft_s
         if m.topic == joint_topic:
             names = list(m.msg.name)
             try:
-                idx = [names.index(n) for n in ARM_JOINTS]
+                idx = [names.index(n) for n in arm_joints]
             except ValueError:
-                raise ValueError(f"{joint_topic} in {bag} lacks the right-arm joints {ARM_JOINTS}") from None
+                raise ValueError(f"{joint_topic} in {bag} lacks the arm's joints {list(arm_joints)}") from None
             joints[stamp] = np.asarray(m.msg.position, float)[idx]
         else:
             f, t = m.msg.wrench.force, m.msg.wrench.torque

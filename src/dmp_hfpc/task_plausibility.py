@@ -20,6 +20,7 @@ import numpy as np
 
 from .control import HybridGains
 from .envelope import MotionEnvelope
+from .robot_description import RobotDescription
 from .task import Phase, Task
 
 # s: five of the executor's steps.  The DMPs' slowest time constant (tau / 12.5 for
@@ -40,14 +41,14 @@ class Reach:
     radius: float
 
 
-@lru_cache(maxsize=1)
-def arm_reach() -> Reach:
-    """The Baxter right arm's reach, from its model: a ball about the first joint
-    (right_s0) whose radius is the sum of the joint-to-joint offsets down to the tool
-    centre, a bound no configuration can pass."""
+@lru_cache(maxsize=None)
+def arm_reach(robot: RobotDescription | None = None) -> Reach:
+    """The described arm's reach (the default robot's if None), from its model: a ball
+    about the first joint (Baxter's right_s0) whose radius is the sum of the
+    joint-to-joint offsets down to the tool centre, a bound no configuration can pass."""
     import pinocchio as pin
     from .robot import Arm
-    arm = Arm()
+    arm = Arm(robot)
     model = arm.model
     data = model.createData()
     pin.forwardKinematics(model, data, pin.neutral(model))

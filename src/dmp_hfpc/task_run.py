@@ -38,6 +38,7 @@ from .control import SETPOINT_EVALUATIONS, HybridCommandSet, poses_at
 from .execution import ExecutionRecorder, command_from_setpoint, metrics, position_errors
 from .ft_sensor import contact_wrenches
 from .robot import Arm
+from .robot_description import RobotDescription
 from .task import Task
 from .task_executor import FORCE_MODES, Extensions, Setpoint, TaskExecutor
 
@@ -117,11 +118,11 @@ def replay(log: RunLog, arm: Arm, into: ExecutionRecorder | None = None, start: 
     return recorder
 
 
-def write_log(log: RunLog, status: str, path: Path) -> dict[str, float]:
-    """Replay the log on a new arm model, save it as `path` (npz: the status and the
-    recorder's arrays) and return its execution.metrics; for a host that does this in
-    another process than its loop."""
-    recorder = replay(log, Arm())
+def write_log(log: RunLog, status: str, path: Path, robot: RobotDescription | None = None) -> dict[str, float]:
+    """Replay the log on a new model of the described arm (the default robot's if None),
+    save it as `path` (npz: the status and the recorder's arrays) and return its
+    execution.metrics; for a host that does this in another process than its loop."""
+    recorder = replay(log, Arm(robot))
     m = metrics(recorder)
     path.parent.mkdir(parents=True, exist_ok=True)
     np.savez_compressed(path, status=status, **recorder.arrays())
