@@ -19,13 +19,14 @@ MESSAGE_DATA = 0x01
 
 class FoxgloveClient:
     def __init__(self, url: str, open_timeout: float = 10.0):
-        self.ws = connect(url, subprotocols=SUBPROTOCOLS, open_timeout=open_timeout, max_size=None)
+        self._connection = connect(url, subprotocols=SUBPROTOCOLS, open_timeout=open_timeout, max_size=None)
+        self.ws = self._connection.__enter__()
         self.server_info: dict | None = None
         self.channels: dict[str, dict] = {}              # topic -> the advertised channel
         self._topic_of: dict[int, str] = {}              # subscription id -> topic
 
     def close(self) -> None:
-        self.ws.close()
+        self._connection.__exit__(None, None, None)
 
     def _handle_text(self, frame: str) -> None:
         message = json.loads(frame)

@@ -334,8 +334,11 @@ def main(argv: list[str] | None = None) -> int:
     import argparse
     parser = argparse.ArgumentParser(description="Write the live view's Foxglove layout.")
     parser.add_argument("output", type=Path, help="the layout file to write (JSON)")
+    parser.add_argument("--robot", default=DEFAULT_ROBOT,
+                        help=f"the arm whose link frames it hides, a description in config/robots (default {DEFAULT_ROBOT})")
     args = parser.parse_args(argv)
-    args.output.write_text(json.dumps(json.loads(layout().to_json()), indent=2) + "\n")
+    robot = load_description(args.robot)
+    args.output.write_text(json.dumps(json.loads(layout(robot).to_json()), indent=2) + "\n")
     return 0
 
 
