@@ -81,3 +81,14 @@ def test_the_recording_holds_the_first_state_of_each_period(tmp_path):
     frames = [FrameTransforms.FromString(data) for topic, _, data in messages if topic == TF_TOPIC]
     c_frames = [f.transforms[0] for f in frames if f.transforms[0].child_frame_id == CONSTRAINT_FRAME]
     assert len(c_frames) == 2 and c_frames[0].rotation.x == pytest.approx(1.0)
+
+
+def test_another_arms_layout_hides_its_link_frames_and_follows_its_base(tmp_path):
+    from dmp_hfpc.live_view import main
+    out = tmp_path / "panda.json"
+    assert main([str(out), "--robot", "panda"]) == 0
+    config = json.loads(out.read_text())["content"]["items"][0]["content"]["config"]
+    assert config["followTf"] == "panda_link0"
+    hidden = {k for k, v in config["transforms"].items() if v == {"visible": False}}
+    assert {"frame:panda_link3", "frame:panda_link8", "frame:panda_link0"} <= hidden
+    assert config["transforms"]["frame:constraint_frame"] == {"visible": True}
