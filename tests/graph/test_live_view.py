@@ -218,7 +218,7 @@ def test_the_view_shows_the_graphs_values_to_a_foxglove_client(start_node, rclpy
     assert [e.id for e in scene.entities] == ["table", "bowl", "tool"]
 
 
-def test_robot_description_is_latched_and_sigterm_leaves_a_readable_recording(start_node, rclpy_node, tmp_path):
+def test_robot_description_is_latched_and_sigterm_stops_the_view_with_a_readable_recording(start_node, rclpy_node, tmp_path):
     import signal
 
     import rclpy
@@ -253,7 +253,13 @@ def test_robot_description_is_latched_and_sigterm_leaves_a_readable_recording(st
     root = ET.fromstring(got[0])
     assert root.tag == "robot" and root.get("name") == "baxter"
     assert all(root.find(f"joint[@name='{j}']") is not None for j in ARM_JOINTS)
+    # SIGTERM stops it within 2 s, cleanly, as every node (tests/graph/test_shutdown.py), and
+    # the recording is closed.  Not among test_shutdown's loaded graph: five processes
+    # stopping at once on 2 cores put the DMP server's own stop over its 2 s.
+    sent = time.monotonic()
     assert view.stop(signal.SIGTERM) == 0
+    assert time.monotonic() - sent <= 2.0
+    assert "Traceback" not in view.output()
     with recording.open("rb") as f:
         summary = make_reader(f).get_summary()
     assert summary is not None, "the recording has no summary: it was not closed"

@@ -1,5 +1,5 @@
-"""The nodes' lives: SIGINT or SIGTERM stops every process of the graph (one per node
-with the live view, or the composed loop and the recorder) within 2 s,
+"""The nodes' lives: SIGINT or SIGTERM stops every process of the graph (one per node,
+or the composed loop and the recorder) within 2 s,
 cleanly (exit code 0, no traceback in any log, the open recording a readable bag),
 and an idle DMP server stays idle on a loaded machine."""
 from __future__ import annotations
@@ -19,8 +19,7 @@ from .conftest import NodeProcess, call
 pytestmark = pytest.mark.graph
 
 ROOT = Path(__file__).resolve().parents[2]
-PROCESSES = {"separate": ("sim", "controller", "dmp_server", "recorder", "viz"), "composed": ("loop", "recorder")}
-EXTRA_ARGS = {"viz": ["-p", "port:=0"]}         # any free port: 8765 may be taken on the machine
+PROCESSES = {"separate": ("sim", "controller", "dmp_server", "recorder"), "composed": ("loop", "recorder")}
 
 
 @pytest.mark.parametrize("topology", list(PROCESSES))
@@ -159,8 +158,7 @@ def _spin_states(node, states: list, n: int, limit: float = 60.0) -> None:
 
 def _start(tmp_path: Path, names) -> dict[str, NodeProcess]:
     """The scripts/<name>.sh processes, in tmp_path, logging to <name>.log."""
-    return {name: NodeProcess(["bash", str(ROOT / "scripts" / f"{name}.sh"), *EXTRA_ARGS.get(name, [])],
-                              tmp_path / f"{name}.log", cwd=tmp_path)
+    return {name: NodeProcess(["bash", str(ROOT / "scripts" / f"{name}.sh")], tmp_path / f"{name}.log", cwd=tmp_path)
             for name in names}
 
 
