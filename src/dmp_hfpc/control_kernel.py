@@ -18,7 +18,7 @@ Packed arrays, so that a call passes few arguments (numba checks each):
 - forces (n_forces,): |F| samples the safety stop averages, a ring;
 - counters (int64, 4): the rings' next slot and fill (window, forces);
 - integral (6,): the window's running sum, constraint frame;
-- out (OUT_SIZE,): from the OUT_* offsets, tau (7), pose error, force error, tool
+- out (OUT_SIZE,): from the OUT_* offsets, tau (nq, room for MAX_JOINTS), pose error, force error, tool
   twist (6 each), the setpoint position at this tick, Omega_lin (p_d - p) (3 each),
   saturated, mean |F|.
 """
@@ -40,8 +40,9 @@ SP_POSITION, SP_ROTATION, SP_TWIST, SP_ACCEL, SP_FRAME, SP_SELECTION, SP_WRENCH,
 SETPOINT_SIZE = 46
 G_KP, G_KD, G_KF, G_KV, G_KI, G_NULL_KP, G_NULL_KD, G_DT = 0, 6, 12, 18, 24, 30, 31, 32
 GAINS_SIZE = 33
+MAX_JOINTS = 7             # tau's room in out: an arm of up to this many joints
 OUT_TAU, OUT_ERROR, OUT_FORCE_ERROR, OUT_TWIST, OUT_SETPOINT, OUT_CONTROLLED, OUT_SATURATED, OUT_MEAN_FORCE = \
-    0, 7, 13, 19, 25, 28, 31, 32
+    0, MAX_JOINTS, 13, 19, 25, 28, 31, 32
 OUT_SIZE = 33
 
 
@@ -309,6 +310,8 @@ class CompiledHybridController:
 
     def __init__(self, arm: Arm, gains: HybridGains = HybridGains(), dt: float = 1e-3,
                  posture: np.ndarray | None = None):
+        if arm.nq > MAX_JOINTS:
+            raise ValueError(f"the compiled law packs at most {MAX_JOINTS} joints' torques; this arm has {arm.nq}")
         self.arm, self.gains, self.dt = arm, gains, dt
         self.posture = np.zeros(arm.nq) if posture is None else np.asarray(posture, float)
         self._gains = np.empty(GAINS_SIZE)
@@ -366,7 +369,7 @@ class CompiledHybridController:
             raise ValueError(f"M or J M^-1 J^T is not positive definite: non-finite state? q = {q}")
         o = self._out.copy()
         self.mean_contact_force = float(o[OUT_MEAN_FORCE])
-        return ControlOutput(o[OUT_TAU:OUT_TAU + 7], o[OUT_ERROR:OUT_ERROR + 6], o[OUT_FORCE_ERROR:OUT_FORCE_ERROR + 6],
+        return ControlOutput(o[OUT_TAU:OUT_TAU + arm.nq], o[OUT_ERROR:OUT_ERROR + 6], o[OUT_FORCE_ERROR:OUT_FORCE_ERROR + 6],
                              bool(o[OUT_SATURATED]), self.mean_contact_force > self.gains.force_limit,
                              o[OUT_TWIST:OUT_TWIST + 6], o[OUT_SETPOINT:OUT_SETPOINT + 3],
                              o[OUT_CONTROLLED:OUT_CONTROLLED + 3])

@@ -219,9 +219,8 @@ def build_spec(cfg: SceneConfig = SceneConfig(), robot: RobotDescription | None 
     urdf = robot.urdf_text
     model = pin.buildModelFromXML(urdf)
     base = spec.worldbody.add_body(name="base", pos=[0.0, 0.0, robot.base_height])
-    kinds = {"box": mujoco.mjtGeom.mjGEOM_BOX, "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER}
     for visual in robot.base_visuals:
-        base.add_geom(name=visual.name, type=kinds[visual.type], size=list(visual.size), pos=list(visual.pos),
+        base.add_geom(name=visual.name, type=_GEOM_TYPES[visual.type], size=list(visual.size), pos=list(visual.pos),
                       rgba=list(visual.rgba), contype=0, conaffinity=0)
     bodies = {0: base}
     for j in range(1, model.njoints):
@@ -312,7 +311,10 @@ _ZERO6 = np.zeros(6)
 @njit("float64[::1](float64[:], float64[::1], float64[::1], float64[::1], int64[::1])", cache=True)
 def _clip_into(tau, floor, limit, ctrl, index):
     """tau (n,) clipped to [floor, limit] (n,) (NaN stays NaN, as in numpy), written to
-    ctrl[index] and returned; every physics step."""
+    ctrl[index] and returned; every physics step.  Compiled code does not check its
+    indices, so the lengths are checked here."""
+    if not (floor.shape[0] == limit.shape[0] == index.shape[0] == tau.shape[0]):
+        raise ValueError("torques: one per actuated joint")
     out = np.empty(tau.shape[0])
     for i in range(tau.shape[0]):
         v = tau[i]

@@ -13,6 +13,7 @@ import pytest
 from dmp_hfpc import control_kernel as K
 from dmp_hfpc.control import HybridCommandSet, HybridController, HybridGains
 from dmp_hfpc.robot import Arm
+from dmp_hfpc.robot_description import load_description
 from dmp_hfpc.supervisor import HOLD, HYBRID, SAFETY_STOP, ControlSupervisor
 
 Q = np.array([0.3, -0.5, 0.1, 1.2, 0.0, 0.8, 0.1])
@@ -53,17 +54,22 @@ def random_command(rng, pose: pin.SE3) -> HybridCommandSet:
         ies_beta=rng.choice([None, 0.001, 0.5]))
 
 
-@pytest.mark.parametrize("gains", [HybridGains(ies_beta=0.001),
-                                   HybridGains(integral_window=0.013, force_limit_window=0.004, force_limit=6.0)],
-                         ids=["paper", "short-windows"])
-def test_the_compiled_law_matches_the_reference_tick_by_tick(gains):
+@pytest.mark.parametrize("robot, gains", [
+    ("baxter", HybridGains(ies_beta=0.001)),
+    ("baxter", HybridGains(integral_window=0.013, force_limit_window=0.004, force_limit=6.0)),
+    ("ur5", HybridGains(ies_beta=0.001)),                       # six joints: tau is (6,)
+], ids=["paper", "short-windows", "ur5"])
+def test_the_compiled_law_matches_the_reference_tick_by_tick(robot, gains):
     """2,000 ticks: new setpoints every 7, evaluated at growing ages, random states and
     wrenches, the rings wrapping (short windows), resets, saturation and the stop."""
     rng = np.random.default_rng(1)
-    arms = Arm(), Arm()
-    reference = HybridController(arms[0], gains, posture=Q)
-    compiled = K.CompiledHybridController(arms[1], gains, posture=Q)
-    arms[0].update(Q, np.zeros(7))
+    description = load_description(robot)
+    arms = Arm(description), Arm(description)
+    q0 = Q if robot == "baxter" else np.array(description.ik_seed)
+    n = len(q0)
+    reference = HybridController(arms[0], gains, posture=q0)
+    compiled = K.CompiledHybridController(arms[1], gains, posture=q0)
+    arms[0].update(q0, np.zeros(n))
     cmd = random_command(rng, arms[0].tool_pose())
     saturated = stopped = 0
     for k in range(2000):
@@ -73,8 +79,8 @@ def test_the_compiled_law_matches_the_reference_tick_by_tick(gains):
             reference.reset_integral(), compiled.reset_integral()
         if k % 900 == 899:
             reference.reset_force_limit(), compiled.reset_force_limit()
-        q = Q + rng.normal(0, 0.002, 7)
-        dq = rng.normal(0, 0.05, 7)
+        q = q0 + rng.normal(0, 0.002, n)
+        dq = rng.normal(0, 0.05, n)
         wrench = rng.normal(0, 1.0, 6) * (40.0 if k % 97 < 15 else 1.0)     # bursts trip the stop
         age = (k % 7) * 1e-3
         if k % 211 == 0:

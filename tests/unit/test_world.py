@@ -25,6 +25,16 @@ def world():
     return World()
 
 
+def test_a_torque_vector_of_the_wrong_length_is_refused(world):
+    """The compiled step does not check its indices: a length that is not the arm's joints'
+    is refused before anything is written to MuJoCo's controls."""
+    before = world.data.ctrl.copy()
+    for n in (6, 8):
+        with pytest.raises(ValueError, match="one per actuated joint"):
+            world.step(np.zeros(n))
+    np.testing.assert_array_equal(world.data.ctrl, before)
+
+
 def test_effort_limits_come_from_the_urdf(arm, world):
     np.testing.assert_array_equal(world.effort_limit, arm.effort_limit)
     np.testing.assert_array_equal(world.effort_limit, [50, 50, 50, 50, 15, 15, 15])
