@@ -29,7 +29,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import pinocchio as pin
 from scipy.spatial.transform import Rotation
 
 import foxglove
@@ -42,7 +41,7 @@ from foxglove.messages import (ArrowPrimitive, Color, CubePrimitive, CylinderPri
 from .cdmp import quat_from_matrix
 from .execution import position_errors
 from .robot import DEFAULT_ROBOT, Arm, urdf_joints
-from .robot_description import RobotDescription, load_description, urdf_packages
+from .robot_description import RobotDescription, load_description, resolve_package_uri, urdf_packages
 from .world import SceneConfig
 
 CONSTRAINT_FRAME = "constraint_frame"
@@ -84,21 +83,6 @@ class ControllerView:
     force_desired: float = 0.0
     selection_z: float = 1.0
     position_error: np.ndarray | None = None
-
-
-def resolve_package_uri(uri: str, package_dirs: dict[str, Path]) -> Path | None:
-    """The file a package://<name>/<path> URI names, or None if it names no file inside
-    that package's directory (unknown package, missing file, or a path leaving it)."""
-    if not uri.startswith("package://"):
-        return None
-    name, _, rest = uri[len("package://"):].partition("/")
-    root = package_dirs.get(name)
-    if root is None or not rest:
-        return None
-    path = (root / rest).resolve()
-    if not path.is_relative_to(root.resolve()) or not path.is_file():
-        return None
-    return path
 
 
 def _timestamp(stamp_ns: int) -> Timestamp:
@@ -207,7 +191,7 @@ class LiveView:
         self._send_slow(stamp_ns)
 
     def show_joints(self, stamp_ns: int, q: np.ndarray) -> bool:
-        """The arm's links at q (7,) rad, if the first state in its period. True if shown."""
+        """The arm's links at q (nq,) rad, if the first state in its period. True if shown."""
         if stamp_ns // self.period_ns == self._joints_bin:
             return False
         self._joints_bin = stamp_ns // self.period_ns

@@ -26,7 +26,7 @@ from .ft_sensor import _contact_wrench
 from .robot_description import DescriptionError, RobotDescription, load_description
 
 DEFAULT_ROBOT = "baxter"
-# The graph's arm, until the nodes take a robot parameter: the default description's joints.
+# The default description's joints (the tests that play Baxter's graph name them).
 ARM_JOINTS = load_description(DEFAULT_ROBOT).joints
 
 
@@ -47,8 +47,7 @@ def _arm_model(robot: RobotDescription) -> pin.Model:
         order = [full.names[j] for j in sorted(keep)]
         raise DescriptionError(f"{robot.source}: joints: must be in the URDF's order from the base, {order}")
     locked = [j for j in range(1, full.njoints) if j not in keep]
-    model = pin.buildReducedModel(full, locked, pin.neutral(full))
-    return model
+    return pin.buildReducedModel(full, locked, pin.neutral(full))
 
 
 def sensor_placement(robot: RobotDescription) -> pin.SE3:

@@ -2,7 +2,7 @@
 
 One file per arm, config/robots/<name>.yaml, read by `load_description`.  Its fields
 (m, kg, rad; frames are the URDF's link names):
-- name; urdf: a package://<package>/<path> URI (URDF_PACKAGES) or a file relative to
+- name; urdf: a package://<package>/<path> URI (urdf_packages()) or a file relative to
   the description; remove_links: links (and their joints) taken out of the URDF;
 - joints: the controlled joints, in the order of every joint vector (the URDF's other
   joints are locked at 0); base_frame: the root, the frame everything is expressed in;
@@ -163,15 +163,32 @@ class DescriptionError(ValueError):
     """A robot description that cannot be used; the message names the file and field."""
 
 
+def resolve_package_uri(uri: str, package_dirs: dict[str, Path]) -> Path | None:
+    """The file a package://<name>/<path> URI names, or None if it names no file inside
+    that package's directory (unknown package, missing file, or a path leaving it)."""
+    if not uri.startswith("package://"):
+        return None
+    name, _, rest = uri[len("package://"):].partition("/")
+    root = package_dirs.get(name)
+    if root is None or not rest:
+        return None
+    path = (root / rest).resolve()
+    if not path.is_relative_to(root.resolve()) or not path.is_file():
+        return None
+    return path
+
+
 def _resolve_urdf(uri: str, where: Path, fail) -> Path:
     if uri.startswith("package://"):
-        package, _, rest = uri[len("package://"):].partition("/")
+        package = uri[len("package://"):].partition("/")[0]
         packages = urdf_packages()
         if package not in packages:
             fail("urdf", f"unknown package {package!r} in {uri!r}; known: {sorted(packages)}")
-        path = packages[package] / rest
-    else:
-        path = (where / uri) if not Path(uri).is_absolute() else Path(uri)
+        path = resolve_package_uri(uri, packages)
+        if path is None:
+            fail("urdf", f"{uri!r} names no file inside the package {package!r} ({packages[package]})")
+        return path
+    path = (where / uri) if not Path(uri).is_absolute() else Path(uri)
     if not path.is_file():
         fail("urdf", f"{uri!r} names no file ({path})")
     return path

@@ -9,10 +9,9 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from dmp_hfpc.live_view import (CONSTRAINT_FRAME, FORCES_TOPIC, PLOT_TOPIC, TF_TOPIC, ControllerView, LiveView,
-                                layout, resolve_package_uri)
+from dmp_hfpc.live_view import CONSTRAINT_FRAME, FORCES_TOPIC, PLOT_TOPIC, TF_TOPIC, ControllerView, LiveView, layout
 from dmp_hfpc.robot import Arm
-from dmp_hfpc.robot_description import urdf_packages
+from dmp_hfpc.robot_description import resolve_package_uri, urdf_packages
 
 ROOT = Path(__file__).resolve().parents[2]
 
