@@ -139,13 +139,26 @@ def test_the_view_shows_the_graphs_values_to_a_foxglove_client(start_node, rclpy
         assert channels[SCENE_TOPIC]["schemaName"] == channels[FORCES_TOPIC]["schemaName"] == "foxglove.SceneUpdate"
         assert channels[DESCRIPTION_TOPIC]["schemaName"] == "std_msgs/msg/String"
         client.subscribe(sorted(TOPICS))
-        # Wait until the view is matched with the player's topics before counting what it shows.
-        end = time.monotonic() + WALL_LIMIT
-        while rclpy_node.count_subscribers("/hybrid_controller/state") == 0 or \
-                rclpy_node.count_subscribers("/joint_states") == 0:
-            assert time.monotonic() < end, "the view never subscribed to the graph's topics"
-            player.spin(0.05)
-        player.spin(0.5)
+        # Until the view shows what the player sends (discovery matched both ways), with
+        # warm-up states before the measured ones: one per 50 ms bin, at most 19 of them.
+        warm_up = iter(range(0, 950_000_000, 50_000_000))
+        shown: set[str] = set()                 # "links" (a joint state shown), "plot" (a controller state)
+        while shown != {"links", "plot"}:
+            stamp = next(warm_up, None)
+            assert stamp is not None, f"the view showed only {shown or 'nothing'} of 19 warm-up states"
+            player.joints(stamp)
+            player.state(stamp, np.eye(3), np.zeros(3), 0.0, 1.0, np.zeros(3))
+            end = time.monotonic() + 0.5
+            while time.monotonic() < end:
+                player.spin(0.01)
+                message = client.receive(timeout=0.01)
+                if message is None:
+                    continue
+                topic, _, payload = message
+                if topic == PLOT_TOPIC:
+                    shown.add("plot")
+                elif topic == TF_TOPIC and len(decode(client.channels[topic], payload).transforms) > 1:
+                    shown.add("links")
 
         base_R_C = Rotation.from_euler("xyz", [2.6, 0.3, -0.4]).as_matrix()     # C's z points mostly down
         force_base = -6.0 * base_R_C[:, 2] + np.array([0.5, -0.3, 0.0])
