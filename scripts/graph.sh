@@ -34,21 +34,17 @@ trap stop INT TERM EXIT
 # In realtime the simulator does not wait for anyone, so neither does the controller.
 controller_args=()
 case " $* " in *" mode:=realtime "*) controller_args=(-p sync_setpoints:=false) ;; esac
-# The arm (-p robot:=NAME, a description in config/robots) is every node's.
+# The arm (-p robot:=NAME, a description in config/robots) is every node's; separate,
+# the controller's process is a 1 kHz loop too: it gets the same SCHED_FIFO priority.
 robot_args=()
 previous=""
 for arg in "$@"; do
-    case "$previous $arg" in "-p robot:="*) robot_args=(-p "$arg") ;; esac
+    case "$previous $arg" in
+        "-p robot:="*) robot_args=(-p "$arg") ;;
+        "-p realtime_priority:="*) [ "$SEPARATE" = 1 ] && controller_args+=(-p "$arg") ;;
+    esac
     previous="$arg"
 done
-# Separate, the controller's process is a 1 kHz loop too: it gets the same SCHED_FIFO priority.
-if [ "$SEPARATE" = 1 ]; then
-    previous=""
-    for arg in "$@"; do
-        case "$previous $arg" in "-p realtime_priority:="*) controller_args+=(-p "$arg") ;; esac
-        previous="$arg"
-    done
-fi
 if [ "$SEPARATE" = 1 ]; then
     "$ROOT/scripts/sim.sh" "$@" >"$LOGS/sim.log" 2>&1 & pids+=($!)
     "$ROOT/scripts/controller.sh" "${controller_args[@]+"${controller_args[@]}"}" "${robot_args[@]+"${robot_args[@]}"}" \
