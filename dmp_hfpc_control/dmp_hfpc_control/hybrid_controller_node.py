@@ -41,14 +41,13 @@ import numpy as np
 import pinocchio as pin
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from dmp_hfpc.control import GAIN_NAMES, SETPOINT_EVALUATIONS, HybridCommandSet, HybridGains
 from dmp_hfpc.envelope import ENVELOPE_NAMES, MotionEnvelope
 from dmp_hfpc.robot import Arm
 from dmp_hfpc.supervisor import SETTABLE_MODES, ControlSupervisor, TickResult
-from dmp_hfpc_msgs.msg import ControllerState, HybridCommand, JointEffortCommand, Workspace
+from dmp_hfpc_msgs.msg import ControllerState, HybridCommand, JointEffortCommand
 from dmp_hfpc_msgs.srv import SetControlMode
 from std_msgs.msg import Float64MultiArray
 from dmp_hfpc_ros.robot_parameter import declare_robot
@@ -58,6 +57,7 @@ from dmp_hfpc_ros.pairing import STATE_INPUTS, StatePairing, subscribe_state_inp
 from dmp_hfpc_ros.scheduling import apply_scheduling, declare_scheduling
 from dmp_hfpc_ros.service_guard import guarded
 from dmp_hfpc_ros.spinning import init, spin_events
+from dmp_hfpc_ros.workspace import follow_support_surface
 
 
 _ZERO6 = np.zeros(6)
@@ -84,7 +84,6 @@ class HybridControllerNode(Node):
         self.declare_parameter("sync_setpoints", True)
         self.declare_parameter("sync_timeout", 2.0)
         self.declare_parameter("setpoint_evaluation", "extrapolate")
-        self.declare_parameter("support_surface", Parameter.Type.DOUBLE_ARRAY)
         self.declare_parameter("effort_command_topic", "")
         self.robot = declare_robot(self)
         self.declare_parameter("effort_command_joints", list(self.robot.joints))
@@ -102,16 +101,7 @@ class HybridControllerNode(Node):
         self.supervisor = ControlSupervisor(self.arm, gains, command_timeout=float(
             self.get_parameter("command_timeout").value), mode=SETTABLE_MODES[initial], evaluation=evaluation,
             envelope=envelope)
-        support = self.get_parameter_or("support_surface", None).value
-        if support is not None and len(support):
-            if len(support) != 6:
-                raise ValueError(f"support_surface needs 6 values [x_min, y_min, z_min, x_max, y_max, z_max] "
-                                 f"(m, base), got {list(support)}")
-            self.supervisor.set_support_surface(support[:3], support[3:])
-            self.get_logger().info(f"workspace about the support surface {list(support)} (parameter)")
-        else:
-            self.create_subscription(Workspace, "/sim/workspace", self._on_workspace, QoSProfile(
-                depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        follow_support_surface(self, lambda lower, upper, _: self.supervisor.set_support_surface(lower, upper))
         self.state_timeout = float(self.get_parameter("state_timeout").value)
         self.decimation = max(1, int(self.get_parameter("state_decimation").value))
         qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
@@ -170,16 +160,6 @@ class HybridControllerNode(Node):
         if self.pub_effort_array is not None and self.pub_effort_array.get_subscription_count():
             self._effort_array.data = tau[self._effort_order].tolist()
             self.pub_effort_array.publish(self._effort_array)
-
-    def _on_workspace(self, msg: Workspace) -> None:
-        lo, hi = msg.support_min, msg.support_max
-        try:
-            self.supervisor.set_support_surface([lo.x, lo.y, lo.z], [hi.x, hi.y, hi.z])
-        except ValueError as exc:
-            self.get_logger().error(f"/sim/workspace ignored: {exc}")
-            return
-        self.get_logger().info(f"workspace about the {msg.scene} scene's support surface "
-                               f"[{lo.x:.3f}, {lo.y:.3f}, {lo.z:.3f}]-[{hi.x:.3f}, {hi.y:.3f}, {hi.z:.3f}] m")
 
     def _keep_finite(self, reading: np.ndarray) -> np.ndarray:
         """The reading, or the last finite one if it holds a NaN or inf (logged)."""

@@ -31,6 +31,7 @@ from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from datetime import datetime
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -59,6 +60,7 @@ from dmp_hfpc_ros.pairing import STATE_INPUTS, StatePairing, subscribe_state_inp
 from dmp_hfpc_ros.robot_parameter import declare_robot
 from dmp_hfpc_ros.service_guard import Answers
 from dmp_hfpc_ros.spinning import STOP_POLL, init, running, spin_events
+from dmp_hfpc_ros.workspace import follow_support_surface
 
 
 def learn_from_bag(bag_path: str, name: str, params: DMPParameters, wrench_topic: str,
@@ -72,20 +74,52 @@ def learn_from_bag(bag_path: str, name: str, params: DMPParameters, wrench_topic
     return task
 
 
-def check_task(task, tau_scale: float, name: str, robot: RobotDescription | None = None) -> None:
-    """check_plausible within the described arm's reach; in the worker."""
-    check_plausible(task, tau_scale, name, reach=arm_reach(robot))
+@lru_cache(maxsize=None)
+def _worker_arm(robot: RobotDescription | None) -> Arm:
+    return Arm(robot)
 
 
-def leave_loop_scheduling(cpus: set[int]) -> None:
+def check_task(task, tau_scale: float, name: str, robot: RobotDescription | None = None,
+               q: np.ndarray | None = None, goal_offset: np.ndarray | None = None, support=None) -> None:
+    """check_plausible of a run from the arm at joints q (nq,) (None: the demonstrated
+    start), with goal_offset (3,) m, base, within the described arm's reach and the
+    workspace box about `support` (the support surface's corners, or None); in the worker."""
+    start = None
+    if q is not None:
+        arm = _worker_arm(robot)
+        arm.place(np.asarray(q, float))
+        start = arm.base_p_tool.copy()
+    check_plausible(task, tau_scale, name, start=start, goal_offset=goal_offset, reach=arm_reach(robot),
+                    support=support)
+
+
+PARENT_POLL = 0.2        # s between the worker's looks at whether its server still lives
+
+
+def leave_loop_scheduling(cpus: set[int], parent: int) -> None:
     """The worker's start: learning and a task's rollout check take seconds and tenths
     of a second of CPU, which in the composed loop's process would hold the GIL that the
     1 kHz loop needs.  The worker leaves the loop's scheduling (dmp_hfpc_ros.scheduling),
     which it inherits: the normal scheduler, the CPUs the server started with, and a
-    lower priority, so that the loop keeps its core."""
+    lower priority, so that the loop keeps its core.  It dies with the server (pid
+    `parent`), however that ends: see die_with_parent."""
+    die_with_parent(parent)
     os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
     os.sched_setaffinity(0, cpus)
     os.nice(10)
+
+
+def die_with_parent(parent: int) -> None:
+    """End this process when `parent` ends, a SIGKILL included: a daemon thread sees us
+    reparented (another parent pid) within PARENT_POLL.  (The kernel's parent-death
+    signal would fire when the thread that started us ends, not the process.)  With the
+    worker gone, multiprocessing's resource tracker, which waits for its last user,
+    exits too."""
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(PARENT_POLL)
+        os._exit(1)
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
 
 
 def phase_infos(task) -> list[PhaseInfo]:
@@ -153,6 +187,9 @@ class DmpServer(Node):
         self.robot = declare_robot(self)
         self.arm = Arm(self.robot)
         self.latest_time = 0.0                    # s, the newest state's stamp
+        self._latest_joints = None                # the newest state's JointState (topics) or q (nq,) (in process)
+        self.support = None                       # the support surface's corners (3,), (3,), base, m; None: unknown
+        follow_support_surface(self, lambda lower, upper, _: setattr(self, "support", (lower, upper)))
         self._pairing = StatePairing()
         self._index = None
         self._msg = HybridCommand()
@@ -228,6 +265,7 @@ class DmpServer(Node):
             self._pairing.pop_first()
             stamp, msg, reading = first
             self.latest_time = stamp * 1e-9
+            self._latest_joints = msg
             run = self.run
             if reading is not None and run is not None and not run.task_run.finished and self.latest_time >= run.start:
                 if self._index is None or len(self._index) != len(msg.name):
@@ -242,9 +280,21 @@ class DmpServer(Node):
         """In process (local): the state stamped t_ns (ns), joints q (nq,) in the robot's joint order
         order, raw F/T reading (6,), sensor axes."""
         self.latest_time = t_ns * 1e-9
+        self._latest_joints = q
         run = self.run
         if run is not None and not run.task_run.finished and self.latest_time >= run.start:
             self._tick(run, t_ns, q, reading)
+
+    def latest_q(self) -> np.ndarray | None:
+        """The newest state's joints (nq,) rad in the robot's order, or None before one (or
+        when it lacks the robot's joints)."""
+        joints = self._latest_joints
+        if joints is None or isinstance(joints, np.ndarray):
+            return None if joints is None else joints.copy()
+        names = list(joints.name)
+        if not all(n in names for n in self.robot.joints):
+            return None
+        return np.array([joints.position[names.index(n)] for n in self.robot.joints], float)
 
     def _tick(self, run: Run, stamp: int, q: np.ndarray, reading: np.ndarray) -> None:
         """One tick of the run for the state stamped `stamp` (ns)."""
@@ -295,7 +345,6 @@ class DmpServices(Node):
         self.answers.serve(self, ListTasks, "/dmp_server/list_tasks", self._on_list, callback_group=group)
         self._worker: ProcessPoolExecutor | None = None
         self._worker_lock = threading.Lock()
-        self._plausible: set[tuple] = set()      # (path, mtime ns, size, tau_scale) checked already
 
     def warm_worker(self) -> None:
         """Start the worker and wait for its imports (2-3 s), before the services answer
@@ -313,17 +362,9 @@ class DmpServices(Node):
         with self._worker_lock:
             if self._worker is None:
                 self._worker = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"),
-                                                   initializer=leave_loop_scheduling, initargs=(self.server.cpus,))
+                                                   initializer=leave_loop_scheduling,
+                                                   initargs=(self.server.cpus, os.getpid()))
             return self._worker
-
-    def check_task_file(self, path: Path, task, tau_scale: float, name: str) -> None:
-        """ImplausibleTask unless the task file's rollout at tau_scale is plausible;
-        checked once per version of the file."""
-        info = path.stat()
-        key = (str(path), info.st_mtime_ns, info.st_size, tau_scale)
-        if key not in self._plausible:
-            self.run_in_worker(check_task, task, tau_scale, name, self.server.robot)
-            self._plausible.add(key)
 
     def run_in_worker(self, fn, *args):
         """fn(*args) in the worker process (leave_loop_scheduling), started at the first
@@ -443,8 +484,10 @@ class DmpServices(Node):
                                      f"(known: {[p.stem for p in sorted(s.task_dir.glob('*.json'))]})")
                 task = load_task(path)
                 tau_scale = tau_scale_for(task, float(request.tau))
-                self.check_task_file(path, task, tau_scale, request.task_name)   # a file may have been edited
                 offset = np.array([request.goal_offset.x, request.goal_offset.y, request.goal_offset.z])
+                # The run's rollout, from where the arm is, with its offset, before anything moves.
+                self.run_in_worker(check_task, task, tau_scale, request.task_name, s.robot, s.latest_q(), offset,
+                                   s.support)
                 ext = s.extensions(request.force_mode, list(request.halting_dimensions))
                 task_run = TaskRun(task, ext, request.frame_mode or "learned", tau_scale, offset,
                                    float(s.param("setpoint_rate")), float(s.param("timeout_factor")), arm=s.arm)

@@ -340,6 +340,7 @@ def _write_nan_bag(path):
 
 def test_execute_errors(learned, node):
     from dmp_hfpc_msgs.srv import ExecuteTask
+    from geometry_msgs.msg import Vector3
     r = call(node, ExecuteTask, "/dmp_server/execute", ExecuteTask.Request(task_name="never_learned"))
     assert not r.success and "unknown task" in r.message and "learn it first" in r.message
     r = call(node, ExecuteTask, "/dmp_server/execute", ExecuteTask.Request(task_name=TASK, force_mode="magic"))
@@ -351,6 +352,15 @@ def test_execute_errors(learned, node):
     for tau in (float("nan"), -1.0, 0.05, 1e6):
         r = call(node, ExecuteTask, "/dmp_server/execute", ExecuteTask.Request(task_name=TASK, tau=tau))
         assert not r.success and f"tau {tau} s refused" in r.message and "times that" in r.message, r.message
+    # The probe's goal offsets (5 m along x, 5 m down), from hold: the run's own rollout,
+    # from where the arm is, is refused before anything moves (before: the tool moved
+    # 17.5 and 21 mm, at up to 0.42 m/s, until the envelope stopped it).
+    for offset in ((5.0, 0.0, 0.0), (0.0, 0.0, -5.0)):
+        r = call(node, ExecuteTask, "/dmp_server/execute",
+                 ExecuteTask.Request(task_name=TASK, goal_offset=Vector3(x=offset[0], y=offset[1], z=offset[2])))
+        assert not r.success and re.search(r"execute refused: task 'slide' is not plausible: phase 'making_contact' "
+                                           r"\(making_contact\) at t = \d+\.\d\d s: .*beyond the arm's reach.*goal "
+                                           r"offset .*from the tool at", r.message), r.message
 
 
 @pytest.mark.timeout(ONE_RUN + 100)

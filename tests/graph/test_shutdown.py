@@ -172,3 +172,41 @@ def _set_mode_once_a_state_came(node, mode: int, limit: float = 60.0) -> float:
         assert time.monotonic() < end, "the controller never got a state"
         time.sleep(0.2)
     return end
+
+
+def _children(pid: int) -> list[int]:
+    """The live processes whose parent is pid (from /proc)."""
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue                                          # gone meanwhile
+        if int(fields[1]) == pid and fields[0] != "Z":
+            out.append(int(stat.parent.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def test_the_servers_worker_dies_with_it_on_sigkill(start_node, rclpy_node, tmp_path):
+    """kill -9 of the DMP server's process alone (not its group): its learning worker
+    (about 300 MB) and multiprocessing's resource tracker end too, instead of running
+    on without a parent until killed by hand."""
+    import os
+    from dmp_hfpc_msgs.srv import ListTasks
+    server = start_node(["bash", str(ROOT / "scripts" / "dmp_server.sh")], "server", cwd=tmp_path)
+    assert call(rclpy_node, ListTasks, "/dmp_server/list_tasks", ListTasks.Request(), wait=60).success
+    pid = server.proc.pid                                     # the wrappers exec the node
+    children = _children(pid)
+    assert len(children) == 2, (children, server.output())   # the worker, warmed, and the tracker
+    os.kill(pid, signal.SIGKILL)
+    end = time.monotonic() + 20.0
+    while any(map(_alive, children)):
+        assert time.monotonic() < end, f"still running 20 s after their server's SIGKILL: {list(filter(_alive, children))}"
+        time.sleep(0.05)

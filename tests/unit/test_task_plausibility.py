@@ -92,3 +92,45 @@ def test_half_the_duration_is_checked_at_twice_the_speed(task):
     envelope = MotionEnvelope(max_setpoint_speed=1.5 * peak, max_setpoint_acceleration=1e6)
     assert phase_violation(task.phases[0], 1.0, envelope=envelope) == ""
     assert "setpoint speed" in phase_violation(task.phases[0], 0.5, envelope=envelope)
+
+
+# The demo's table for the workspace box: its top 14 mm (the sphere's radius) below the
+# pressing tool centre, z = 0.8 m (tests/unit/demos.contact_demo).
+SUPPORT = (np.array([0.3, -0.6, 0.786]), np.array([1.0, 0.0, 0.786]))
+
+
+@pytest.mark.parametrize("offset, reason", [((5.0, 0.0, 0.0), "beyond the arm's reach"),
+                                            ((0.0, 0.0, -5.0), "beyond the arm's reach")])
+def test_a_goal_offset_that_flings_the_arm_is_refused(task, offset, reason):
+    """The probe's offsets (5 m along x, 5 m down): the run's rollout, with the offset on
+    every goal, is checked, not the demonstrated one."""
+    with pytest.raises(ImplausibleTask, match=rf"phase 'making_contact' \(making_contact\) at t = \d+\.\d\d s: "
+                                              rf".*{reason}.*goal offset \[{offset[0]}, 0\.0, {offset[2]}\] m"):
+        check_plausible(task, goal_offset=np.array(offset), support=SUPPORT)
+
+
+def test_a_goal_offset_is_refused_just_past_the_workspace_box_and_allowed_just_inside(task):
+    """The box's floor is workspace_depth below the support surface: an offset down to
+    1 mm above it passes, 1 mm below it is refused, naming the axis and the value."""
+    lowest = min(ph.position.rollout(5e-3, tau=ph.tau)[1][:, 2].min() for ph in task.phases)
+    floor = SUPPORT[0][2] - MotionEnvelope().workspace_depth
+    check_plausible(task, goal_offset=np.array([0.0, 0.0, floor - lowest + 1e-3]), support=SUPPORT)
+    with pytest.raises(ImplausibleTask, match=r"tool at z = 0\.76\d m, outside the workspace \[0\.766, 1\.386\] m"):
+        check_plausible(task, goal_offset=np.array([0.0, 0.0, floor - lowest - 1e-3]), support=SUPPORT)
+    # Without a known surface there is no box, as in the controller.
+    check_plausible(task, goal_offset=np.array([0.0, 0.0, floor - lowest - 1e-3]))
+
+
+def test_the_run_starts_from_the_arm_not_the_demonstration(task):
+    """A start pose far from the demonstrated one: the first phase is rolled out from it
+    (and refused when it is outside the arm's reach); the later phases from their own."""
+    far = task.phases[0].position.y0 + np.array([0.0, 0.0, 2.0])
+    with pytest.raises(ImplausibleTask, match=r"phase 'making_contact' \(making_contact\) at t = 0\.00 s: .*beyond the arm's reach"
+                                              r".*from the tool at"):
+        check_plausible(task, start=far)
+    check_plausible(task, start=task.phases[0].position.y0 + np.array([0.0, 0.0, 0.05]), support=SUPPORT)
+
+
+def test_a_goal_offset_that_is_not_3_finite_numbers_is_refused(task):
+    with pytest.raises(ImplausibleTask, match="goal_offset must be 3 finite numbers"):
+        check_plausible(task, goal_offset=np.array([0.0, np.nan, 0.0]))
