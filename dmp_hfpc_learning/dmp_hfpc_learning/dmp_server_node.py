@@ -42,6 +42,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
+from dmp_hfpc.contact import BREAKING_CONTACT
 from dmp_hfpc.demonstration import load_bag
 from dmp_hfpc.dmp import DMPParameters
 from dmp_hfpc.robot import Arm
@@ -64,12 +65,14 @@ from dmp_hfpc_ros.workspace import follow_support_surface
 
 
 def learn_from_bag(bag_path: str, name: str, params: DMPParameters, wrench_topic: str,
-                   start_time: float = 0.0, robot: RobotDescription | None = None):
+                   start_time: float = 0.0, robot: RobotDescription | None = None,
+                   allow_ending_in_contact: bool = False):
     """Segment the bag's demonstration (from start_time, s of its stamps) on the described
-    arm, learn the task (dmp_hfpc.task.Task) and check its rollout (ImplausibleTask); in
-    the worker."""
+    arm, learn the task (dmp_hfpc.task.Task; allow_ending_in_contact: learn_task's) and
+    check its rollout (ImplausibleTask); in the worker."""
     demo = load_bag(bag_path, wrench_topic=wrench_topic, arm=Arm(robot), start_time=start_time)
-    task = learn_task(name, demo, params, metadata={"source": bag_path, "start_time": start_time})
+    task = learn_task(name, demo, params, metadata={"source": bag_path, "start_time": start_time},
+                      allow_ending_in_contact=allow_ending_in_contact)
     check_plausible(task, reach=arm_reach(robot))
     return task
 
@@ -408,7 +411,8 @@ class DmpServices(Node):
                                  "(LearnTask.overwrite, learn --overwrite) or choose another name")
             params = DMPParameters(alpha_z=float(s.param("alpha_z")), n_basis=int(s.param("n_basis")))
             task = self.run_in_worker(learn_from_bag, request.bag_path, request.task_name, params,
-                                      str(s.param("wrench_topic")), float(request.start_time), s.robot)
+                                      str(s.param("wrench_topic")), float(request.start_time), s.robot,
+                                      bool(request.allow_ending_in_contact))
             save_task(task, path)
         except (ValueError, OSError) as exc:       # BagError and TaskFormatError are ValueErrors
             response.success, response.message = False, f"learn failed: {exc}"
@@ -418,6 +422,10 @@ class DmpServices(Node):
         response.phases = phase_infos(task)
         response.message = (f"learned {request.task_name!r}: " + ", ".join(
             f"{p.type} {p.tau:.2f} s" for p in task.phases) + f" -> {path}")
+        if task.phases[-1].type != BREAKING_CONTACT:
+            response.message += " (it ends in contact, as asked: a run of it ends with the tool pressing)"
+        if recovered := task.metadata.get("recovered"):
+            response.message += f"; the bag was {recovered}"
         s.get_logger().info(response.message)
         return response
 

@@ -16,7 +16,8 @@ Crash safety: the writer ends its chunk and flushes the file every `flush_period
 (0.1 s of log time), so a recorder killed outright (SIGKILL, power) leaves at most
 that much in memory.  Such a bag has neither the MCAP summary nor metadata.yaml,
 which rosbag2 writes at the end too; `reindex` rebuilds both from the records on
-disk, as `ros2 bag reindex` does.
+disk, as `ros2 bag reindex` does, and marks the bag as recovered in metadata.yaml's
+`custom_data` (RECOVERED_KEY: what was lost), which `recovery` reads back.
 """
 from __future__ import annotations
 
@@ -39,6 +40,9 @@ from rosbags.typesys.store import Typestore
 from ruamel.yaml import YAML
 
 ROSBAG2_VERSION = 9
+MCAP_MAGIC = b"\x89MCAP0\r\n"        # opens and closes every finished MCAP file
+FLUSH_PERIOD = 0.1                    # s of log time: BagWriter's default, what a killed recorder loses at most
+RECOVERED_KEY = "dmp_hfpc.recovered"  # metadata.yaml custom_data: set by reindex, what the bag lost
 _INFINITE = QosTime(sec=9223372036, nsec=854775807)
 
 
@@ -93,13 +97,15 @@ class BagWriter:
 
     Use as a context manager, or call `close()`: either leaves a complete bag.
     flush_period (s of log time; None: chunks end by size only): how often what is
-    written reaches the file, hence the most a crash of the writer loses.
+    written reaches the file, hence the most a crash of the writer loses.  custom_data:
+    metadata.yaml's custom_data (str -> str), e.g. reindex's RECOVERED_KEY.
     """
 
     path: Path
     typestore: Typestore
     chunk_size: int = 1 << 20
-    flush_period: float | None = 0.1
+    flush_period: float | None = FLUSH_PERIOD
+    custom_data: dict[str, str] | None = None
     _topics: dict[str, _Topic] = field(default_factory=dict, init=False)
     _lock: threading.Lock = field(default_factory=threading.Lock, init=False)
 
@@ -187,7 +193,7 @@ class BagWriter:
                        "starting_time": {"nanoseconds_since_epoch": start},
                        "duration": {"nanoseconds": duration},
                        "message_count": total}],
-            "custom_data": None,
+            "custom_data": dict(self.custom_data) if self.custom_data else None,
             "ros_distro": "jazzy",
         }
 
@@ -226,14 +232,23 @@ def find_mcap(bag: Path | str) -> Path:
     return files[0]
 
 
-MCAP_MAGIC = b"\x89MCAP0\r\n"        # opens and closes every finished MCAP file
+
+
+def _check_magic(path: Path, stream) -> None:
+    """BagError unless the file opens with MCAP's magic bytes (an empty one is unfinished)."""
+    head = stream.read(len(MCAP_MAGIC))
+    if head and head != MCAP_MAGIC[:len(head)]:
+        raise BagError(f"{path} is not an MCAP file (it does not begin with MCAP's magic bytes): nothing to "
+                       "read or rebuild")
 
 
 def _finished_mcap(bag: Path | str) -> Path:
-    """find_mcap, with BagError (`unfinished`) unless the file ends as a finished one does."""
+    """find_mcap, with BagError unless the file is MCAP and ends as a finished one does
+    (`unfinished`)."""
     path = find_mcap(bag)
     try:
         with path.open("rb") as stream:
+            _check_magic(path, stream)
             size = stream.seek(0, 2)
             stream.seek(max(0, size - len(MCAP_MAGIC)))
             tail = stream.read()
@@ -312,6 +327,18 @@ def unfinished(path: Path) -> str:
             f"`ros2 run dmp_hfpc_learning reindex --bag {bag}`")
 
 
+def recovery(bag: Path | str) -> str:
+    """What reindex said a recovered bag lost (metadata.yaml's custom_data), '' for a bag
+    its recorder finished."""
+    directory = Path(bag)
+    directory = directory if directory.is_dir() else directory.parent
+    try:
+        info = YAML(typ="safe").load((directory / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    except (OSError, KeyError, TypeError, ValueError):
+        return ""
+    return str((info.get("custom_data") or {}).get(RECOVERED_KEY, ""))
+
+
 @dataclass
 class Reindexed:
     counts: dict[str, int]         # messages per topic in the rebuilt bag
@@ -343,6 +370,8 @@ def reindex(bag: Path | str) -> Reindexed:
     size = path.stat().st_size
     whole = 0                               # bytes up to the end of the last whole record
     with path.open("rb") as stream:
+        _check_magic(path, stream)
+        stream.seek(0)
         try:
             for record in StreamReader(stream, record_size_limit=1 << 30).records:
                 whole = stream.tell()
@@ -363,7 +392,15 @@ def reindex(bag: Path | str) -> Reindexed:
         shutil.rmtree(scratch)
     scratch.mkdir()
     try:
-        writer = BagWriter(scratch / directory.name, typestore, flush_period=None)
+        kept = [m for m in messages if m.channel_id in {cid for cid, ch in channels.items()
+                                                         if ch.schema_id in schemas}]
+        times = [m.log_time for m in kept]
+        lost = (f"recovered by reindex from a recording its recorder never finished (killed?): it ends "
+                + (f"{(max(times) - min(times)) * 1e-9:.3f} s after its first message, " if times else "with no message, ")
+                + f"where the recorder stopped; {size - whole} byte(s) after the last whole record were dropped, "
+                f"and the recorder can lose up to its flush period ({FLUSH_PERIOD:g} s) of messages before that: "
+                "what the demonstration did after it is not in the bag")
+        writer = BagWriter(scratch / directory.name, typestore, flush_period=None, custom_data={RECOVERED_KEY: lost})
         topics = {}
         for cid, channel in channels.items():
             schema = schemas.get(channel.schema_id)
@@ -374,7 +411,6 @@ def reindex(bag: Path | str) -> Reindexed:
             qos = parse_qos(channel.metadata.get("offered_qos_profiles", "")) or [reliable_qos()]
             writer.add_topic(channel.topic, schema.name, qos)
             topics[cid] = channel.topic
-        kept = [m for m in messages if m.channel_id in topics]
         for m in kept:
             writer.write(topics[m.channel_id], m.log_time, m.data)
         counts = writer.close()
@@ -385,5 +421,4 @@ def reindex(bag: Path | str) -> Reindexed:
         (writer.path / "metadata.yaml").replace(directory / "metadata.yaml")
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
-    times = [m.log_time for m in kept]
     return Reindexed(counts, min(times) if times else None, max(times) if times else None, note)

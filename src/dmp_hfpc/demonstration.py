@@ -17,7 +17,7 @@ import numpy as np
 
 from .cdmp import check_quaternions, make_continuous, quat_from_matrix
 from .dmp import check_demo
-from .bag import make_typestore, read_messages
+from .bag import make_typestore, read_messages, recovery
 from .robot import Arm
 
 
@@ -34,6 +34,7 @@ class Demonstration:
     orientations: np.ndarray
     forces: np.ndarray
     source: str = ""
+    recovered: str = ""      # what a bag rebuilt by reindex lost (bag.recovery); '' when whole
 
     def __post_init__(self) -> None:
         self.times, self.positions = check_demo(self.times, self.positions, "demonstration positions")
@@ -139,7 +140,9 @@ def load_bag(bag, joint_topic: str = "/joint_states", wrench_topic: str = "/ft_s
         raise ValueError(f"bag {bag}: NaN or inf in {bad.sum()} wrench sample(s), first at "
                          f"t = {(stamps[int(np.argmax(bad))] - stamps[0]) * 1e-9:.3f} s")
     times = (np.array(stamps) - stamps[0]) * 1e-9
-    return from_robot_samples(times, np.array([joints[s] for s in stamps]), w, arm, str(bag))
+    demo = from_robot_samples(times, np.array([joints[s] for s in stamps]), w, arm, str(bag))
+    demo.recovered = recovery(bag)
+    return demo
 
 
 SEGMENTS_FILE = "segments.yaml"

@@ -47,7 +47,7 @@ from scipy.signal import sosfiltfilt
 from .cdmp import QuaternionDMP, angle_between
 from .demonstration import Demonstration
 from .constraint_frame import MIN_FORCE, frame_quaternions, frames_from_forces
-from .contact import IN_CONTACT, MAKING_CONTACT, PHASE_TYPES, WINDOW, segment
+from .contact import BREAKING_CONTACT, IN_CONTACT, MAKING_CONTACT, PHASE_TYPES, WINDOW, segment
 from .ft_sensor import LOWPASS_CUTOFF, LowPass
 from .dmp import DMP, DMPParameters, MIN_SAMPLES, derivatives, fit_weights
 
@@ -148,12 +148,24 @@ def _smoothed_per_segment(forces: np.ndarray, segments, sos: np.ndarray) -> np.n
 
 def learn_task(name: str, demo: Demonstration, params: DMPParameters = DMPParameters(),
                mu0: float | None = None, window: int = WINDOW, min_force: float = MIN_FORCE,
-               evaluate: bool = True, metadata: dict | None = None) -> Task:
+               evaluate: bool = True, metadata: dict | None = None, allow_ending_in_contact: bool = False) -> Task:
     """Segment `demo` and learn every phase.  Raises ValueError for a demo without
-    contact or a phase too short to learn; evaluate=False skips the rollout RMSEs."""
+    contact, one that ends in contact (no breaking-contact phase: a recording cut short
+    would be learned as a task that ends pressing) unless allow_ending_in_contact, or a
+    phase too short to learn; each names what a recovered bag lost (demo.recovered).
+    evaluate=False skips the rollout RMSEs."""
     if not name or not isinstance(name, str):
         raise ValueError("a task needs a non-empty name")
-    segments, mu0, sigma = segment(demo.times, demo.forces, mu0, window)
+    cut = f" (the bag was {demo.recovered})" if demo.recovered else ""
+    try:
+        segments, mu0, sigma = segment(demo.times, demo.forces, mu0, window)
+    except ValueError as exc:
+        raise ValueError(f"{exc}{cut}") from None
+    if segments[-1].type != BREAKING_CONTACT and not allow_ending_in_contact:
+        raise ValueError(f"the demonstration ends in contact, {demo.times[-1] - demo.times[segments[-1].start]:.2f} s "
+                         f"into {segments[-1].type}, with no breaking-contact phase: a task learned from it would end "
+                         f"with the tool pressing; was the recording cut short?{cut} Ask for it explicitly to learn "
+                         "it anyway (LearnTask.allow_ending_in_contact, learn --allow-ending-in-contact)")
     # Only in-contact samples define the frame: a noise spike in free space must not
     # tilt the approach's frame.  The hold rule of frames_from_forces then gives the
     # making-contact phase the onset frame and the breaking-contact phase the release frame.
@@ -197,6 +209,8 @@ def learn_task(name: str, demo: Demonstration, params: DMPParameters = DMPParame
         phases.append(phase)
     meta = {"source": demo.source, "created": datetime.datetime.now(datetime.timezone.utc).isoformat(),
             "onset_force": onset_force, **(metadata or {})}
+    if demo.recovered:
+        meta["recovered"] = demo.recovered
     return Task(name, phases, params, float(mu0), window, meta)
 
 

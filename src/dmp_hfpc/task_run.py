@@ -305,6 +305,9 @@ class TaskRun:
         if self._sp.done:
             self.status = "done"
             self.message = f"finished {len(self.task.phases)} phase(s) in {elapsed:.2f} s"
+            if self._sp.in_contact:          # the classifier's verdict at the last setpoint
+                self.message += (f", with the tool still in contact (|F| {np.linalg.norm(self._latest[1]):.2f} N): "
+                                 f"the task's last phase, {self._sp.phase_type}, does not break contact")
         elif elapsed > self.limit:
             self.status = "timeout"
             self.message = (f"stopped after {self.limit:.1f} s of sim time in phase {self._sp.phase_name!r} "

@@ -315,6 +315,37 @@ def test_bad_bags_are_refused_and_the_server_keeps_running(graph, node, demo_bag
     assert graph.nodes["dmp_server"].alive()
 
 
+def test_a_demonstration_cut_off_by_a_crash_is_not_learned_as_a_task(graph, node, demo_bag, tmp_path):
+    """The slide's bag cut at 60 % of its bytes, as a SIGKILLed recorder leaves it mid-slide,
+    then rebuilt by reindex: learn refuses it, naming the missing breaking-contact phase
+    and what reindex says the bag lost; asked for explicitly, it learns it and says so
+    (before: "learned 'k5': making_contact 15.07 s, in_contact 2.70 s", nothing more)."""
+    import subprocess
+    from dmp_hfpc_msgs.srv import LearnTask
+    cut = tmp_path / "cut"
+    cut.mkdir()
+    mcap = next(demo_bag[0].glob("*.mcap"))
+    (cut / "cut_0.mcap").write_bytes(mcap.read_bytes()[: mcap.stat().st_size * 6 // 10])
+    rebuilt = subprocess.run(["ros2", "run", "dmp_hfpc_learning", "reindex", "--bag", str(cut)], capture_output=True,
+                             text=True, timeout=60)
+    assert rebuilt.returncode == 0, rebuilt.stderr
+    r = call(node, LearnTask, "/dmp_server/learn", LearnTask.Request(bag_path=str(cut), task_name="cut"), timeout=60)
+    assert not r.success and re.search(r"the demonstration ends in contact, \d+\.\d\d s into in_contact, with no "
+                                       r"breaking-contact phase: .*\(the bag was recovered by reindex from a recording "
+                                       r"its recorder never finished \(killed\?\): it ends \d+\.\d{3} s after", r.message), \
+        r.message
+    r = call(node, LearnTask, "/dmp_server/learn", LearnTask.Request(bag_path=str(cut), task_name="cut",
+                                                                     allow_ending_in_contact=True), timeout=60)
+    assert r.success and [p.name for p in r.phases] == ["making_contact", "in_contact"], r.message
+    assert "it ends in contact, as asked" in r.message and "; the bag was recovered by reindex" in r.message, r.message
+    # A bag of random bytes is not called unfinished: it is not MCAP at all.
+    junk = tmp_path / "junk"
+    junk.mkdir()
+    (junk / "x.mcap").write_bytes(np.random.default_rng(0).bytes(4096))
+    r = call(node, LearnTask, "/dmp_server/learn", LearnTask.Request(bag_path=str(junk), task_name="junk"), timeout=60)
+    assert not r.success and "x.mcap is not an MCAP file" in r.message and "reindex" not in r.message, r.message
+
+
 def _write_nan_bag(path):
     from rosbags.typesys.stores.ros2_jazzy import (builtin_interfaces__msg__Time as Time,
                                                    geometry_msgs__msg__Vector3 as Vector3,

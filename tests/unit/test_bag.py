@@ -10,7 +10,8 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 
-from dmp_hfpc.bag import BagError, BagWriter, make_typestore, read_messages, reindex, topic_counts
+from dmp_hfpc.bag import (MCAP_MAGIC, BagError, BagWriter, make_typestore, read_messages, recovery, reindex,
+                          topic_counts)
 
 MSG_DIR = Path(__file__).resolve().parents[2] / "dmp_hfpc_msgs" / "msg"
 
@@ -201,6 +202,29 @@ def test_reindex_of_nothing_is_a_clear_error(tmp_path):
     empty.mkdir()
     with pytest.raises(BagError, match="no .mcap"):
         reindex(empty)
-    (empty / "empty_0.mcap").write_bytes(b"not an mcap file")
+    # Random bytes named .mcap: neither learn nor reindex calls them an unfinished bag.
+    (empty / "empty_0.mcap").write_bytes(np.random.default_rng(0).bytes(5000))
+    for read in (reindex, lambda bag: list(read_messages(bag, make_typestore())), topic_counts):
+        with pytest.raises(BagError, match=r"empty_0.mcap is not an MCAP file \(it does not begin with MCAP's "
+                                           r"magic bytes\)"):
+            read(empty)
+    # Half of the magic, as a writer killed at once leaves it: unfinished, and nothing in it.
+    (empty / "empty_0.mcap").write_bytes(MCAP_MAGIC[:4])
     with pytest.raises(BagError, match="nothing to recover"):
         reindex(empty)
+
+
+def test_a_reindexed_bag_says_it_was_recovered_and_what_it_lost(tmp_path, store):
+    """reindex marks the bag (metadata.yaml's custom_data, which rosbag2 keeps), and a
+    demonstration loaded from it carries the note; a finished bag has none."""
+    bag, _ = _crashed_bag(tmp_path, store, cut=7)
+    result = reindex(bag)
+    note = recovery(bag)
+    span = (result.last_ns - result.first_ns) * 1e-9
+    assert note.startswith("recovered by reindex from a recording its recorder never finished") and (
+        f"it ends {span:.3f} s after its first message" in note
+        and f"{result.note.split()[2]} byte(s) after the last whole record were dropped" in note
+        and "flush period (0.1 s)" in note), note
+    with AnyReader([bag]) as reader:
+        assert reader.topics                                           # rosbags still reads it
+    assert recovery(tmp_path / "live") == ""                           # the writer finished that one

@@ -153,3 +153,32 @@ def test_a_task_name_is_a_plain_file_stem():
     for bad in ("", "a b", "a\\b", "../x", "x/y", "tab\there", "new\nline", ".hidden", "x" * 65):
         with pytest.raises(ValueError, match="bad task name"):
             task_file("tasks", bad)
+
+
+def _cut(demo, fraction: float, recovered: str = ""):
+    n = int(len(demo.times) * fraction)
+    return type(demo)(demo.times[:n], demo.positions[:n], demo.orientations[:n], demo.forces[:n], "cut", recovered)
+
+
+def test_a_demonstration_that_ends_in_contact_is_refused_unless_asked_for():
+    """A recording cut mid-slide (its recorder killed) has no breaking-contact phase:
+    learned silently, it ran as a task that ended pressing on the table mid-slide."""
+    cut = _cut(contact_demo(), 0.6)
+    with pytest.raises(ValueError, match=r"the demonstration ends in contact, \d+\.\d\d s into in_contact, with no "
+                                         r"breaking-contact phase: .*cut short\? Ask for it explicitly.*"
+                                         r"allow_ending_in_contact"):
+        learn_task("cut", cut, evaluate=False)
+    task = learn_task("cut", cut, evaluate=False, allow_ending_in_contact=True)
+    assert [p.type for p in task.phases] == ["making_contact", "in_contact"] and "recovered" not in task.metadata
+
+
+def test_a_recovered_bags_loss_is_named_when_learning_from_it():
+    note = "recovered by reindex from a recording its recorder never finished (killed?): it ends 5.800 s ..."
+    with pytest.raises(ValueError, match=r"no breaking-contact phase.*\(the bag was recovered by reindex .*5\.800 s"):
+        learn_task("cut", _cut(contact_demo(), 0.6, note), evaluate=False)
+    # Cut before contact: "no contact", and that the recording was cut short.
+    with pytest.raises(ValueError, match=r"demo has no contact: .*\(the bag was recovered by reindex"):
+        learn_task("cut", _cut(contact_demo(), 0.15, note), evaluate=False)
+    task = learn_task("whole", type(contact_demo())(*[getattr(contact_demo(), f) for f in
+                                                      ("times", "positions", "orientations", "forces")], "b", note))
+    assert task.metadata["recovered"] == note

@@ -3,6 +3,7 @@ feeds it states (time, joints, F/T reading) as a host would."""
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -292,3 +293,23 @@ def test_progress_tells_the_phase_the_force_and_the_error_at_the_newest_setpoint
     if p.selection_z < 0.5:
         error = error - (error @ z) * z
     assert p.position_error == pytest.approx(np.linalg.norm(error), abs=1e-12)
+
+
+def test_a_run_that_ends_with_the_tool_pressing_says_so(free):
+    """A task learned from a demonstration cut mid-contact (asked for explicitly) ends
+    in contact: its result names the force still on the tool; a task that breaks
+    contact, ending in free space, says nothing of it."""
+    demo = contact_demo()
+    n = int(len(demo.times) * 0.6)                         # cut in the middle of the slide
+    cut = learn_task("cut", type(demo)(demo.times[:n], demo.positions[:n], demo.orientations[:n], demo.forces[:n]),
+                     evaluate=False, allow_ending_in_contact=True)
+    assert cut.phases[-1].type == "in_contact"
+    pressing = free + np.array([0.0, 0.0, 5.0, 0.0, 0.0, 0.0])        # 5 N on the sensor after the settle
+    run = TaskRun(cut, FORCE_MODES["open_loop"], setpoint_rate=100.0)
+    _feed(run, np.arange(20000) * 1e-3, lambda k: free if k * 1e-3 < SETTLE_TIME else pressing)
+    assert run.status == "done" and re.search(
+        r"finished 2 phase\(s\) in \d+\.\d\d s, with the tool still in contact \(\|F\| 5\.00 N\): the task's last "
+        r"phase, in_contact, does not break contact", run.message), run.message
+    whole = TaskRun(learn_task("slide", demo, evaluate=False), FORCE_MODES["open_loop"], setpoint_rate=100.0)
+    _feed(whole, np.arange(20000) * 1e-3, free)
+    assert whole.status == "done" and "still in contact" not in whole.message
