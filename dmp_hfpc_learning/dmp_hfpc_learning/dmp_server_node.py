@@ -97,6 +97,7 @@ def check_task(task, tau_scale: float, name: str, robot: RobotDescription | None
 
 
 PARENT_POLL = 0.2        # s between the worker's looks at whether its server still lives
+MATCH_TIMEOUT = 10.0     # s of wall time an execute waits for the controller's command subscription
 
 
 def leave_loop_scheduling(cpus: set[int], parent: int) -> None:
@@ -208,6 +209,18 @@ class DmpServer(Node):
         lists its services for the participant's lease (~20 s), and a call to them
         would wait out its timeout."""
         return self._controller_watch is not None and self._controller_watch.lost
+
+    def setpoints_matched(self, timeout: float = MATCH_TIMEOUT) -> bool:
+        """Wait (up to timeout s of wall time) until the controller's command subscription
+        has matched the setpoint publisher: a setpoint published before that is lost, and
+        in lockstep the controller then waits for it until its watchdog fires.  In
+        process (setpoint_sink) there is nothing to match."""
+        end = time.monotonic() + timeout
+        while self.setpoint_sink is None and not self.pub.get_subscription_count():
+            if time.monotonic() > end:
+                return False
+            time.sleep(0.01)
+        return True
 
     def set_mode(self, mode: int, start_time: float = 0.0, wait: float = 5.0) -> tuple[bool, str]:
         """Ask the controller for a mode (from start_time, s of sim time); safe to call
@@ -510,6 +523,11 @@ class DmpServices(Node):
             s.run = run
         limit = task_run.limit
         try:
+            if not s.setpoints_matched():
+                response.success, response.message = False, (
+                    f"execute refused: no hybrid controller subscribes to /hybrid_controller/command (waited "
+                    f"{MATCH_TIMEOUT:.0f} s): is it running?")
+                return REFUSED
             ok, message = s.set_mode(ControllerState.MODE_HYBRID, run.start)
             if not ok:
                 response.success, response.message = False, f"execute refused: {message}"

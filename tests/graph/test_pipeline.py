@@ -630,6 +630,42 @@ def _exits_naming(cli, killed_at: float, who: str, answer: str | None = None) ->
 
 
 @pytest.mark.timeout(ONE_RUN)
+def test_a_run_started_at_once_after_the_server_starts_gets_its_first_setpoints(graph, learned, node):
+    """A fresh server's setpoint publisher has not yet matched the controller's
+    subscription when its services first answer: an execute at once used to lose its
+    first setpoint, and lockstep then waited for it until the watchdog ended the run
+    ("the state ... waited 2.0 s for its setpoint").  Three fresh servers, each asked at
+    once: each run settles, runs a second of sim time, and ends only by its cancel."""
+    import rclpy
+    from action_msgs.msg import GoalStatus
+    from rclpy.action import ActionClient
+    from dmp_hfpc_msgs.action import ExecuteTask
+    for attempt in range(3):
+        graph.nodes["dmp_server"].stop(signal.SIGKILL)
+        _reset_to_start(node)
+        _restart(graph, node, "dmp_server")
+        client = ActionClient(node, ExecuteTask, "/dmp_server/execute_task")
+        try:
+            assert client.wait_for_server(timeout_sec=20)
+            feedback = []
+            sent = client.send_goal_async(ExecuteTask.Goal(task_name=TASK),
+                                          feedback_callback=lambda m: feedback.append(m.feedback))
+            end = time.monotonic() + 120
+            while not (feedback and feedback[-1].status == "running" and feedback[-1].phase_s < 0.9):
+                assert time.monotonic() < end and not (sent.done() and not sent.result().accepted), feedback[-1:]
+                rclpy.spin_once(node, timeout_sec=0.05)
+            goal = sent.result()
+            result = goal.get_result_async()
+            rclpy.spin_until_future_complete(node, goal.cancel_goal_async(), timeout_sec=30)
+            rclpy.spin_until_future_complete(node, result, timeout_sec=60)
+            r = result.result()
+            assert r.status == GoalStatus.STATUS_CANCELED and "cancelled by the client" in r.result.message, (
+                attempt, r.result.message)
+        finally:
+            client.destroy()
+
+
+@pytest.mark.timeout(ONE_RUN)
 def test_controller_holds_when_the_server_dies_mid_run(graph, learned, node):
     """kill -9 of the server mid-slide: the controller holds the arm, and the execute
     client says within 2 s that the server left (before: it waited 600 s, then blamed
