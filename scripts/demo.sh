@@ -64,7 +64,7 @@ status=$?
 kill -TERM "$GRAPH" 2>/dev/null
 wait "$GRAPH" 2>/dev/null
 if [ "$status" -ne 0 ]; then
-    echo "demo.sh: FAILED (node logs in $OUT/graph_logs)" >&2
+    echo "demo.sh: FAILED (node logs in $OUT/graph_logs/latest)" >&2
     exit "$status"
 fi
 echo "demo.sh: done; report in $OUT/report.md${VIEW:+; the live view recorded in $OUT/live_view.mcap}"

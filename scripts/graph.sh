@@ -5,15 +5,21 @@
 # --separate each node is its own process, from its scripts/<node>.sh.  Runs in the
 # current directory (bags/, tasks/ and logs/ are created there).  Ctrl-C or SIGTERM
 # stops every node (with SIGTERM, which rclpy handles: a backgrounded script ignores
-# SIGINT); a process that dies takes the others down.  Extra arguments go to the
+# SIGINT).  A node on the 1 kHz path that dies (the loop, or separate: the simulator,
+# the controller, the DMP server) takes the others down; a recorder that dies is
+# started again, once (its open bag stays unfinished: rebuild it with reindex).  Each
+# run's logs go to a folder of their own, $DMP_HFPC_GRAPH_LOGS/<date>_<time>_<pid>
+# (default graph_logs/), with a `latest` link to the newest.  Extra arguments go to the
 # simulator (e.g. -p surface:=sandpaper -p mode:=realtime); -p robot:=NAME (an arm in
 # config/robots) goes to every node.
 set -uo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 SEPARATE=0
 if [ "${1:-}" = "--separate" ]; then SEPARATE=1; shift; fi
-LOGS="${DMP_HFPC_GRAPH_LOGS:-graph_logs}"
+BASE="${DMP_HFPC_GRAPH_LOGS:-graph_logs}"
+LOGS="$BASE/$(date +%Y%m%d_%H%M%S)_$$"
 mkdir -p "$LOGS"
+ln -sfn "$(basename "$LOGS")" "$BASE/latest"
 pids=()
 stopping=0
 stop() {
@@ -50,13 +56,31 @@ if [ "$SEPARATE" = 1 ]; then
     "$ROOT/scripts/controller.sh" "${controller_args[@]+"${controller_args[@]}"}" "${robot_args[@]+"${robot_args[@]}"}" \
         >"$LOGS/controller.log" 2>&1 & pids+=($!)
     "$ROOT/scripts/dmp_server.sh" "${robot_args[@]+"${robot_args[@]}"}" >"$LOGS/dmp_server.log" 2>&1 & pids+=($!)
-    "$ROOT/scripts/recorder.sh" "${robot_args[@]+"${robot_args[@]}"}" >"$LOGS/recorder.log" 2>&1 & pids+=($!)
-    echo "[graph] up: sim ${pids[0]}, controller ${pids[1]}, dmp_server ${pids[2]}, recorder ${pids[3]}; logs in $LOGS"
+    echo "[graph] up: sim ${pids[0]}, controller ${pids[1]}, dmp_server ${pids[2]}; logs in $LOGS"
 else
     "$ROOT/scripts/loop.sh" "$@" "${controller_args[@]}" >"$LOGS/loop.log" 2>&1 & pids+=($!)
-    "$ROOT/scripts/recorder.sh" "${robot_args[@]+"${robot_args[@]}"}" >"$LOGS/recorder.log" 2>&1 & pids+=($!)
-    echo "[graph] up: loop (sim, controller, dmp_server) ${pids[0]}, recorder ${pids[1]}; logs in $LOGS"
+    echo "[graph] up: loop (sim, controller, dmp_server) ${pids[0]}; logs in $LOGS"
 fi
-wait -n "${pids[@]}"
-[ "$stopping" = 0 ] && echo "[graph] a node exited; stopping the others" >&2
+loop_pids=("${pids[@]}")
+start_recorder() {    # $1: its log file
+    "$ROOT/scripts/recorder.sh" "${robot_args[@]+"${robot_args[@]}"}" >"$1" 2>&1 & recorder=$!
+    pids+=("$recorder")
+    echo "[graph] recorder $recorder; log $1"
+}
+start_recorder "$LOGS/recorder.log"
+restarts=0
+while true; do
+    wait -n -p ended "${loop_pids[@]}" "$recorder"
+    code=$?
+    [ "$stopping" = 1 ] && exit 0
+    if [ "${ended:-}" = "$recorder" ] && [ "$restarts" = 0 ]; then
+        restarts=1
+        echo "[graph] the recorder exited (code $code): starting it again, once; a bag it had open stays" \
+             "unfinished (ros2 run dmp_hfpc_learning reindex --bag DIR)" >&2
+        start_recorder "$LOGS/recorder_restarted.log"
+        continue
+    fi
+    break
+done
+echo "[graph] a node exited (pid ${ended:-?}, code $code); stopping the others" >&2
 exit 0

@@ -126,7 +126,8 @@ def execute(argv: list[str] | None = None) -> None:
              "/hybrid_controller/state": (ControllerState, "the hybrid controller (hybrid_controller)")}
     progress = ExecuteProgress()
     sys.exit(run_action_client(ExecuteTaskAction, args.action, goal, timeout=args.timeout, wait=args.wait,
-                               args=argv, watch=watch, on_feedback=None if args.no_progress else progress,
+                               args=argv, watch=watch, owner="the DMP server (dmp_server)",
+                               on_feedback=None if args.no_progress else progress,
                                on_end=progress.close))
 
 

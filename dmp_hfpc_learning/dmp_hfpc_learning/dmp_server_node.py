@@ -463,7 +463,12 @@ class DmpServices(Node):
         return response
 
     def _on_execute_goal(self, goal_handle):
-        """The execute action: the service's execution with feedback and cancel."""
+        """The execute action: the service's execution with feedback and cancel; owed
+        (self.answers) until its result goes, so that a shutdown sends it."""
+        with self.answers.owing():
+            return self._run_goal(goal_handle)
+
+    def _run_goal(self, goal_handle):
         result = ExecuteTaskAction.Result()
 
         def feedback(p: RunProgress) -> None:
@@ -601,11 +606,14 @@ def start_services(server: DmpServer):
         if owed := services.answers.wait_sent(timeout=1.0):
             services.get_logger().error(f"shutdown: {owed} request(s) still unanswered after 1 s (a learn "
                                         "running?): their callers get no answer")
-        elif run is not None:
-            # Sent is not delivered: a reliable response still unacknowledged goes with its
-            # writer, and the aborted run's caller would get no answer.
-            time.sleep(ANSWER_LINGER)
         thread.join(timeout=1.0)
+        if run is not None and not owed:
+            # An action's result goes out in a task the executor runs after the goal's
+            # callback returned; and sent is not delivered: a reliable response still
+            # unacknowledged goes with its writer.  Spin for both.
+            end = time.monotonic() + ANSWER_LINGER
+            while time.monotonic() < end:
+                service_executor.spin_once(timeout_sec=0.02)
         service_executor.shutdown(timeout_sec=0.0)
         services.execute_action.destroy()
         services.destroy_node()

@@ -13,6 +13,7 @@ response went out drops the answer (InvalidHandle in the executor's thread).
 """
 from __future__ import annotations
 
+import contextlib
 import functools
 import threading
 import traceback
@@ -58,6 +59,19 @@ class Answers:
                     self._changed.notify_all()
         service.send_response = send_and_count     # what the executor calls after the handler
         return service
+
+    @contextlib.contextmanager
+    def owing(self):
+        """Count what the block answers (an action goal's result, sent as its callback
+        returns) as owed until the block ends."""
+        with self._changed:
+            self._owed += 1
+        try:
+            yield
+        finally:
+            with self._changed:
+                self._owed -= 1
+                self._changed.notify_all()
 
     def wait_sent(self, timeout: float) -> int:
         """Wait up to timeout s until every counted request is answered; returns how many

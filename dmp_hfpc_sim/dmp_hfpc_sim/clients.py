@@ -10,6 +10,7 @@ from std_srvs.srv import Trigger
 from tqdm import tqdm
 
 from dmp_hfpc_msgs.action import RunDemonstration as RunDemonstrationAction
+from dmp_hfpc_msgs.msg import Workspace
 from dmp_hfpc_msgs.srv import ResetScene
 from dmp_hfpc_ros.action_cli import run_action_client
 from dmp_hfpc_ros.service_cli import run_client
@@ -55,8 +56,11 @@ def run_demonstration(argv: list[str] | None = None) -> None:
                             bar_format="{l_bar}{bar}| {n:.2f}/{total} s of sim time [{elapsed}]"))
         bar[0].n = round(min(feedback.elapsed, feedback.duration), 2)
         bar[0].refresh()
+    # The demonstration needs the simulator: its leaving ends the wait, named.
+    simulator = "the simulator (sim_bridge)"
+    watch = {"/sim/workspace": (Workspace, simulator)}
     sys.exit(run_action_client(RunDemonstrationAction, args.action, goal, timeout=args.timeout, wait=args.wait,
-                               args=argv, on_feedback=None if args.no_progress else progress,
+                               args=argv, watch=watch, owner=simulator, on_feedback=None if args.no_progress else progress,
                                on_end=lambda: bar and bar[0].close()))
 
 

@@ -69,6 +69,7 @@ from dmp_hfpc_msgs.msg import ArmState, JointEffortCommand, Workspace
 from dmp_hfpc_msgs.srv import ResetScene, RunDemonstration
 from dmp_hfpc_ros.robot_parameter import declare_robot
 from dmp_hfpc_ros.conversions import decode, efforts_in_order, set_wrench, stamp_from_seconds, stamp_ns
+from dmp_hfpc_ros.liveliness import announcing
 from dmp_hfpc_ros.pairing import ARM_STATE_TOPIC
 from dmp_hfpc_ros.scheduling import apply_scheduling, declare_scheduling
 from dmp_hfpc_ros.service_guard import guarded
@@ -146,8 +147,9 @@ class SimBridge(Node):
         self.pub_contact = self.create_publisher(WrenchStamped, "/sim/contact_wrench", qos)
         self.pub_rtf = self.create_publisher(Float64, "/sim/real_time_factor", qos)
         self.pub_timing = self.create_publisher(Float64MultiArray, "/sim/timing", qos)
-        self.pub_workspace = self.create_publisher(Workspace, "/sim/workspace", QoSProfile(
-            depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        # With a liveliness lease: a demonstration's client learns that the simulator left.
+        self.pub_workspace = self.create_publisher(Workspace, "/sim/workspace", announcing(QoSProfile(
+            depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)))
         self.command_topic = "/hybrid_controller/effort_command"
         # Lockstep takes every command in order; realtime only the newest: a backlog of
         # old ones would drive the arm with torques for where it was.
