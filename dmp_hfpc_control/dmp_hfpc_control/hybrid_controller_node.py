@@ -3,7 +3,11 @@
 Takes its 1 kHz input per `state_input` (dmp_hfpc_ros.pairing): "arm_state"
 (/arm_state, dmp_hfpc_msgs/ArmState: joint state and F/T reading in one message)
 or "joint_states" (/joint_states paired with the F/T wrench on `wrench_topic`).
-Subscribes /hybrid_controller/command (dmp_hfpc_msgs/HybridCommand) and, unless the
+Subscribes /hybrid_controller/command (dmp_hfpc_msgs/HybridCommand), taking only the
+commands of the run id the last set_mode gave (SetControlMode.run_id: in hybrid mode
+0 too, in another mode 0 means none; before any set_mode, none unless initial_mode is
+hybrid), the others dropped unread, counted and logged once per second
+(dmp_hfpc_ros.command_gate), and, unless the
 parameter `support_surface` gives it (a robot: [x_min, y_min, z_min, x_max, y_max,
 z_max], m, base), /sim/workspace (the scene's support surface, for the envelope's
 workspace box; without either there is no box).  Publishes
@@ -41,16 +45,17 @@ import numpy as np
 import pinocchio as pin
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from dmp_hfpc.control import GAIN_NAMES, SETPOINT_EVALUATIONS, HybridCommandSet, HybridGains
 from dmp_hfpc.envelope import ENVELOPE_NAMES, MotionEnvelope
 from dmp_hfpc.robot import Arm
-from dmp_hfpc.supervisor import SETTABLE_MODES, ControlSupervisor, TickResult
+from dmp_hfpc.supervisor import HYBRID, SETTABLE_MODES, ControlSupervisor, TickResult
 from dmp_hfpc_msgs.msg import ControllerState, HybridCommand, JointEffortCommand
 from dmp_hfpc_msgs.srv import SetControlMode
 from std_msgs.msg import Float64MultiArray
 from dmp_hfpc_ros.robot_parameter import declare_robot
+from dmp_hfpc_ros.command_gate import CommandGate
 from dmp_hfpc_ros.conversions import command_from_msg, decode, set_wrench, stamp_from_ns, stamp_ns
 from dmp_hfpc_ros.liveliness import announcing
 from dmp_hfpc_ros.pairing import STATE_INPUTS, StatePairing, subscribe_state_input
@@ -117,7 +122,9 @@ class HybridControllerNode(Node):
             subscribe_state_input(self, str(self.get_parameter("state_input").value),
                                   str(self.get_parameter("wrench_topic").value), state_qos, self._on_reading,
                                   self._on_state)
-            self.create_subscription(HybridCommand, "/hybrid_controller/command", self._on_command, qos, raw=True)
+            # Keep all: under a flood of foreign commands a bounded history would push out the run's own.
+            self.create_subscription(HybridCommand, "/hybrid_controller/command", self._on_command, QoSProfile(
+                history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE), raw=True)
         self.create_service(SetControlMode, "/hybrid_controller/set_mode", guarded(self, self._on_set_mode))
         # On the steady clock: with use_sim_time a sim-time timer would stop with the simulator.
         self.create_timer(0.1, self._check_state_age, clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -131,6 +138,7 @@ class HybridControllerNode(Node):
         self._stale_logged = False
         self._ticks = 0
         self._bad_commands = 0                  # HybridCommands refused (logged: the first, then a count)
+        self._gate = CommandGate(0 if initial == "hybrid" else None)     # the commands taken
         self.sync_timeout = float(self.get_parameter("sync_timeout").value)
         self._pairing = StatePairing()
         self._waiting_since = None              # wall time the first waiting state came in
@@ -174,6 +182,10 @@ class HybridControllerNode(Node):
         self._answer_ready()
 
     def _on_command(self, data: bytes) -> None:
+        if not self._gate.admit(data):
+            if said := self._gate.report():
+                self.get_logger().warning(said)
+            return
         msg = decode(data, HybridCommand)
         try:
             cmd = command_from_msg(msg)
@@ -334,6 +346,9 @@ class HybridControllerNode(Node):
             response.success, response.message = False, f"set_mode refused: {exc}"
             return response
         response.success, response.message = True, f"mode {name}"
+        run_id = int(request.run_id) if request.run_id or int(request.mode) == HYBRID else None
+        if run_id != self._gate.run_id:
+            self._gate = CommandGate(run_id)
         self.get_logger().info(response.message)
         self._answer_ready()             # a state waiting for a setpoint may not need one now
         return response

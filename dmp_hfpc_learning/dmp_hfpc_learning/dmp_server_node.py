@@ -22,8 +22,10 @@ other requests are answered.
 """
 from __future__ import annotations
 
+import math
 import multiprocessing
 import os
+import secrets
 import threading
 import time
 import traceback
@@ -98,6 +100,12 @@ def check_task(task, tau_scale: float, name: str, robot: RobotDescription | None
 
 PARENT_POLL = 0.2        # s between the worker's looks at whether its server still lives
 MATCH_TIMEOUT = 10.0     # s of wall time an execute waits for the controller's command subscription
+CONTROLLER_NODE = "hybrid_controller"   # whose subscription a run's setpoints need (a recorder's may come first)
+
+
+def new_run_id() -> int:
+    """A run id (HybridCommand.run_id) no other run has: 63 random bits, never 0."""
+    return secrets.randbits(63) + 1
 
 
 def leave_loop_scheduling(cpus: set[int], parent: int) -> None:
@@ -215,22 +223,25 @@ class DmpServer(Node):
         has matched the setpoint publisher: a setpoint published before that is lost, and
         in lockstep the controller then waits for it until its watchdog fires.  In
         process (setpoint_sink) there is nothing to match."""
+        if self.setpoint_sink is not None:
+            return True
         end = time.monotonic() + timeout
-        while self.setpoint_sink is None and not self.pub.get_subscription_count():
+        while not (self.pub.get_subscription_count() and any(
+                info.node_name == CONTROLLER_NODE for info in self.get_subscriptions_info_by_topic(self.pub.topic_name))):
             if time.monotonic() > end:
                 return False
             time.sleep(0.01)
         return True
 
-    def set_mode(self, mode: int, start_time: float = 0.0, wait: float = 5.0) -> tuple[bool, str]:
-        """Ask the controller for a mode (from start_time, s of sim time); safe to call
-        from the services thread."""
+    def set_mode(self, mode: int, start_time: float = 0.0, wait: float = 5.0, run_id: int = 0) -> tuple[bool, str]:
+        """Ask the controller for a mode (from start_time, s of sim time; in hybrid mode
+        taking the commands of run_id); safe to call from the services thread."""
         if self.controller_gone():
             return False, f"the hybrid controller left the graph (no liveliness for {LEASE:.1f} s)"
         if not self.mode_client.wait_for_service(timeout_sec=wait):
             return False, "the hybrid controller's set_mode service is not available"
         done = threading.Event()
-        future = self.mode_client.call_async(SetControlMode.Request(mode=mode, start_time=start_time))
+        future = self.mode_client.call_async(SetControlMode.Request(mode=mode, start_time=start_time, run_id=run_id))
         future.add_done_callback(lambda _: done.set())
         if not done.wait(wait):
             return False, "the hybrid controller did not answer set_mode"
@@ -524,7 +535,9 @@ class DmpServices(Node):
             except (ValueError, OSError) as exc:          # ImplausibleTask is a ValueError
                 response.success, response.message = False, f"execute refused: {exc}"
                 return REFUSED
-            run = Run(task_run, threading.Event(), max(start, 0.0))
+            run_id = new_run_id()                   # the controller takes only this run's commands
+            s._msg.run_id = run_id
+            run = Run(task_run, threading.Event(), math.inf)   # it ticks once the controller takes them
             s.run = run
         limit = task_run.limit
         try:
@@ -533,7 +546,12 @@ class DmpServices(Node):
                     f"execute refused: no hybrid controller subscribes to /hybrid_controller/command (waited "
                     f"{MATCH_TIMEOUT:.0f} s): is it running?")
                 return REFUSED
-            ok, message = s.set_mode(ControllerState.MODE_HYBRID, run.start)
+            # The run's id first (the arm held), then its ticks, then hybrid mode: the
+            # first hybrid tick waits for a setpoint, which the run has sent by then.
+            ok, message = s.set_mode(ControllerState.MODE_HOLD, run_id=run_id)
+            if ok:
+                run.start = max(start, 0.0)
+                ok, message = s.set_mode(ControllerState.MODE_HYBRID, run.start, run_id=run_id)
             if not ok:
                 response.success, response.message = False, f"execute refused: {message}"
                 return REFUSED
@@ -547,7 +565,7 @@ class DmpServices(Node):
                 elif feedback is not None and (progress := task_run.progress()) is not None:
                     feedback(progress)
             if running() and not s.controller_gone():   # at shutdown it may be gone already
-                s.set_mode(ControllerState.MODE_HOLD)
+                s.set_mode(ControllerState.MODE_HOLD, run_id=new_run_id())      # commands of none taken
             response.success = task_run.status == "done"
             response.message = task_run.message
             if len(log := task_run.log()) >= 2:

@@ -8,6 +8,11 @@ uint8 PHASE_MAKING_CONTACT=1
 uint8 PHASE_IN_CONTACT=2
 uint8 PHASE_BREAKING_CONTACT=3
 
+# The execution this setpoint belongs to (SetControlMode.run_id): the controller drops
+# a command of another run unread.  First in the message, at a fixed offset of the CDR
+# bytes (4), so that it is read without deserialising.
+uint64 run_id
+
 std_msgs/Header header
 
 # When the next setpoint is due (sim time); zero: none is scheduled (the run is over).

@@ -294,6 +294,43 @@ def test_learned_frame_beats_the_world_frame_on_sandpaper(learned, runs):
     assert runs["learned"].log_path.endswith(".npz")
 
 
+@pytest.mark.timeout(2 * ONE_RUN)
+def test_a_command_flood_neither_steers_nor_ends_a_run(graph, learned, runs, node):
+    """A rogue publisher sends HybridCommands 10 m from the arm at 5 kHz (run_id 0): in
+    hold mode and during an execute (another run's id) the controller drops them unread,
+    counts them and says so once a second, and the run finishes as the unflooded one
+    did (before: an execute was stopped at once on the speed limit).  What the flood
+    costs is benchmarks/bench_flood.py's."""
+    import subprocess
+    import sys
+    from .conftest import HELPERS
+    _reset_to_start(node)
+    flood = subprocess.Popen([sys.executable, str(HELPERS / "flood_commands.py"), "5000"], stdout=subprocess.PIPE,
+                             text=True)
+    controller = graph.nodes["controller"]
+    try:
+        end = time.monotonic() + 30
+        while not any(i.node_name == "flood_commands"
+                      for i in node.get_publishers_info_by_topic("/hybrid_controller/command")):
+            assert time.monotonic() < end, "the flood's publisher never appeared"
+            time.sleep(0.05)
+        # In hold: dropped unread, and said so once a second.
+        end = time.monotonic() + 60
+        while "(run_id 0, none is taken outside a run)" not in controller.output():
+            assert time.monotonic() < end, controller.output()[-3000:]
+            time.sleep(0.05)
+        r = _execute(node)
+        assert r.success and r.message.startswith("finished 3 phase(s)") and not r.metrics.safety_stop, r.message
+        unflooded = runs["learned"].metrics
+        assert r.metrics.position_error_rms < 1.5 * unflooded.position_error_rms + 0.001, (r.metrics, unflooded)
+        assert r.metrics.force_error_rms < 1.0
+        assert re.search(r"dropped \d+ HybridCommand\(s\) of another run than the running execution's \(run_id 0, "
+                         r"not \d+\)", controller.output()), controller.output()[-3000:]
+    finally:
+        flood.terminate()
+        flood.communicate(timeout=30)
+
+
 def test_bad_bags_are_refused_and_the_server_keeps_running(graph, node, demo_bag, tmp_path):
     from dmp_hfpc_msgs.srv import LearnTask
     bag = demo_bag[0]

@@ -1,0 +1,52 @@
+"""Which HybridCommands the hybrid controller takes: those of the execution that set
+hybrid mode (SetControlMode.run_id, HybridCommand.run_id).  The run id is the message's
+first field, so a command of another run is dropped after reading 8 bytes of its CDR,
+never deserialised.  Drops are counted, and reported at most once per REPORT_PERIOD."""
+from __future__ import annotations
+
+import struct
+import time
+
+REPORT_PERIOD = 1.0                     # s of wall time between two reports of dropped commands
+_RUN_ID = {1: struct.Struct("<Q"), 0: struct.Struct(">Q")}    # by the CDR encapsulation's byte order
+_RUN_ID_OFFSET = 4                      # after the 4-byte encapsulation header; uint64 aligned there
+
+
+def run_id_of(data: bytes) -> int | None:
+    """The run_id of a serialised HybridCommand (CDR), or None if it is too short."""
+    if len(data) < _RUN_ID_OFFSET + 8:
+        return None
+    return _RUN_ID[data[1] & 1].unpack_from(data, _RUN_ID_OFFSET)[0]
+
+
+class CommandGate:
+    """Admits the commands of one run id (None: of none); counts the others."""
+
+    def __init__(self, run_id: int | None = 0) -> None:
+        self.run_id = run_id
+        self.dropped = 0                  # since the gate was made
+        self._unreported = 0
+        self._reported = time.monotonic() - REPORT_PERIOD
+        self._last_foreign: int | None = None
+
+    def admit(self, data: bytes) -> bool:
+        """Whether the serialised command belongs to the run; a foreign one is counted."""
+        run_id = run_id_of(data)
+        if run_id is not None and run_id == self.run_id:
+            return True
+        self.dropped += 1
+        self._unreported += 1
+        self._last_foreign = run_id
+        return False
+
+    def report(self) -> str:
+        """'' or, at most once per REPORT_PERIOD, what was dropped since the last report."""
+        now = time.monotonic()
+        if not self._unreported or now - self._reported < REPORT_PERIOD:
+            return ""
+        expected = f"not {self.run_id}" if self.run_id is not None else "none is taken outside a run"
+        said = (f"dropped {self._unreported} HybridCommand(s) of another run than the running execution's "
+                f"(run_id {self._last_foreign}, {expected}) in {now - self._reported:.1f} s; "
+                f"{self.dropped} in all")
+        self._unreported, self._reported = 0, now
+        return said
