@@ -32,6 +32,7 @@ import pinocchio as pin
 
 TOOL_DOWN = np.diag([1.0, -1.0, -1.0])   # base_R_tool with z pointing down
 SCRIPTS = ("slide", "bowl", "straight_down", "angled")
+ENDS_IN_CONTACT = ("straight_down", "angled")    # the contact experiments' scripts hold, pressing, to their end
 
 
 @dataclass(frozen=True)
@@ -71,6 +72,12 @@ class DemoScript:
                 raise ValueError(f"{name} must be positive")
         if self.push_force < 0:
             raise ValueError("push_force must be non-negative")
+
+    @property
+    def ends_in_contact(self) -> bool:
+        """Whether the demonstration ends pressing (no breaking-contact phase), as the
+        paper's contact experiments do: learning it must allow that (task.learn_task)."""
+        return self.task in ENDS_IN_CONTACT
 
     def stretched(self, factor: float) -> "DemoScript":
         """The same script with its motions `factor` times slower (rest and ramps kept)."""

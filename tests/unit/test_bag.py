@@ -35,6 +35,7 @@ def _command(store, k: int) -> bytes:
     msg = store.types["dmp_hfpc_msgs/msg/HybridCommand"]
     default = store.types
     cmd = msg(
+        run_id=7,
         header=default["std_msgs/msg/Header"](stamp=default["builtin_interfaces/msg/Time"](sec=0, nanosec=k), frame_id="base"),
         next_stamp=default["builtin_interfaces/msg/Time"](sec=0, nanosec=k + 10_000_000),
         pose=default["geometry_msgs/msg/Pose"](position=default["geometry_msgs/msg/Point"](x=0.5, y=0.0, z=float(k)),

@@ -158,8 +158,11 @@ def test_every_demonstration_segments_and_learns(arm, task):
     segments, mu0, _ = segment(demo.times, demo.forces)
     assert [s.type for s in segments][:2] == ["making_contact", "in_contact"]
     assert 0.05 < mu0 < 0.6                         # N: the noise, not the contact
-    learned = learn_task(task, demo, evaluate=False)
+    script = DemoScript(task)
+    learned = learn_task(task, demo, evaluate=False, allow_ending_in_contact=script.ends_in_contact)
     assert len(learned.phases) == len(segments)
+    # Only the scripts that end pressing end in contact; the others break it.
+    assert (segments[-1].type == "in_contact") == script.ends_in_contact
 
 
 def test_bowl_forces_span_all_three_axes(arm):

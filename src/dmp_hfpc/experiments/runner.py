@@ -182,7 +182,8 @@ class Runner:
         if key not in self._learned:
             rec = record_demonstration(setup.script, setup.demo_scene, noise=SensorNoise(seed=0), robot=self.robot)
             demo = rec.demonstration(self.arm, source=f"{setup.script.task} on {setup.demo_scene}")
-            task = learn_task(setup.script.task, demo, DMPParameters(alpha_z=self.alpha_z, n_basis=self.n_basis))
+            task = learn_task(setup.script.task, demo, DMPParameters(alpha_z=self.alpha_z, n_basis=self.n_basis),
+                              allow_ending_in_contact=setup.script.ends_in_contact)
             self._learned[key] = (task, demo)
         return self._learned[key]
 
