@@ -234,8 +234,9 @@ class DmpServer(Node):
         return True
 
     def set_mode(self, mode: int, start_time: float = 0.0, wait: float = 5.0, run_id: int = 0) -> tuple[bool, str]:
-        """Ask the controller for a mode (from start_time, s of sim time; in hybrid mode
-        taking the commands of run_id); safe to call from the services thread."""
+        """Ask the controller for a mode (from start_time, s of sim time), taking from now
+        the commands of run_id (0 in a mode other than hybrid: none); safe to call from
+        the services thread."""
         if self.controller_gone():
             return False, f"the hybrid controller left the graph (no liveliness for {LEASE:.1f} s)"
         if not self.mode_client.wait_for_service(timeout_sec=wait):
