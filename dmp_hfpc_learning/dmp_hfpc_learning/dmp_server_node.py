@@ -84,6 +84,13 @@ def _worker_arm(robot: RobotDescription | None) -> Arm:
     return Arm(robot)
 
 
+def warm_checks(robot: RobotDescription | None) -> None:
+    """Build what check_task needs (the arm model, its reach) once, when the worker starts:
+    an execute's check must fit between its request and its start_time."""
+    _worker_arm(robot)
+    arm_reach(robot)
+
+
 def check_task(task, tau_scale: float, name: str, robot: RobotDescription | None = None,
                q: np.ndarray | None = None, goal_offset: np.ndarray | None = None, support=None) -> None:
     """check_plausible of a run from the arm at joints q (nq,) (None: the demonstrated
@@ -373,6 +380,7 @@ class DmpServices(Node):
         self.answers.serve(self, ListTasks, "/dmp_server/list_tasks", self._on_list, callback_group=group)
         self._worker: ProcessPoolExecutor | None = None
         self._worker_lock = threading.Lock()
+        self._plausible: set[tuple] = set()      # check_task's arguments (the file's version) found plausible
 
     def warm_worker(self) -> None:
         """Start the worker and wait for its imports (2-3 s), before the services answer
@@ -381,7 +389,7 @@ class DmpServices(Node):
         subscriptions lose meanwhile is old states (StatePairing hands those out without
         a reading)."""
         try:
-            self._start_worker().submit(arm_reach, self.server.robot).result(timeout=WORKER_START_TIMEOUT)
+            self._start_worker().submit(warm_checks, self.server.robot).result(timeout=WORKER_START_TIMEOUT)
         except Exception as exc:  # noqa: BLE001 - any failure to start is reported the same way
             self.get_logger().error(f"the worker process did not start within {WORKER_START_TIMEOUT:.0f} s "
                                     f"({type(exc).__name__}: {exc}): learn and execute will fail until it does")
@@ -393,6 +401,17 @@ class DmpServices(Node):
                                                    initializer=leave_loop_scheduling,
                                                    initargs=(self.server.cpus, os.getpid()))
             return self._worker
+
+    def check_run(self, path: Path, task, tau_scale: float, name: str, q, offset: np.ndarray) -> None:
+        """check_task in the worker, once per version of the task file, tau, offset, start
+        (joints to 1 mrad) and support surface."""
+        info = path.stat()
+        support = None if self.server.support is None else tuple(map(tuple, self.server.support))
+        key = (str(path), info.st_mtime_ns, info.st_size, tau_scale, tuple(offset),
+               None if q is None else tuple(np.round(q, 3)), support)
+        if key not in self._plausible:
+            self.run_in_worker(check_task, task, tau_scale, name, self.server.robot, q, offset, self.server.support)
+            self._plausible.add(key)
 
     def run_in_worker(self, fn, *args):
         """fn(*args) in the worker process (leave_loop_scheduling), started at the first
@@ -524,8 +543,7 @@ class DmpServices(Node):
                 tau_scale = tau_scale_for(task, float(request.tau))
                 offset = np.array([request.goal_offset.x, request.goal_offset.y, request.goal_offset.z])
                 # The run's rollout, from where the arm is, with its offset, before anything moves.
-                self.run_in_worker(check_task, task, tau_scale, request.task_name, s.robot, s.latest_q(), offset,
-                                   s.support)
+                self.check_run(path, task, tau_scale, request.task_name, s.latest_q(), offset)
                 ext = s.extensions(request.force_mode, list(request.halting_dimensions))
                 task_run = TaskRun(task, ext, request.frame_mode or "learned", tau_scale, offset,
                                    float(s.param("setpoint_rate")), float(s.param("timeout_factor")), arm=s.arm)
