@@ -3,11 +3,14 @@
 Takes its 1 kHz input per `state_input` (dmp_hfpc_ros.pairing): "arm_state"
 (/arm_state, dmp_hfpc_msgs/ArmState: joint state and F/T reading in one message)
 or "joint_states" (/joint_states paired with the F/T wrench on `wrench_topic`).
-Subscribes /hybrid_controller/command (dmp_hfpc_msgs/HybridCommand), taking only the
-commands of the run id the last set_mode gave (SetControlMode.run_id: in hybrid mode
-0 too, in another mode 0 means none; before any set_mode, none unless initial_mode is
-hybrid), the others dropped unread, counted and logged once per second
-(dmp_hfpc_ros.command_gate), and, unless the
+Subscribes to the commands (dmp_hfpc_msgs/HybridCommand) of the run id the last
+set_mode gave (SetControlMode.run_id: in hybrid mode 0 too, in another mode 0 means
+none; before any set_mode, none unless initial_mode is hybrid) on that run's topic
+(dmp_hfpc_ros.command_gate.command_topic: /hybrid_controller/command for 0), and to
+no command topic while it takes none; on that topic a command of another run id is
+dropped unread, counted and logged once per second, and other publishers on
+/hybrid_controller/command than the DMP server's are logged when they come and go;
+and, unless the
 parameter `support_surface` gives it (a robot: [x_min, y_min, z_min, x_max, y_max,
 z_max], m, base), /sim/workspace (the scene's support surface, for the envelope's
 workspace box; without either there is no box).  Publishes
@@ -55,7 +58,7 @@ from dmp_hfpc_msgs.msg import ControllerState, HybridCommand, JointEffortCommand
 from dmp_hfpc_msgs.srv import SetControlMode
 from std_msgs.msg import Float64MultiArray
 from dmp_hfpc_ros.robot_parameter import declare_robot
-from dmp_hfpc_ros.command_gate import CommandGate
+from dmp_hfpc_ros.command_gate import COMMAND_TOPIC, REPORT_PERIOD, CommandGate, command_topic
 from dmp_hfpc_ros.conversions import command_from_msg, decode, set_wrench, stamp_from_ns, stamp_ns
 from dmp_hfpc_ros.liveliness import announcing
 from dmp_hfpc_ros.pairing import STATE_INPUTS, StatePairing, subscribe_state_input
@@ -66,6 +69,7 @@ from dmp_hfpc_ros.workspace import follow_support_surface
 
 
 _ZERO6 = np.zeros(6)
+DMP_SERVER_NODE = "dmp_server"          # the node whose commands on COMMAND_TOPIC are not foreign
 
 
 class HybridControllerNode(Node):
@@ -122,9 +126,6 @@ class HybridControllerNode(Node):
             subscribe_state_input(self, str(self.get_parameter("state_input").value),
                                   str(self.get_parameter("wrench_topic").value), state_qos, self._on_reading,
                                   self._on_state)
-            # Keep all: under a flood of foreign commands a bounded history would push out the run's own.
-            self.create_subscription(HybridCommand, "/hybrid_controller/command", self._on_command, QoSProfile(
-                history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE), raw=True)
         self.create_service(SetControlMode, "/hybrid_controller/set_mode", guarded(self, self._on_set_mode))
         # On the steady clock: with use_sim_time a sim-time timer would stop with the simulator.
         self.create_timer(0.1, self._check_state_age, clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -138,7 +139,14 @@ class HybridControllerNode(Node):
         self._stale_logged = False
         self._ticks = 0
         self._bad_commands = 0                  # HybridCommands refused (logged: the first, then a count)
-        self._gate = CommandGate(0 if initial == "hybrid" else None)     # the commands taken
+        self._local = local
+        self._gate = CommandGate(None)          # the commands taken, and from where (_take_commands)
+        self._command_sub = None
+        self._foreign_publishers: set[str] = set()
+        self._take_commands(0 if initial == "hybrid" else None)
+        if not local:
+            self.create_timer(REPORT_PERIOD, self._check_command_publishers,
+                              clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.sync_timeout = float(self.get_parameter("sync_timeout").value)
         self._pairing = StatePairing()
         self._waiting_since = None              # wall time the first waiting state came in
@@ -180,6 +188,36 @@ class HybridControllerNode(Node):
     def _on_reading(self, stamp: int, reading: np.ndarray) -> None:
         self._pairing.add_reading(stamp, self._keep_finite(reading))
         self._answer_ready()
+
+    def _take_commands(self, run_id: int | None) -> None:
+        """Take the commands of run_id (None: of none) from its topic alone."""
+        if run_id == self._gate.run_id and (self._command_sub is not None or run_id is None or self._local):
+            return
+        self._gate = CommandGate(run_id)
+        if self._command_sub is not None:
+            self.destroy_subscription(self._command_sub)
+            self._command_sub = None
+        if run_id is not None and not self._local:
+            # Keep all: a run's setpoint is never pushed out of the history by another.
+            self._command_sub = self.create_subscription(
+                HybridCommand, command_topic(run_id), self._on_command,
+                QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE), raw=True)
+
+    def _check_command_publishers(self) -> None:
+        """Log the publishers on COMMAND_TOPIC other than the DMP server's when they come and
+        go, and whether their commands are taken (only with run id 0)."""
+        publishers = {f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+                      for i in self.get_publishers_info_by_topic(COMMAND_TOPIC) if i.node_name != DMP_SERVER_NODE}
+        if publishers == self._foreign_publishers:
+            return
+        if publishers - self._foreign_publishers:
+            taken = ("taken: hybrid mode with run id 0" if self._gate.run_id == 0 else
+                     f"not taken: the controller takes {self._gate.describe()}, and does not subscribe to {COMMAND_TOPIC}")
+            self.get_logger().warning(f"publisher(s) on {COMMAND_TOPIC} besides the DMP server: "
+                                      f"{sorted(publishers)}; their commands are {taken}")
+        else:
+            self.get_logger().info(f"publisher(s) on {COMMAND_TOPIC} left: {sorted(self._foreign_publishers - publishers)}")
+        self._foreign_publishers = publishers
 
     def _on_command(self, data: bytes) -> None:
         if not self._gate.admit(data):
@@ -346,9 +384,7 @@ class HybridControllerNode(Node):
             response.success, response.message = False, f"set_mode refused: {exc}"
             return response
         response.success, response.message = True, f"mode {name}"
-        run_id = int(request.run_id) if request.run_id or int(request.mode) == HYBRID else None
-        if run_id != self._gate.run_id:
-            self._gate = CommandGate(run_id)
+        self._take_commands(int(request.run_id) if request.run_id or int(request.mode) == HYBRID else None)
         self.get_logger().info(response.message)
         self._answer_ready()             # a state waiting for a setpoint may not need one now
         return response

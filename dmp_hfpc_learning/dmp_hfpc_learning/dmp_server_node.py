@@ -9,9 +9,10 @@ answered at once, refused, with the reason in its message.
 While executing it hosts a dmp_hfpc.task_run.TaskRun: each arm state with the
 F/T reading of the same step (`state_input`, as the controller's: /arm_state, or
 /joint_states paired with `wrench_topic`) is one tick of the run, and on the run's
-setpoint ticks (`setpoint_rate` Hz of sim time) it publishes
-/hybrid_controller/command (HybridCommand, stamped with the state, announcing the
-next).  It switches the controller to hybrid mode for the run (at the request's
+setpoint ticks (`setpoint_rate` Hz of sim time) it publishes a HybridCommand (stamped
+with the state, announcing the next, carrying the run's id) on the run's own topic
+(dmp_hfpc_ros.command_gate.command_topic), from which alone the controller takes it,
+and, when something subscribes there (a recorder, a view), on /hybrid_controller/command.  It switches the controller to hybrid mode for the run (at the request's
 start_time, if given) and to hold afterwards; the controller's safety stop, or
 the controller leaving hybrid mode, ends the run.
 
@@ -57,6 +58,7 @@ from dmp_hfpc.task_run import SETPOINT_RATE, TIMEOUT_FACTOR, RunProgress, TaskRu
 from dmp_hfpc_msgs.action import ExecuteTask as ExecuteTaskAction
 from dmp_hfpc_msgs.msg import ControllerState, ExecutionMetrics, HybridCommand, PhaseInfo
 from dmp_hfpc_msgs.srv import ExecuteTask, LearnTask, ListTasks, SetControlMode
+from dmp_hfpc_ros.command_gate import COMMAND_TOPIC, command_topic
 from dmp_hfpc_ros.conversions import PHASE_TYPE_CODES, decode, fill_command, stamp_from_ns, stamp_from_seconds, stamp_ns
 from dmp_hfpc_ros.liveliness import LEASE, Watch, announcing
 from dmp_hfpc_ros.pairing import STATE_INPUTS, StatePairing, subscribe_state_input
@@ -161,6 +163,7 @@ class Run:
     start: float = 0.0
     hybrid_seen: bool = False
     first_tick: float | None = None   # s, sim: the stamp of the first state the run ticked
+    pub: object = None                # its setpoints' publisher, on its own topic (None in process)
 
 
 class DmpServer(Node):
@@ -187,7 +190,7 @@ class DmpServer(Node):
         qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         self._controller_watch: Watch | None = None       # composed: the controller lives and dies with us
         # With a liveliness lease: execute clients learn that this node left.
-        self.pub = self.create_publisher(HybridCommand, "/hybrid_controller/command", announcing(qos))
+        self.pub = self.create_publisher(HybridCommand, COMMAND_TOPIC, announcing(qos))
         if not local:
             subscribe_state_input(self, str(self.get_parameter("state_input").value),
                                   str(self.get_parameter("wrench_topic").value), qos, self._on_reading,
@@ -212,6 +215,7 @@ class DmpServer(Node):
         self._pairing = StatePairing()
         self._index = None
         self._msg = HybridCommand()
+        self._run_pub = None                      # the newest run's setpoint publisher (run_publisher)
 
     def param(self, name: str):
         return self.get_parameter(name).value
@@ -225,16 +229,28 @@ class DmpServer(Node):
         would wait out its timeout."""
         return self._controller_watch is not None and self._controller_watch.lost
 
-    def setpoints_matched(self, timeout: float = MATCH_TIMEOUT) -> bool:
+    def run_publisher(self, run_id: int):
+        """The publisher of run_id's setpoints, on the run's own topic (command_topic), the
+        only one the controller takes them from; None in process (setpoint_sink).  The
+        previous run's is destroyed here, long after its last tick."""
+        if self._run_pub is not None:
+            self.destroy_publisher(self._run_pub)
+            self._run_pub = None
+        if self.setpoint_sink is None:
+            self._run_pub = self.create_publisher(HybridCommand, command_topic(run_id), QoSProfile(
+                depth=100, reliability=ReliabilityPolicy.RELIABLE))
+        return self._run_pub
+
+    def setpoints_matched(self, pub, timeout: float = MATCH_TIMEOUT) -> bool:
         """Wait (up to timeout s of wall time) until the controller's command subscription
-        has matched the setpoint publisher: a setpoint published before that is lost, and
-        in lockstep the controller then waits for it until its watchdog fires.  In
-        process (setpoint_sink) there is nothing to match."""
-        if self.setpoint_sink is not None:
+        has matched the run's setpoint publisher pub: a setpoint published before that is
+        lost, and in lockstep the controller then waits for it until its watchdog fires.
+        In process (pub None) there is nothing to match."""
+        if pub is None:
             return True
         end = time.monotonic() + timeout
-        while not (self.pub.get_subscription_count() and any(
-                info.node_name == CONTROLLER_NODE for info in self.get_subscriptions_info_by_topic(self.pub.topic_name))):
+        while not (pub.get_subscription_count() and any(
+                info.node_name == CONTROLLER_NODE for info in self.get_subscriptions_info_by_topic(pub.topic_name))):
             if time.monotonic() > end:
                 return False
             time.sleep(0.01)
@@ -341,10 +357,14 @@ class DmpServer(Node):
             nxt = task_run.next_time
             if self.setpoint_sink is not None:
                 self.setpoint_sink(task_run.command, self.latest_time, nxt)
-            if self.pub.get_subscription_count():
+            observed = self.pub.get_subscription_count()
+            if run.pub is not None or observed:
                 fill_command(self._msg, stamp_from_ns(stamp), sp)
                 self._msg.next_stamp = stamp_from_seconds(nxt) if nxt is not None else stamp_from_seconds(0.0)
-                self.pub.publish(self._msg)
+                if run.pub is not None:
+                    run.pub.publish(self._msg)
+                if observed:                       # recorders and views
+                    self.pub.publish(self._msg)
         if task_run.finished:
             run.done.set()
 
@@ -556,18 +576,20 @@ class DmpServices(Node):
                 return REFUSED
             run_id = new_run_id()                   # the controller takes only this run's commands
             s._msg.run_id = run_id
-            run = Run(task_run, threading.Event(), math.inf)   # it ticks once the controller takes them
+            # It ticks once the controller takes its commands.
+            run = Run(task_run, threading.Event(), math.inf, pub=s.run_publisher(run_id))
             s.run = run
         limit = task_run.limit
         try:
-            if not s.setpoints_matched():
-                response.success, response.message = False, (
-                    f"execute refused: no hybrid controller subscribes to /hybrid_controller/command (waited "
-                    f"{MATCH_TIMEOUT:.0f} s): is it running?")
-                return REFUSED
-            # The run's id first (the arm held), then its ticks, then hybrid mode: the
+            # The run's id first (the arm held; the controller subscribes to the run's
+            # topic), its subscription matched, then its ticks, then hybrid mode: the
             # first hybrid tick waits for a setpoint, which the run has sent by then.
             ok, message = s.set_mode(ControllerState.MODE_HOLD, run_id=run_id)
+            if ok and not s.setpoints_matched(run.pub):
+                response.success, response.message = False, (
+                    f"execute refused: the hybrid controller did not subscribe to {command_topic(run_id)} (waited "
+                    f"{MATCH_TIMEOUT:.0f} s)")
+                return REFUSED
             if ok:
                 run.start = max(start, 0.0)
                 ok, message = s.set_mode(ControllerState.MODE_HYBRID, run.start, run_id=run_id)

@@ -1,5 +1,9 @@
 """Which HybridCommands the hybrid controller takes: those of the execution that set
-hybrid mode (SetControlMode.run_id, HybridCommand.run_id).  The run id is the message's
+hybrid mode (SetControlMode.run_id, HybridCommand.run_id), from the run's own topic
+(`command_topic`): the controller subscribes to that one only, so commands published
+elsewhere, /hybrid_controller/command included, never reach its process (rclpy on
+Jazzy has no content filter to drop them in DDS; each one taken costs the 1 kHz
+process ~20 us).  On the run's topic the run id is checked too: it is the message's
 first field, so a command of another run is dropped after reading 8 bytes of its CDR,
 never deserialised.  Drops are counted, and reported at most once per REPORT_PERIOD."""
 from __future__ import annotations
@@ -10,6 +14,12 @@ import time
 REPORT_PERIOD = 1.0                     # s of wall time between two reports of dropped commands
 _RUN_ID = {1: struct.Struct("<Q"), 0: struct.Struct(">Q")}    # by the CDR encapsulation's byte order
 _RUN_ID_OFFSET = 4                      # after the 4-byte encapsulation header; uint64 aligned there
+COMMAND_TOPIC = "/hybrid_controller/command"    # run id 0's: setpoints outside an execution, and observers'
+
+
+def command_topic(run_id: int) -> str:
+    """The topic of run_id's commands: COMMAND_TOPIC for 0, a topic of the run's own otherwise."""
+    return COMMAND_TOPIC if run_id == 0 else f"{COMMAND_TOPIC}/run_{run_id:016x}"
 
 
 def run_id_of(data: bytes) -> int | None:
@@ -38,6 +48,10 @@ class CommandGate:
         self._unreported += 1
         self._last_foreign = run_id
         return False
+
+    def describe(self) -> str:
+        """What the gate takes, for a log line."""
+        return "no commands" if self.run_id is None else f"the commands of run id {self.run_id} on {command_topic(self.run_id)}"
 
     def report(self) -> str:
         """'' or, at most once per REPORT_PERIOD, what was dropped since the last report."""

@@ -296,30 +296,44 @@ def test_learned_frame_beats_the_world_frame_on_sandpaper(learned, runs):
 
 @pytest.mark.timeout(2 * ONE_RUN)
 def test_a_command_flood_neither_steers_nor_ends_a_run(graph, learned, runs, node):
-    """A rogue publisher sends HybridCommands 10 m from the arm at 5 kHz (run_id 0): in
-    hold mode and during an execute (another run's id) the controller drops them unread,
-    counts them and says so once a second, and the run finishes as the unflooded one
-    did (before: an execute was stopped at once on the speed limit).  What the flood
-    costs is benchmarks/bench_flood.py's."""
+    """A rogue publisher sends HybridCommands 10 m from the arm at 5 kHz (run_id 0) on
+    /hybrid_controller/command: the controller names it, and takes none of them (it
+    subscribes only to the running execution's topic), in hold or in a run.  A second
+    one sends them on the run's own topic at 1 kHz: those are dropped unread by run
+    id, counted and said once a second.  The run finishes as the unflooded one did
+    (before: an execute was stopped at once on the speed limit, and a later fix let the
+    flood's backlog starve a lockstep run of its setpoints).  What the flood costs is
+    benchmarks/bench_flood.py's."""
     import subprocess
     import sys
+    import threading
+    from dmp_hfpc_ros.command_gate import COMMAND_TOPIC
     from .conftest import HELPERS
+    flood = [sys.executable, str(HELPERS / "flood_commands.py")]
+
+    def run_topics() -> set[str]:
+        return {t for t, _ in node.get_topic_names_and_types() if t.startswith(COMMAND_TOPIC + "/run_")}
     _reset_to_start(node)
-    flood = subprocess.Popen([sys.executable, str(HELPERS / "flood_commands.py"), "5000"], stdout=subprocess.PIPE,
-                             text=True)
+    floods = [subprocess.Popen(flood + ["5000"], stdout=subprocess.PIPE, text=True)]
     controller = graph.nodes["controller"]
     try:
-        end = time.monotonic() + 30
-        while not any(i.node_name == "flood_commands"
-                      for i in node.get_publishers_info_by_topic("/hybrid_controller/command")):
-            assert time.monotonic() < end, "the flood's publisher never appeared"
-            time.sleep(0.05)
-        # In hold: dropped unread, and said so once a second.
         end = time.monotonic() + 60
-        while "(run_id 0, none is taken outside a run)" not in controller.output():
+        while "besides the DMP server: ['/flood_commands']; their commands are not taken" not in controller.output():
             assert time.monotonic() < end, controller.output()[-3000:]
             time.sleep(0.05)
+        before = run_topics()
+
+        def flood_the_run() -> None:
+            stop = time.monotonic() + ONE_RUN
+            while not (new := run_topics() - before) and time.monotonic() < stop:
+                time.sleep(0.02)
+            if new:
+                floods.append(subprocess.Popen(flood + ["1000", "0", new.pop()], stdout=subprocess.PIPE, text=True))
+        targeted = threading.Thread(target=flood_the_run, daemon=True)
+        targeted.start()
         r = _execute(node)
+        targeted.join(timeout=10)
+        assert len(floods) == 2, "the run's own command topic never appeared"
         assert r.success and r.message.startswith("finished 3 phase(s)") and not r.metrics.safety_stop, r.message
         unflooded = runs["learned"].metrics
         assert r.metrics.position_error_rms < 1.5 * unflooded.position_error_rms + 0.001, (r.metrics, unflooded)
@@ -327,8 +341,9 @@ def test_a_command_flood_neither_steers_nor_ends_a_run(graph, learned, runs, nod
         assert re.search(r"dropped \d+ HybridCommand\(s\) of another run than the running execution's \(run_id 0, "
                          r"not \d+\)", controller.output()), controller.output()[-3000:]
     finally:
-        flood.terminate()
-        flood.communicate(timeout=30)
+        for f in floods:
+            f.terminate()
+            f.communicate(timeout=30)
 
 
 def test_bad_bags_are_refused_and_the_server_keeps_running(graph, node, demo_bag, tmp_path):

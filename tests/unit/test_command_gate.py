@@ -42,3 +42,14 @@ def test_outside_a_run_no_command_passes():
     gate = CommandGate(None)
     assert not gate.admit(_cdr(0)) and gate.dropped == 1
     assert "(run_id 0, none is taken outside a run)" in gate.report()
+
+
+def test_each_run_has_a_command_topic_of_its_own_and_run_id_0_the_public_one():
+    from rclpy.validate_full_topic_name import validate_full_topic_name
+    from dmp_hfpc_ros.command_gate import COMMAND_TOPIC, command_topic
+    assert command_topic(0) == COMMAND_TOPIC == "/hybrid_controller/command"
+    topics = {command_topic(r) for r in (1, 2, 2**63)}
+    assert len(topics) == 3 and COMMAND_TOPIC not in topics
+    for topic in topics:
+        validate_full_topic_name(topic)                                  # raises on a name ROS refuses
+        assert topic.startswith(COMMAND_TOPIC + "/run_")

@@ -1,6 +1,8 @@
 """A rogue setpoint source: publish HybridCommands 10 m from the arm at RATE_HZ, with
-run_id RUN_ID, until killed.  Prints how many it sent when it stops (SIGINT/SIGTERM).
-usage: flood_commands.py RATE_HZ [RUN_ID]
+run_id RUN_ID, on TOPIC (/hybrid_controller/command), until killed.  Prints how many it
+sent when it stops (SIGINT/SIGTERM).  It sleeps between bursts of the commands due,
+at most 1 ms apart, so that its own CPU is the publishing's.
+usage: flood_commands.py RATE_HZ [RUN_ID [TOPIC]]
 """
 import signal
 import sys
@@ -15,10 +17,10 @@ from dmp_hfpc_msgs.msg import HybridCommand
 
 def main() -> None:
     rate, run_id = float(sys.argv[1]), int(sys.argv[2]) if len(sys.argv) > 2 else 0
+    topic = sys.argv[3] if len(sys.argv) > 3 else "/hybrid_controller/command"
     rclpy.init()
     node = Node("flood_commands")
-    pub = node.create_publisher(HybridCommand, "/hybrid_controller/command",
-                                QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+    pub = node.create_publisher(HybridCommand, topic, QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
     msg = HybridCommand(run_id=run_id)
     msg.pose.position.x, msg.pose.orientation.w = 10.0, 1.0
     msg.constraint_frame.w = 1.0
@@ -26,13 +28,12 @@ def main() -> None:
     stop = []
     signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
     signal.signal(signal.SIGINT, lambda *_: stop.append(1))
-    sent, period, due = 0, 1.0 / rate, time.perf_counter()
+    sent, start = 0, time.perf_counter()
     while not stop:
-        pub.publish(msg)
-        sent += 1
-        due += period
-        while time.perf_counter() < due and not stop:
-            pass
+        for _ in range(int((time.perf_counter() - start) * rate) + 1 - sent):     # the commands due by now
+            pub.publish(msg)
+            sent += 1
+        time.sleep(min(1e-3, max(0.0, sent / rate - (time.perf_counter() - start))))
     print(f"sent {sent}", flush=True)
 
 
