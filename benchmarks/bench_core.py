@@ -9,14 +9,16 @@ import time
 
 import numpy as np
 
-from dmp_hfpc.cdmp import QuaternionDMP, angle_between
-from dmp_hfpc.control import HybridCommandSet, HybridController
-from dmp_hfpc.control_kernel import CompiledHybridController, compile_kernel
-from dmp_hfpc.constraint_frame import force_demo
-from dmp_hfpc.dmp import DMP, DMPParameters, fit_weights
-from dmp_hfpc.robot import Arm
-from dmp_hfpc.task import learn_task
-from dmp_hfpc.task_executor import FORCE_MODES, TaskExecutor
+from dmp_hfpc.primitives.cdmp import QuaternionDMP
+
+from dmp_hfpc.geometry.quaternion import angle_between
+from dmp_hfpc.control.law import HybridCommandSet, HybridController
+from dmp_hfpc.control.kernel import CompiledHybridController, compile_kernel
+from dmp_hfpc.learning.constraint_frame import force_demo
+from dmp_hfpc.primitives.dmp import DMP, DMPParameters, fit_weights
+from dmp_hfpc.robot.arm import Arm
+from dmp_hfpc.learning.task import learn_task
+from dmp_hfpc.execution.executor import FORCE_MODES, TaskExecutor
 from tests.unit.demos import contact_demo, min_jerk, rotation
 
 

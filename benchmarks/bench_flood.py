@@ -32,7 +32,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from benchmarks.bench_graph import Probe, cpu_seconds, graph
+from benchmarks.bench_graph import Probe, graph
 
 ROOT = Path(__file__).resolve().parents[1]
 FLOOD = ROOT / "tests" / "graph" / "helpers" / "flood_commands.py"

@@ -217,13 +217,13 @@ def _scheduling_label(scheduling: tuple[str, ...]) -> str:
 def execution(mode: str, rates: list[float], topology: str, scheduling: tuple[str, ...] = ()) -> None:
     import rclpy
 
-    from dmp_hfpc.demonstrator import DemoScript
+    from dmp_hfpc.sim.demonstrator import DemoScript
     from dmp_hfpc.experiments.runner import Condition, Runner
-    from dmp_hfpc.ft_sensor import SensorNoise
-    from dmp_hfpc.simulation import SimSession, execute_task, record_demonstration
-    from dmp_hfpc.task import learn_task, save_task
-    from dmp_hfpc.task_run import SETTLE_TIME
-    from dmp_hfpc.world import SceneConfig
+    from dmp_hfpc.sim.sensor_noise import SensorNoise
+    from dmp_hfpc.loop.session import SimSession, execute_task, record_demonstration
+    from dmp_hfpc.learning.task import learn_task, save_task
+    from dmp_hfpc.execution.run import SETTLE_TIME
+    from dmp_hfpc.sim.world import SceneConfig
     from dmp_hfpc_msgs.msg import ControllerState
     from dmp_hfpc_msgs.srv import ExecuteTask, ResetScene, SetControlMode
 

@@ -12,11 +12,13 @@ import os
 import time
 from collections import defaultdict
 
-from dmp_hfpc import simulation, supervisor, task_run
+from dmp_hfpc.control import supervisor
+from dmp_hfpc.execution import run as task_run
+from dmp_hfpc.loop import session as simulation
 from dmp_hfpc.experiments.catalogue import EXPERIMENTS
 from dmp_hfpc.experiments.runner import Runner
 from dmp_hfpc.experiments.sweep import run_experiments
-from dmp_hfpc.robot import Arm
+from dmp_hfpc.robot.arm import Arm
 
 # The loop's parts as simulation.execute_task calls them, timed in place (no copy of the loop).
 PARTS = {"state": (simulation.SimSession, "state"), "run (DMP server's share)": (task_run.TaskRun, "tick"),

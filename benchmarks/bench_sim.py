@@ -14,8 +14,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from dmp_hfpc.simulation import SimSession
-from dmp_hfpc.world import World
+from dmp_hfpc.loop.session import SimSession
+from dmp_hfpc.sim.world import World
 
 HELPERS = Path(__file__).resolve().parents[1] / "tests" / "graph" / "helpers"
 

@@ -41,9 +41,9 @@ hybrid_controller:
     # broadcasters of a ros2_control robot publish them).
     state_input: arm_state
     # The force loop's feedback: the raw wrench.  The 1.5 Hz-filtered wrench lags ~0.1 s,
-    # which with KI = 70 drives the force loop into oscillation (see dmp_hfpc.simulation.execute_task).
+    # which with KI = 70 drives the force loop into oscillation (see dmp_hfpc.loop.session.execute_task).
     wrench_topic: /ft_sensor/wrench
-    # The motion envelope (dmp_hfpc/envelope.py), checked every tick in hybrid mode; a
+    # The motion envelope (dmp_hfpc/control/envelope.py), checked every tick in hybrid mode; a
     # violation is a safety stop (below) that ends the run:
     # the setpoint's distance from the tool along the position-controlled axes (m),
     max_position_error: 0.05

@@ -15,7 +15,7 @@ import rclpy
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
-from dmp_hfpc.report import load_log, metrics_table, plot_runs
+from dmp_hfpc.viz.report import load_log, metrics_table, plot_runs
 from dmp_hfpc_msgs.msg import ControllerState
 from dmp_hfpc_msgs.srv import (ExecuteTask, LearnTask, ResetScene, RunDemonstration, SetControlMode,
                                StartRecording, StopRecording)

@@ -3,7 +3,7 @@
 # Not part of CI: the whole run takes about 15 minutes on 2 cores.
 #
 #   bash scripts/mutation.sh                  # every module in pyproject's [tool.mutmut]
-#   bash scripts/mutation.sh control supervisor   # only these modules (src/dmp_hfpc/<name>.py)
+#   bash scripts/mutation.sh control/law control/supervisor   # only these modules (src/dmp_hfpc/<layer>/<name>.py)
 #
 # It mutates a copy of the working tree (tracked and untracked, not ignored files) in
 # a temporary folder, so the tree itself is never touched, then prints the score per
@@ -20,13 +20,16 @@ WORK="$(mktemp -d -t dmp_hfpc_mutation.XXXXXX)"
   | tar --null -cf - -T -) | tar -xf - -C "$WORK"
 cd "$WORK"
 patterns=()
+modules=()
 for module in "$@"; do
+  module="${module//.//}"                 # control.law or control/law
   [ -f "src/dmp_hfpc/$module.py" ] || { echo "mutation.sh: no module src/dmp_hfpc/$module.py" >&2; exit 2; }
-  patterns+=("dmp_hfpc.$module.*")
+  patterns+=("dmp_hfpc.${module//\//.}.*")
+  modules+=("${module//\//.}")
 done
 echo "mutation.sh: mutating in $WORK"
 SECONDS=0
 mutmut run "${patterns[@]}" > mutmut.log 2>&1 || { tail -40 mutmut.log >&2; echo "mutation.sh: mutmut run failed" >&2; exit 1; }
 echo "mutation.sh: mutmut ran in ${SECONDS} s"
 mutmut results --all true > results.txt
-python "$ROOT/scripts/mutation_report.py" results.txt "$ROOT/tests/mutation_allowlist.txt" "$@"
+python "$ROOT/scripts/mutation_report.py" results.txt "$ROOT/tests/mutation_allowlist.txt" "${modules[@]}"

@@ -1,6 +1,6 @@
 """Score per module from `mutmut results --all true`, against the allow-list.
 
-usage: python scripts/mutation_report.py RESULTS ALLOWLIST [module ...]
+usage: python scripts/mutation_report.py RESULTS ALLOWLIST [module ...]   (module: control.law, ...)
 
 The allow-list holds one kept survivor per line, `<mutant name>  # <reason>`; a
 line without a reason is an error.  Prints, per module, mutants, killed, kept and
@@ -20,6 +20,12 @@ GOAL = 0.85
 KILLED = {"killed", "timeout", "segfault", "caught by type check"}
 # "no tests" and "suspicious" count against the score, as "survived" does.
 SURVIVED = {"survived", "no tests", "suspicious"}
+
+
+def module_of(mutant: str) -> str:
+    """The module a mutant is in, as dmp_hfpc's subpackage.module: control.law for
+    dmp_hfpc.control.law.x_command_at__mutmut_3."""
+    return mutant.split(".", 1)[1].rsplit(".", 1)[0]
 
 
 def read_allowlist(path: Path) -> dict[str, str]:
@@ -44,15 +50,15 @@ def main(argv: list[str]) -> int:
         if sep and name.startswith("dmp_hfpc."):
             status[name] = state
     if modules:
-        status = {n: s for n, s in status.items() if n.split(".")[1] in modules}
+        status = {n: s for n, s in status.items() if module_of(n) in modules}
     per_module: dict[str, list[tuple[str, str]]] = defaultdict(list)
     for name, state in status.items():
-        per_module[name.split(".")[1]].append((name, state))
+        per_module[module_of(name)].append((name, state))
     unchecked = sorted(n for n, s in status.items() if s not in KILLED | SURVIVED)
     if unchecked:
         print(f"{len(unchecked)} mutants were not checked (e.g. {unchecked[0]}: {status[unchecked[0]]})")
     failed = bool(unchecked)
-    print(f"\n{'module':<18}{'mutants':>8}{'killed':>8}{'kept':>6}{'new':>6}{'score':>8}")
+    print(f"\n{'module':<26}{'mutants':>8}{'killed':>8}{'kept':>6}{'new':>6}{'score':>8}")
     survivors = []
     for module in sorted(per_module):
         if modules and module not in modules:
@@ -64,10 +70,10 @@ def main(argv: list[str]) -> int:
         score = killed / len(rows)
         failed |= bool(new) or score < GOAL
         survivors += [(n, status[n]) for n in alive]
-        print(f"{module:<18}{len(rows):>8}{killed:>8}{len(alive) - len(new):>6}{len(new):>6}{score:>8.1%}"
+        print(f"{module:<26}{len(rows):>8}{killed:>8}{len(alive) - len(new):>6}{len(new):>6}{score:>8.1%}"
               + ("" if score >= GOAL else f"   < {GOAL:.0%}"))
     stale = sorted(set(kept) - {n for n, s in status.items() if s in SURVIVED}
-                   - {n for n in kept if modules and n.split(".")[1] not in modules})
+                   - {n for n in kept if modules and module_of(n) not in modules})
     for name in stale:
         print(f"allow-listed but not surviving (remove it): {name}")
     for name, state in survivors:

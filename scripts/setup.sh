@@ -127,7 +127,7 @@ if [ "$WITH_CLUSTER" = 1 ]; then
 fi
 
 STEP="compile the control law (numba, cached beside its source)"
-"$VPY" -m dmp_hfpc.control_kernel || fail "dmp_hfpc.control_kernel did not compile"
+"$VPY" -m dmp_hfpc.loop.warmup || fail "dmp_hfpc.loop.warmup did not compile"
 
 STEP="repair the wheels' build prefix"
 "$VPY" "$ROOT/scripts/repair_ros_prefix.py" --prefix "$VENV" >/dev/null \

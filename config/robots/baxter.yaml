@@ -1,4 +1,4 @@
-# Baxter's right arm as the paper used it (dmp_hfpc.robot_description reads this file).
+# Baxter's right arm as the paper used it (dmp_hfpc.robot.description reads this file).
 name: baxter
 # package://<package>/<path> (the example-robot-data wheel's share folder) or a file,
 # relative to this file.

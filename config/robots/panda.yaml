@@ -1,5 +1,5 @@
 # Franka Emika Panda (1 kHz torque control through FCI), the F/T sensor on its flange in
-# place of the Franka Hand (dmp_hfpc.robot_description reads this file).
+# place of the Franka Hand (dmp_hfpc.robot.description reads this file).
 name: panda
 urdf: package://example-robot-data/robots/panda_description/urdf/panda.urdf
 # The hand and its fingers go: the sensor and the tool are mounted on the flange.

@@ -1,5 +1,5 @@
 # Universal Robots UR5 (a 6-joint arm: no null space), the F/T sensor on tool0
-# (dmp_hfpc.robot_description reads this file).
+# (dmp_hfpc.robot.description reads this file).
 name: ur5
 urdf: package://example-robot-data/robots/ur_description/urdf/ur5_robot.urdf
 joints: [shoulder_pan_joint, shoulder_lift_joint, elbow_joint, wrist_1_joint, wrist_2_joint, wrist_3_joint]

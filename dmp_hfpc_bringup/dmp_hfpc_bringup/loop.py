@@ -8,7 +8,7 @@ one loop: for each state the simulator's loop calls `answer`, which ticks the
 server's run (its setpoint goes straight to the controller's supervisor), then
 the controller, then tells the server the controller's mode, and steps the
 physics with the torques.  That is the order the in-process runner
-(dmp_hfpc.simulation.execute_task) keeps, and lockstep's topics give.  The 1 kHz
+(dmp_hfpc.loop.session.execute_task) keeps, and lockstep's topics give.  The 1 kHz
 topics (/arm_state, /joint_states, the wrench, the effort command, the setpoints)
 are still published, for any subscriber outside (a recorder, a monitor), and
 only then.  Measured on a 2-core machine (benchmarks/bench_graph.py): a message
@@ -33,7 +33,7 @@ from __future__ import annotations
 import numpy as np
 from rclpy.experimental import EventsExecutor
 
-from dmp_hfpc.simulation import SimState
+from dmp_hfpc.loop.session import SimState
 
 from dmp_hfpc_control.hybrid_controller_node import HybridControllerNode
 from dmp_hfpc_learning.dmp_server_node import DmpServer, start_services

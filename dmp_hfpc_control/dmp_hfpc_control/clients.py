@@ -6,7 +6,7 @@ import sys
 
 from rclpy.utilities import remove_ros_args
 
-from dmp_hfpc.supervisor import SETTABLE_MODES
+from dmp_hfpc.control.supervisor import SETTABLE_MODES
 from dmp_hfpc_msgs.srv import SetControlMode
 from dmp_hfpc_ros.service_cli import run_client
 

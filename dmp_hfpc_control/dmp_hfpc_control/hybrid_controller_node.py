@@ -29,7 +29,7 @@ The law, the modes, the setpoint's evaluation between setpoints, the motion enve
 (`max_position_error`, `max_setpoint_step`, `max_setpoint_angular_step`,
 `max_tool_speed`, `max_tool_angular_speed`, `max_joint_speed_ratio`, the feedforward
 limits, the workspace box `workspace_*`, and what a stop does: `stop_*`) and the setpoint
-watchdog are dmp_hfpc.supervisor's; this node converts messages and times things.
+watchdog are dmp_hfpc.control.supervisor's; this node converts messages and times things.
 With `sync_setpoints` (lockstep), a state is answered once the F/T reading of the
 same step and, on a setpoint tick (the last setpoint's next_stamp), the setpoint
 stamped with it have arrived; if one of them is `sync_timeout` s (wall) late that
@@ -50,10 +50,10 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from dmp_hfpc.control import GAIN_NAMES, SETPOINT_EVALUATIONS, HybridCommandSet, HybridGains
-from dmp_hfpc.envelope import ENVELOPE_NAMES, MotionEnvelope
-from dmp_hfpc.robot import Arm
-from dmp_hfpc.supervisor import HYBRID, SETTABLE_MODES, ControlSupervisor, TickResult
+from dmp_hfpc.control.law import GAIN_NAMES, SETPOINT_EVALUATIONS, HybridCommandSet, HybridGains
+from dmp_hfpc.control.envelope import ENVELOPE_NAMES, MotionEnvelope
+from dmp_hfpc.robot.arm import Arm
+from dmp_hfpc.control.supervisor import HYBRID, SETTABLE_MODES, ControlSupervisor, TickResult
 from dmp_hfpc_msgs.msg import ControllerState, HybridCommand, JointEffortCommand
 from dmp_hfpc_msgs.srv import SetControlMode
 from std_msgs.msg import Float64MultiArray

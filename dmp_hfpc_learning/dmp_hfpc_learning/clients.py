@@ -105,7 +105,7 @@ def execute(argv: list[str] | None = None) -> None:
     parser.add_argument("--task", required=True)
     parser.add_argument("--tau", type=float, default=0.0,
                         help="s of the first phase; 0 = as demonstrated; 0.5-4x the demonstrated, "
-                             "else refused (dmp_hfpc.task_executor.TAU_SCALE_RANGE)")
+                             "else refused (dmp_hfpc.execution.executor.TAU_SCALE_RANGE)")
     parser.add_argument("--frame", default="learned", choices=["learned", "world", "tool"])
     parser.add_argument("--force-mode", default="ours", help="ours | open_loop | pi | pi_ies | phase_halting")
     parser.add_argument("--halting", nargs="*", default=[], help="subset of x y z (default: configured)")
@@ -141,7 +141,7 @@ def list_tasks(argv: list[str] | None = None) -> None:
 
 def reindex(argv: list[str] | None = None) -> None:
     """Rebuild a bag its recorder did not finish (as `ros2 bag reindex`); offline, no graph."""
-    from dmp_hfpc.bag import BagError, reindex as rebuild
+    from dmp_hfpc.io.bag import BagError, reindex as rebuild
     parser = argparse.ArgumentParser(description="Rebuild the MCAP summary and metadata.yaml of a bag "
                                                  "whose recorder was killed, from what is on disk.")
     parser.add_argument("--bag", required=True, help="the bag directory")

@@ -6,7 +6,7 @@ execute: feedback at FEEDBACK_PERIOD s of wall time (TaskRun.progress), and canc
 ends the run and holds the arm where it is.  The execute service is the same execution
 without them, answering when it ends.  One run at a time: a second goal or request is
 answered at once, refused, with the reason in its message.
-While executing it hosts a dmp_hfpc.task_run.TaskRun: each arm state with the
+While executing it hosts a dmp_hfpc.execution.run.TaskRun: each arm state with the
 F/T reading of the same step (`state_input`, as the controller's: /arm_state, or
 /joint_states paired with `wrench_topic`) is one tick of the run, and on the run's
 setpoint ticks (`setpoint_rate` Hz of sim time) it publishes a HybridCommand (stamped
@@ -45,16 +45,16 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-from dmp_hfpc.contact import BREAKING_CONTACT
-from dmp_hfpc.demonstration import load_bag
-from dmp_hfpc.dmp import DMPParameters
-from dmp_hfpc.robot import Arm
-from dmp_hfpc.robot_description import RobotDescription
-from dmp_hfpc.supervisor import MODE_NAMES
-from dmp_hfpc.task import learn_task, load_task, save_task, task_file
-from dmp_hfpc.task_executor import EXTENSION_PARAMETERS, Extensions, configured_extensions, tau_scale_for
-from dmp_hfpc.task_plausibility import arm_reach, check_plausible
-from dmp_hfpc.task_run import SETPOINT_RATE, TIMEOUT_FACTOR, RunProgress, TaskRun, write_log
+from dmp_hfpc.learning.contact import BREAKING_CONTACT
+from dmp_hfpc.learning.demonstration import load_bag
+from dmp_hfpc.primitives.dmp import DMPParameters
+from dmp_hfpc.robot.arm import Arm
+from dmp_hfpc.robot.description import RobotDescription
+from dmp_hfpc.control.supervisor import MODE_NAMES
+from dmp_hfpc.learning.task import learn_task, load_task, save_task, task_file
+from dmp_hfpc.execution.executor import EXTENSION_PARAMETERS, Extensions, configured_extensions, tau_scale_for
+from dmp_hfpc.execution.plausibility import arm_reach, check_plausible
+from dmp_hfpc.execution.run import SETPOINT_RATE, TIMEOUT_FACTOR, RunProgress, TaskRun, write_log
 from dmp_hfpc_msgs.action import ExecuteTask as ExecuteTaskAction
 from dmp_hfpc_msgs.msg import ControllerState, ExecutionMetrics, HybridCommand, PhaseInfo
 from dmp_hfpc_msgs.srv import ExecuteTask, LearnTask, ListTasks, SetControlMode
@@ -72,7 +72,7 @@ def learn_from_bag(bag_path: str, name: str, params: DMPParameters, wrench_topic
                    start_time: float = 0.0, robot: RobotDescription | None = None,
                    allow_ending_in_contact: bool = False):
     """Segment the bag's demonstration (from start_time, s of its stamps) on the described
-    arm, learn the task (dmp_hfpc.task.Task; allow_ending_in_contact: learn_task's) and
+    arm, learn the task (dmp_hfpc.learning.task.Task; allow_ending_in_contact: learn_task's) and
     check its rollout (ImplausibleTask); in the worker."""
     demo = load_bag(bag_path, wrench_topic=wrench_topic, arm=Arm(robot), start_time=start_time)
     task = learn_task(name, demo, params, metadata={"source": bag_path, "start_time": start_time},

@@ -4,7 +4,7 @@ Services (relative to the node, default /recorder/...):
   start (dmp_hfpc_msgs/StartRecording), stop (dmp_hfpc_msgs/StopRecording).
 
 Subscriptions are `raw=True`, so each message is stored as the bytes that came
-over the wire; the bag format lives in dmp_hfpc.bag.  The node subscribes only
+over the wire; the bag format lives in dmp_hfpc.io.bag.  The node subscribes only
 while it records: to the recorded topics and, when /clock has a publisher at the
 start (a simulator), to /clock, whose newest time (sim time) is then each message's
 log time; messages that come before the first /clock wait for it and get its time.
@@ -23,12 +23,12 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.validate_topic_name import validate_topic_name
 from rosgraph_msgs.msg import Clock
 
-from dmp_hfpc.bag import BagError, BagWriter, make_typestore, register_msg_dir, reliable_qos
+from dmp_hfpc.io.bag import BagError, BagWriter, make_typestore, register_msg_dir, reliable_qos
 from dmp_hfpc_msgs.srv import SegmentDemonstration, StartRecording, StopRecording
 
-from dmp_hfpc.contact import WINDOW, segment
-from dmp_hfpc.demonstration import load_bag, save_segments
-from dmp_hfpc.robot import Arm
+from dmp_hfpc.learning.contact import WINDOW, segment
+from dmp_hfpc.learning.demonstration import load_bag, save_segments
+from dmp_hfpc.robot.arm import Arm
 from dmp_hfpc_msgs.msg import PhaseInfo
 from dmp_hfpc_ros.robot_parameter import declare_robot
 from dmp_hfpc_ros.service_guard import guarded

@@ -15,11 +15,11 @@ import numpy as np
 from ament_index_python.packages import get_package_share_directory
 from builtin_interfaces.msg import Time
 
-from dmp_hfpc.cdmp import matrix_from_quat
-from dmp_hfpc.contact import BREAKING_CONTACT, IN_CONTACT, MAKING_CONTACT
-from dmp_hfpc.control import HybridCommandSet
-from dmp_hfpc.execution import command_from_values
-from dmp_hfpc.task_executor import Setpoint
+from dmp_hfpc.geometry.quaternion import matrix_from_quat
+from dmp_hfpc.learning.contact import BREAKING_CONTACT, IN_CONTACT, MAKING_CONTACT
+from dmp_hfpc.control.law import HybridCommandSet
+from dmp_hfpc.execution.metrics import command_from_values
+from dmp_hfpc.execution.executor import Setpoint
 from dmp_hfpc_msgs.msg import HybridCommand
 
 # The core's phase types as HybridCommand.phase_type (PhaseInfo.type uses the same numbers).
@@ -38,7 +38,7 @@ def stamp_from_ns(ns: int) -> Time:
 
 @lru_cache(maxsize=1)
 def _typestore():
-    from dmp_hfpc.bag import make_typestore
+    from dmp_hfpc.io.bag import make_typestore
     return make_typestore({"dmp_hfpc_msgs": Path(get_package_share_directory("dmp_hfpc_msgs")) / "msg"})
 
 

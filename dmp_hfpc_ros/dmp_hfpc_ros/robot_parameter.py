@@ -1,10 +1,10 @@
 """The `robot` parameter every node declares: which arm (a description in
-config/robots, dmp_hfpc.robot_description), so that `-p robot:=panda` sets the whole
+config/robots, dmp_hfpc.robot.description), so that `-p robot:=panda` sets the whole
 graph's arm at once."""
 from __future__ import annotations
 
-from dmp_hfpc.robot import DEFAULT_ROBOT
-from dmp_hfpc.robot_description import RobotDescription, load_description
+from dmp_hfpc.robot.arm import DEFAULT_ROBOT
+from dmp_hfpc.robot.description import RobotDescription, load_description
 
 
 def declare_robot(node) -> RobotDescription:

@@ -1,9 +1,9 @@
-"""Simulator bridge: the MuJoCo Baxter world (dmp_hfpc.simulation.SimSession) on the ROS graph.
+"""Simulator bridge: the MuJoCo Baxter world (dmp_hfpc.loop.session.SimSession) on the ROS graph.
 
 Publishes every physics step (1 kHz of sim time): /arm_state
   (dmp_hfpc_msgs/ArmState: the joint state and the F/T reading, the loop's input),
   /clock (rosgraph_msgs/Clock), /ft_sensor/wrench (geometry_msgs/WrenchStamped,
-  frame ft_sensor, convention of dmp_hfpc.ft_sensor) and /joint_states
+  frame ft_sensor, convention of dmp_hfpc.robot.ft_sensor) and /joint_states
   (sensor_msgs/JointState, right arm);
 and, for monitoring, every `monitor_decimation` steps: /ft_sensor/wrench_filtered
   (the paper's 1.5 Hz low-pass of the reading), /sim/tool_pose (geometry_msgs/PoseStamped,
@@ -59,11 +59,11 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
-from dmp_hfpc.demonstrator import DemoScript
-from dmp_hfpc.ft_sensor import SensorNoise
-from dmp_hfpc.simulation import SimSession
-from dmp_hfpc.supervisor import GRAVITY_COMPENSATION, HYBRID, MODE_NAMES
-from dmp_hfpc.world import SceneConfig
+from dmp_hfpc.sim.demonstrator import DemoScript
+from dmp_hfpc.sim.sensor_noise import SensorNoise
+from dmp_hfpc.loop.session import SimSession
+from dmp_hfpc.control.supervisor import GRAVITY_COMPENSATION, HYBRID, MODE_NAMES
+from dmp_hfpc.sim.world import SceneConfig
 from dmp_hfpc_msgs.action import RunDemonstration as RunDemonstrationAction
 from dmp_hfpc_msgs.msg import ArmState, JointEffortCommand, Workspace
 from dmp_hfpc_msgs.srv import ResetScene, RunDemonstration
@@ -90,7 +90,7 @@ FEEDBACK_PERIOD = 0.1       # s of wall time between a demonstration goal's feed
 class SimBridge(Node):
     def __init__(self, local_answer=None) -> None:
         """local_answer: composed with the controller (dmp_hfpc_bringup.loop), a callable
-        (step stamp ns, SimState) -> (torques (7,), the controller's mode) that answers
+        (step stamp ns, SimState) -> (torques (nq,), the controller's mode) that answers
         each state in process; the effort topic is then not taken."""
         super().__init__("sim_bridge")
         self.local_answer = local_answer

@@ -1,4 +1,4 @@
-"""The live view's node: a Foxglove WebSocket server (dmp_hfpc.live_view.LiveView) fed
+"""The live view's node: a Foxglove WebSocket server (dmp_hfpc.viz.live_view.LiveView) fed
 from the graph, and the robot's URDF on /robot_description.
 
 Subscriptions (raw, decoded by rosbags: the first two come at 1 kHz and 200 Hz):
@@ -25,8 +25,8 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from dmp_hfpc.live_view import ControllerView, LiveView
-from dmp_hfpc.robot import Arm
+from dmp_hfpc.viz.live_view import ControllerView, LiveView
+from dmp_hfpc.robot.arm import Arm
 from dmp_hfpc_msgs.msg import ControllerState, Workspace
 from dmp_hfpc_ros.conversions import decode, rotation_matrix, stamp_ns, wrench_values
 from dmp_hfpc_ros.robot_parameter import declare_robot

@@ -5,6 +5,10 @@ Demonstration for Hybrid Force/Position Control").  Nothing in this package
 imports rclpy; the ROS nodes in dmp_hfpc_sim/, dmp_hfpc_control/ and
 dmp_hfpc_learning/ only call it.
 
+Subpackages, from the bottom layer up (docs/architecture.md): geometry; primitives,
+robot, io; learning, control; execution, sim; loop, viz; experiments.  A layer imports
+only from its own rank or below (tests/unit/test_layers.py).
+
 Conventions used throughout:
 - quaternions are (w, x, y, z) numpy arrays inside the core; ROS messages are
   (x, y, z, w) and the nodes convert at the boundary;

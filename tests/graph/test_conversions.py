@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 
-from dmp_hfpc.contact import PHASE_TYPES
-from dmp_hfpc.execution import command_from_setpoint
-from dmp_hfpc.robot import ARM_JOINTS
-from dmp_hfpc.supervisor import MODE_NAMES, SETTABLE_MODES
-from dmp_hfpc.task import learn_task
-from dmp_hfpc.task_executor import FORCE_MODES, TaskExecutor
+from dmp_hfpc.learning.contact import PHASE_TYPES
+from dmp_hfpc.execution.metrics import command_from_setpoint
+from dmp_hfpc.robot.arm import ARM_JOINTS
+from dmp_hfpc.control.supervisor import MODE_NAMES, SETTABLE_MODES
+from dmp_hfpc.learning.task import learn_task
+from dmp_hfpc.execution.executor import FORCE_MODES, TaskExecutor
 from dmp_hfpc_msgs.msg import ControllerState, HybridCommand, PhaseInfo
 from dmp_hfpc_ros.conversions import (PHASE_TYPE_CODES, command_from_msg, decode, efforts_in_order, fill_command,
                                       set_wrench, stamp_from_seconds, stamp_ns, wrench_values)

@@ -17,8 +17,8 @@ import pinocchio as pin
 import pytest
 from scipy.spatial.transform import Rotation
 
-from dmp_hfpc.live_view import CONSTRAINT_FRAME, DESCRIPTION_TOPIC, FORCES_TOPIC, PLOT_TOPIC, SCENE_TOPIC, TF_TOPIC
-from dmp_hfpc.robot import ARM_JOINTS, Arm
+from dmp_hfpc.viz.live_view import CONSTRAINT_FRAME, DESCRIPTION_TOPIC, FORCES_TOPIC, PLOT_TOPIC, SCENE_TOPIC, TF_TOPIC
+from dmp_hfpc.robot.arm import ARM_JOINTS, Arm
 
 from ..foxglove_client import FoxgloveClient, decode
 from .test_pipeline import ROOT

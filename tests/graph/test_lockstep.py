@@ -29,11 +29,11 @@ SIM = ["-p", "surface:=sandpaper", "-p", "start_pose:=slide", "-p", "bias:=[0.0,
 
 @pytest.fixture(scope="module")
 def task():
-    from dmp_hfpc.demonstrator import DemoScript
-    from dmp_hfpc.ft_sensor import SensorNoise
-    from dmp_hfpc.simulation import record_demonstration
-    from dmp_hfpc.task import learn_task
-    from dmp_hfpc.world import SceneConfig
+    from dmp_hfpc.sim.demonstrator import DemoScript
+    from dmp_hfpc.sim.sensor_noise import SensorNoise
+    from dmp_hfpc.loop.session import record_demonstration
+    from dmp_hfpc.learning.task import learn_task
+    from dmp_hfpc.sim.world import SceneConfig
     rec = record_demonstration(DemoScript("slide"), SceneConfig(surface="sandpaper"), noise=SensorNoise(seed=0))
     return learn_task("slide", rec.demonstration(), evaluate=False)
 
@@ -44,7 +44,7 @@ TOPOLOGIES = {"separate": (("sim", SIM), ("controller", ()), ("dmp_server", ()))
 
 @pytest.fixture(scope="module", params=list(TOPOLOGIES))
 def graph(request, tmp_path_factory, task):
-    from dmp_hfpc.task import save_task
+    from dmp_hfpc.learning.task import save_task
     work = tmp_path_factory.mktemp(f"lockstep_{request.param}")
     save_task(task, work / "tasks" / "slide.json")
     nodes = {name: NodeProcess(["bash", str(ROOT / "scripts" / f"{name}.sh"), *extra], work / f"{name}.log", work)
@@ -60,15 +60,15 @@ def node(rclpy_node):
 
 
 def _start_joints():
-    from dmp_hfpc.simulation import SimSession
-    from dmp_hfpc.world import SceneConfig
+    from dmp_hfpc.loop.session import SimSession
+    from dmp_hfpc.sim.world import SceneConfig
     return SimSession(SceneConfig(surface="sandpaper")).start_configuration("slide")
 
 
 def _graph_run(work, node) -> dict:
     """Reset (away, then to the slide's start: the held controller latches the new pose
     at the jump), execute from HOLD s after the reset; returns the execution log."""
-    from dmp_hfpc.report import load_log
+    from dmp_hfpc.viz.report import load_log
     from dmp_hfpc_msgs.srv import ExecuteTask, ResetScene, SetControlMode
     end = time.monotonic() + 60.0
     while not (held := call(node, SetControlMode, "/hybrid_controller/set_mode", SetControlMode.Request(mode=1),
@@ -127,10 +127,10 @@ def test_two_cpu_hogs_change_nothing(runs):
 @pytest.mark.timeout(4 * ONE_RUN)
 def test_the_graph_computes_what_the_in_process_loop_computes(graph, runs):
     from dmp_hfpc.experiments.runner import Condition, Runner
-    from dmp_hfpc.ft_sensor import SensorNoise
-    from dmp_hfpc.simulation import SimSession, execute_task
-    from dmp_hfpc.task import load_task
-    from dmp_hfpc.world import SceneConfig
+    from dmp_hfpc.sim.sensor_noise import SensorNoise
+    from dmp_hfpc.loop.session import SimSession, execute_task
+    from dmp_hfpc.learning.task import load_task
+    from dmp_hfpc.sim.world import SceneConfig
     (graph_log, _), _ = runs
     task = load_task(graph[0] / "tasks" / "slide.json")       # the very file the server executed
     runner = Runner()

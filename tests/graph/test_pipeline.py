@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
 
-from dmp_hfpc.bag import BagWriter, make_typestore, reliable_qos
+from dmp_hfpc.io.bag import BagWriter, make_typestore, reliable_qos
 from dmp_hfpc.experiments.runner import node_parameters
 
 from .conftest import NodeProcess, call
@@ -229,7 +229,7 @@ def test_learning_from_the_demonstrations_start_leaves_out_the_bag_before_it(dem
     """LearnTask.start_time = RunDemonstration.start: the samples before it (the arm at
     rest while the recorder started, as long as that took in sim time) are not learned,
     so only the first phase is shorter, by exactly that lead."""
-    from dmp_hfpc.demonstration import load_bag
+    from dmp_hfpc.learning.demonstration import load_bag
     from dmp_hfpc_msgs.srv import LearnTask
     bag, _, demo = demo_bag
     start = demo.start.sec + demo.start.nanosec * 1e-9
@@ -908,13 +908,13 @@ def test_a_thousand_random_commands_keep_the_tool_in_a_5_cm_ball(graph, node):
     and 72 mm from where an episode was armed in a CI run (all axes position-controlled)."""
     import pinocchio as pin
     import rclpy
-    from dmp_hfpc.envelope import MotionEnvelope
+    from dmp_hfpc.control.envelope import MotionEnvelope
     from dmp_hfpc_msgs.msg import ControllerState, HybridCommand
     from dmp_hfpc_msgs.srv import SetControlMode
     from geometry_msgs.msg import WrenchStamped
     from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from dmp_hfpc.robot import Arm
-    from dmp_hfpc.simulation import start_configuration
+    from dmp_hfpc.robot.arm import Arm
+    from dmp_hfpc.loop.session import start_configuration
     envelope = MotionEnvelope()
     overtravel = envelope.max_force_overtravel
     v_max = stopping = None
@@ -924,8 +924,8 @@ def test_a_thousand_random_commands_keep_the_tool_in_a_5_cm_ball(graph, node):
         first tick past it; one tick of torques at the effort limits adds at most a_sat
         dt (the linear rows of J M^-1, at the hold pose).  The braking distance: the
         longest of the six in MuJoCo, from the hold pose moving at v along +-x, y, z."""
-        from dmp_hfpc.supervisor import HYBRID, SAFETY_STOP, ControlSupervisor
-        from dmp_hfpc.world import World
+        from dmp_hfpc.control.supervisor import HYBRID, SAFETY_STOP, ControlSupervisor
+        from dmp_hfpc.sim.world import World
         arm = Arm()
         q0 = start_configuration(arm, hold_p)
         arm.update(q0, np.zeros(7))

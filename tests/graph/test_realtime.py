@@ -58,10 +58,10 @@ def test_the_realtime_pipeline_records_learns_and_executes(graph, rclpy_node):
     from std_srvs.srv import Trigger
 
     from dmp_hfpc.experiments.runner import Condition, Runner
-    from dmp_hfpc.ft_sensor import SensorNoise
-    from dmp_hfpc.simulation import SimSession, execute_task
-    from dmp_hfpc.task import load_task
-    from dmp_hfpc.world import SceneConfig
+    from dmp_hfpc.sim.sensor_noise import SensorNoise
+    from dmp_hfpc.loop.session import SimSession, execute_task
+    from dmp_hfpc.learning.task import load_task
+    from dmp_hfpc.sim.world import SceneConfig
     from dmp_hfpc_msgs.msg import ControllerState
     from dmp_hfpc_msgs.srv import (ExecuteTask, LearnTask, ResetScene, RunDemonstration, SetControlMode,
                                    StartRecording, StopRecording)
@@ -117,16 +117,16 @@ def test_the_realtime_pipeline_records_learns_and_executes(graph, rclpy_node):
                            start_joints=session.start_configuration("slide"), setpoint_rate=runner.setpoint_rate,
                            evaluation=runner.evaluation, command_timeout=runner.command_timeout, hold_time=HOLD)
     assert outcome.status == "done", outcome.message
-    from dmp_hfpc.execution import metrics
+    from dmp_hfpc.execution.metrics import metrics
     lockstep_rms = metrics(outcome.recorder)["force_error_rms"]
     assert r.metrics.force_error_rms <= 1.5 * lockstep_rms, (r.metrics.force_error_rms, lockstep_rms)
 
     # The segmentation: the learned phases end where the in-process recording's do (the
     # same script, scene and sensor noise; the tare leaves no bias), within 0.1 s.  The
     # breaking-contact phase ends with the bag, so its end is not compared.
-    from dmp_hfpc.demonstrator import DemoScript
-    from dmp_hfpc.simulation import record_demonstration
-    from dmp_hfpc.task import learn_task
+    from dmp_hfpc.sim.demonstrator import DemoScript
+    from dmp_hfpc.loop.session import record_demonstration
+    from dmp_hfpc.learning.task import learn_task
     rec = record_demonstration(DemoScript("slide"), SceneConfig(surface="sandpaper"),
                                noise=SensorNoise(float(sim["noise_force"]), float(sim["noise_torque"]), np.zeros(6),
                                                  int(sim["seed"])))

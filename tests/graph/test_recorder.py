@@ -8,7 +8,7 @@ import time
 import pytest
 from rosbags.highlevel import AnyReader
 
-from dmp_hfpc.bag import topic_counts
+from dmp_hfpc.io.bag import topic_counts
 
 from .conftest import HELPERS, call
 

@@ -7,7 +7,7 @@ import time
 import numpy as np
 import pytest
 
-from dmp_hfpc.robot_description import load_description
+from dmp_hfpc.robot.description import load_description
 
 from .test_pipeline import ROOT
 from .test_shutdown import _set_mode_once_a_state_came

@@ -11,7 +11,7 @@ import time
 import numpy as np
 import pytest
 
-from dmp_hfpc.robot import ARM_JOINTS, Arm
+from dmp_hfpc.robot.arm import ARM_JOINTS, Arm
 
 from .test_watchdogs import READING, _base_wrench, _wrench_base
 

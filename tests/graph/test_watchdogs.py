@@ -14,9 +14,9 @@ import time
 import numpy as np
 import pytest
 
-from dmp_hfpc.ft_sensor import contact_wrench
-from dmp_hfpc.robot import ARM_JOINTS, Arm
-from dmp_hfpc.task import learn_task, save_task
+from dmp_hfpc.robot.ft_sensor import contact_wrench
+from dmp_hfpc.robot.arm import ARM_JOINTS, Arm
+from dmp_hfpc.learning.task import learn_task, save_task
 
 from ..unit.demos import contact_demo
 
@@ -325,9 +325,9 @@ def task_dir(tmp_path):
     (at Q): its DMPs then move as demonstrated, under 0.05 m/s.  From the demo's own
     start, 1.2 m away, the run set off at up to 1.2 m/s, which the envelope's
     feedforward limit stops first."""
-    from dmp_hfpc.cdmp import quat_from_matrix
-    from dmp_hfpc.robot import Arm
-    from dmp_hfpc.task import Demonstration
+    from dmp_hfpc.geometry.quaternion import quat_from_matrix
+    from dmp_hfpc.robot.arm import Arm
+    from dmp_hfpc.learning.task import Demonstration
     demo = contact_demo(duration_scale=2.0)
     arm = Arm()
     arm.place(Q)

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dmp_hfpc.cdmp import qexp, qmul
+from dmp_hfpc.geometry.quaternion import qexp, qmul
 
 DT = 1e-3
 
@@ -38,8 +38,8 @@ def contact_demo(seed: int = 0, dt: float = DT, noise: float = 0.05, friction: f
     half sine) with Coulomb friction, 1.5 s lift; duration_scale stretches all three.
     Forces are what the tool applies, with Gaussian noise (N).  The tool points down
     and turns by turn_deg about a tilted axis, min-jerk over the whole demo."""
-    from dmp_hfpc.cdmp import quat_from_matrix
-    from dmp_hfpc.task import Demonstration
+    from dmp_hfpc.geometry.quaternion import quat_from_matrix
+    from dmp_hfpc.learning.task import Demonstration
 
     rng = np.random.default_rng(seed)
 

@@ -1,4 +1,4 @@
-"""rosbag2 MCAP bags written by dmp_hfpc.bag, read back by rosbags, mcap and us."""
+"""rosbag2 MCAP bags written by dmp_hfpc.io.bag, read back by rosbags, mcap and us."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -10,7 +10,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 
-from dmp_hfpc.bag import (MCAP_MAGIC, BagError, BagWriter, make_typestore, read_messages, recovery, reindex,
+from dmp_hfpc.io.bag import (MCAP_MAGIC, BagError, BagWriter, make_typestore, read_messages, recovery, reindex,
                           topic_counts)
 
 MSG_DIR = Path(__file__).resolve().parents[2] / "dmp_hfpc_msgs" / "msg"

@@ -4,9 +4,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dmp_hfpc.cdmp import (QuaternionDMP, angle_between, check_quaternions, make_continuous, qdist, qdist1, qexp,
-                          qintegrate1, qlog, qmul)
-from dmp_hfpc.dmp import DMPParameters
+from dmp_hfpc.primitives.cdmp import QuaternionDMP
+
+from dmp_hfpc.geometry.quaternion import angle_between, check_quaternions, make_continuous, qdist, qdist1, qexp, qintegrate1, qlog, qmul
+from dmp_hfpc.primitives.dmp import DMPParameters
 
 from .demos import min_jerk, rotation
 

@@ -4,8 +4,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dmp_hfpc.cdmp import QuaternionDMP, angle_between, matrix_from_quat, quat_from_matrix
-from dmp_hfpc.constraint_frame import force_along_z, force_demo, frame_quaternions, frames_from_forces
+from dmp_hfpc.primitives.cdmp import QuaternionDMP
+
+from dmp_hfpc.geometry.quaternion import angle_between, matrix_from_quat, quat_from_matrix
+from dmp_hfpc.learning.constraint_frame import force_along_z, force_demo, frame_quaternions, frames_from_forces
 
 DOWN_TOOL = np.array([0.0, 1.0, 0.0, 0.0])   # tool z pointing down (180 deg about x)
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dmp_hfpc.contact import (BREAKING_CONTACT, IN_CONTACT, MAKING_CONTACT, ContactClassifier, Segment,
+from dmp_hfpc.learning.contact import (BREAKING_CONTACT, IN_CONTACT, MAKING_CONTACT, ContactClassifier, Segment,
                               classify, estimate_mu0, remove_short_runs, segment)
 
 NOISE = 0.15   # N per axis, of the order of a wrist F/T sensor's noise

@@ -4,8 +4,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dmp_hfpc.contact_dmp import ALPHA_C, ALPHA_F, DynamicGoal, EpsilonPush, Halting, IncrementalSelection, PhaseHalting
-from dmp_hfpc.dmp import DMP, DMPParameters
+from dmp_hfpc.primitives.contact_dmp import ALPHA_C, ALPHA_F, DynamicGoal, EpsilonPush, Halting, IncrementalSelection, PhaseHalting
+from dmp_hfpc.primitives.dmp import DMP, DMPParameters
 
 DT = 1e-3
 

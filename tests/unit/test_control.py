@@ -8,8 +8,8 @@ import pinocchio as pin
 import pytest
 from scipy.spatial.transform import Rotation
 
-from dmp_hfpc.control import HybridCommandSet, HybridController, HybridGains, omega
-from dmp_hfpc.robot import Arm
+from dmp_hfpc.control.law import HybridCommandSet, HybridController, HybridGains, omega
+from dmp_hfpc.robot.arm import Arm
 
 # A posture whose gravity torques stay inside the URDF effort limits (|g_s1| = 35 of 50 N m).
 Q = np.array([0.5, -0.2, 0.0, 1.9, 0.0, 0.9, 0.0])

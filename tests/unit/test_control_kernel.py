@@ -10,11 +10,11 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from dmp_hfpc import control_kernel as K
-from dmp_hfpc.control import HybridCommandSet, HybridController, HybridGains
-from dmp_hfpc.robot import Arm
-from dmp_hfpc.robot_description import load_description
-from dmp_hfpc.supervisor import HOLD, HYBRID, SAFETY_STOP, ControlSupervisor
+from dmp_hfpc.control import kernel as K
+from dmp_hfpc.control.law import HybridCommandSet, HybridController, HybridGains
+from dmp_hfpc.robot.arm import Arm
+from dmp_hfpc.robot.description import load_description
+from dmp_hfpc.control.supervisor import HOLD, HYBRID, SAFETY_STOP, ControlSupervisor
 
 Q = np.array([0.3, -0.5, 0.1, 1.2, 0.0, 0.8, 0.1])
 TOL = 1e-9

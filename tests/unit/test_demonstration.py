@@ -4,9 +4,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dmp_hfpc.bag import BagWriter, make_typestore
-from dmp_hfpc.demonstration import MAX_GAP_PERIODS, load_bag
-from dmp_hfpc.robot import ARM_JOINTS
+from dmp_hfpc.io.bag import BagWriter, make_typestore
+from dmp_hfpc.learning.demonstration import MAX_GAP_PERIODS, load_bag
+from dmp_hfpc.robot.arm import ARM_JOINTS
 
 Q = np.array([0.3, -0.6, 0.0, 1.6, 0.0, 1.0, 0.0])     # rad, any reachable posture
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dmp_hfpc.dmp import (ALPHA_S, DMP, MIN_SAMPLES, TAIL_EXTENT, Basis, DMPParameters, check_demo, derivatives,
+from dmp_hfpc.primitives.dmp import (ALPHA_S, DMP, MIN_SAMPLES, TAIL_EXTENT, Basis, DMPParameters, check_demo, derivatives,
                           fit_weights, ridge_fit, smooth_derivative)
 
 from .demos import min_jerk

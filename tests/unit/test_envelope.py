@@ -5,10 +5,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from dmp_hfpc.control import HybridCommandSet
-from dmp_hfpc.envelope import MotionEnvelope
-from dmp_hfpc.robot import Arm
-from dmp_hfpc.supervisor import HYBRID, SAFETY_STOP, ControlSupervisor
+from dmp_hfpc.control.law import HybridCommandSet
+from dmp_hfpc.control.envelope import MotionEnvelope
+from dmp_hfpc.robot.arm import Arm
+from dmp_hfpc.control.supervisor import HYBRID, SAFETY_STOP, ControlSupervisor
 
 Q = np.array([0.5, -0.2, 0.0, 1.9, 0.0, 0.9, 0.0])
 ZERO = np.zeros(7)
@@ -200,8 +200,8 @@ def _in_mujoco(start: np.ndarray, setpoint, envelope: MotionEnvelope = MotionEnv
     tool's starting pose; support: the workspace's support surface, or none.  (How far
     the tool went, m; the first stopped tick's result or None; the last tick's result;
     at the first stopped tick, the joints' (q, dq) and how far the tool had gone, or None.)"""
-    from dmp_hfpc.simulation import start_configuration
-    from dmp_hfpc.world import World
+    from dmp_hfpc.loop.session import start_configuration
+    from dmp_hfpc.sim.world import World
     world = World()
     q0 = start_configuration(Arm(), start)
     world.reset(q0)
@@ -268,7 +268,7 @@ def test_a_setpoint_at_the_tool_with_a_huge_acceleration_stops_before_its_torque
 
 
 def test_force_overtravel_is_how_far_the_tool_is_past_the_setpoint_along_the_desired_force():
-    from dmp_hfpc.supervisor import force_overtravel
+    from dmp_hfpc.control.supervisor import force_overtravel
     down = np.diag([1.0, -1.0, -1.0])                    # C z points down, into a table
     S = np.array([1, 1, 0, 1, 1, 1.0])
     pressing = HybridCommandSet(pose=pin.SE3.Identity(), frame=down, selection=S, wrench=np.r_[0, 0, -5.0, 0, 0, 0])
@@ -319,7 +319,7 @@ def test_a_force_axis_in_free_space_stops_once_past_the_setpoint():
 def test_after_a_joint_jump_the_setpoint_steps_from_where_the_arm_now_is(sup):
     """A teleport mid-run (reset_scene): the setpoint being followed is checked against
     the tool where it now is, and the stop says why."""
-    from dmp_hfpc.supervisor import JOINT_JUMP
+    from dmp_hfpc.control.supervisor import JOINT_JUMP
     here = _here(sup.arm)
     sup.set_command(HybridCommandSet(pose=here), 0.0)
     assert sup.tick(0.0, Q, ZERO, np.zeros(6)).mode == HYBRID
@@ -393,7 +393,7 @@ def test_a_setpoint_walking_off_the_tables_edge_stops_at_the_workspace():
     which this walk keeps: without the box it never stops.  With it, it stops as the
     tool crosses y = 0.15 m (workspace_margin), and the brake holds the tool within
     1 cm of there."""
-    from dmp_hfpc.world import SceneConfig
+    from dmp_hfpc.sim.world import SceneConfig
     cfg = SceneConfig()
     lower, upper = cfg.support_surface
     face = upper[1] + MotionEnvelope().workspace_margin
@@ -420,8 +420,8 @@ def test_the_tick_measures_are_the_envelopes_checks_inputs():
     and workspace gates agreeing with joint_speed_violation and workspace_violation,
     NaN included."""
     import math
-    from dmp_hfpc.robot import ARM_JOINTS
-    from dmp_hfpc.supervisor import (M_JOINT_SPEED_RATIO, M_OUTSIDE, M_OVERTRAVEL, M_POSITION_ERROR, M_STEP,
+    from dmp_hfpc.robot.arm import ARM_JOINTS
+    from dmp_hfpc.control.supervisor import (M_JOINT_SPEED_RATIO, M_OUTSIDE, M_OVERTRAVEL, M_POSITION_ERROR, M_STEP,
                                      M_TOOL_ANGULAR_SPEED, M_TOOL_SPEED, MEASURES, _tick_measures, force_overtravel)
     env, arm = MotionEnvelope(), Arm()
     box = env.workspace_box((np.array([0.35, -0.8, -0.16]), np.array([1.05, 0.1, -0.16])))

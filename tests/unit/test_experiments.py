@@ -8,8 +8,8 @@ import pytest
 from dmp_hfpc.experiments.measures import bounces, filtered_impact, first_contact_time, frame_forces
 from dmp_hfpc.experiments.runner import (FRICTION_SIGMA, START_SIGMA, Condition, Perturbation,
                                          configured_gains, node_parameters)
-from dmp_hfpc.task_executor import configured_extensions
-from dmp_hfpc.world import SceneConfig
+from dmp_hfpc.execution.executor import configured_extensions
+from dmp_hfpc.sim.world import SceneConfig
 
 
 def _log(force_z: np.ndarray, dt: float = 1e-3, phase: str = "in_contact") -> dict:

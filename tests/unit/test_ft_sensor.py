@@ -5,8 +5,10 @@ import numpy as np
 import pytest
 from scipy.signal import sosfilt
 
-from dmp_hfpc.ft_sensor import LowPass, SensorNoise, contact_wrench, contact_wrenches, weight_reading
-from dmp_hfpc.surface_contact import STIFFNESS, ContactModel, Plane, SphericalBowl
+from dmp_hfpc.robot.ft_sensor import LowPass, contact_wrench, contact_wrenches, weight_reading
+
+from dmp_hfpc.sim.sensor_noise import SensorNoise
+from dmp_hfpc.sim.surface_contact import STIFFNESS, ContactModel, Plane, SphericalBowl
 
 RATE = 1000.0
 

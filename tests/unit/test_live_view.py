@@ -1,4 +1,4 @@
-"""The live view's core (dmp_hfpc.live_view): the layout file, package:// assets, its
+"""The live view's core (dmp_hfpc.viz.live_view): the layout file, package:// assets, its
 errors, and its MCAP recording (read back with the mcap package)."""
 from __future__ import annotations
 
@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from dmp_hfpc.live_view import CONSTRAINT_FRAME, FORCES_TOPIC, PLOT_TOPIC, TF_TOPIC, ControllerView, LiveView, layout
-from dmp_hfpc.robot import Arm
-from dmp_hfpc.robot_description import resolve_package_uri, urdf_packages
+from dmp_hfpc.viz.live_view import CONSTRAINT_FRAME, FORCES_TOPIC, PLOT_TOPIC, TF_TOPIC, ControllerView, LiveView, layout
+from dmp_hfpc.robot.arm import Arm
+from dmp_hfpc.robot.description import resolve_package_uri, urdf_packages
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -19,7 +19,7 @@ ROOT = Path(__file__).resolve().parents[2]
 def test_the_shipped_layout_is_the_one_the_view_is_made_for():
     shipped = json.loads((ROOT / "config" / "foxglove_layout.json").read_text())
     assert shipped == json.loads(layout().to_json()), \
-        "config/foxglove_layout.json is stale: python -m dmp_hfpc.live_view config/foxglove_layout.json"
+        "config/foxglove_layout.json is stale: python -m dmp_hfpc.viz.live_view config/foxglove_layout.json"
     panels = shipped["content"]["items"]
     plotted = {series["value"] for item in panels[1]["content"]["items"] for series in item["content"]["config"]["paths"]}
     assert plotted == {f"{PLOT_TOPIC}.{field}" for field in ("force_z", "force_desired", "selection_z", "position_error")}
@@ -83,7 +83,7 @@ def test_the_recording_holds_the_first_state_of_each_period(tmp_path):
 
 
 def test_another_arms_layout_hides_its_link_frames_and_follows_its_base(tmp_path):
-    from dmp_hfpc.live_view import main
+    from dmp_hfpc.viz.live_view import main
     out = tmp_path / "panda.json"
     assert main([str(out), "--robot", "panda"]) == 0
     config = json.loads(out.read_text())["content"]["items"][0]["content"]["config"]

@@ -7,10 +7,11 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from dmp_hfpc.cdmp import (QuaternionDMP, angle_between, matrix_from_quat, qdist, qdist1, qexp, qintegrate1,
-                           qlog, qmul)
-from dmp_hfpc.constraint_frame import MIN_FORCE, frames_from_forces
-from dmp_hfpc.dmp import DMP
+from dmp_hfpc.primitives.cdmp import QuaternionDMP
+
+from dmp_hfpc.geometry.quaternion import angle_between, matrix_from_quat, qdist, qdist1, qexp, qintegrate1, qlog, qmul
+from dmp_hfpc.learning.constraint_frame import MIN_FORCE, frames_from_forces
+from dmp_hfpc.primitives.dmp import DMP
 
 from .demos import min_jerk, rotation
 

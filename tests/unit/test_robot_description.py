@@ -11,10 +11,10 @@ import pinocchio as pin
 import pytest
 import yaml
 
-from dmp_hfpc.cdmp import matrix_from_quat
-from dmp_hfpc.robot import Arm
-from dmp_hfpc.robot_description import ROBOTS_DIR, DescriptionError, load_description
-from dmp_hfpc.world import SceneConfig, World
+from dmp_hfpc.geometry.quaternion import matrix_from_quat
+from dmp_hfpc.robot.arm import Arm
+from dmp_hfpc.robot.description import ROBOTS_DIR, DescriptionError, load_description
+from dmp_hfpc.sim.world import SceneConfig, World
 
 DESCRIPTIONS = sorted(p.stem for p in ROBOTS_DIR.glob("*.yaml"))
 

@@ -4,10 +4,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dmp_hfpc.control import HybridCommandSet
-from dmp_hfpc.envelope import MotionEnvelope
-from dmp_hfpc.robot import Arm
-from dmp_hfpc.supervisor import (GRAVITY_COMPENSATION, HOLD, HYBRID, JOINT_JUMP, SAFETY_STOP,
+from dmp_hfpc.control.law import HybridCommandSet
+from dmp_hfpc.control.envelope import MotionEnvelope
+from dmp_hfpc.robot.arm import Arm
+from dmp_hfpc.control.supervisor import (GRAVITY_COMPENSATION, HOLD, HYBRID, JOINT_JUMP, SAFETY_STOP,
                                  ControlSupervisor)
 
 Q = np.array([0.5, -0.2, 0.0, 1.9, 0.0, 0.9, 0.0])
@@ -144,7 +144,7 @@ def test_rearming_after_a_safety_stop_starts_from_zero_force(sup):
 
 def test_a_setpoint_is_extrapolated_along_its_twist_and_acceleration_or_held():
     import pinocchio as pin
-    from dmp_hfpc.control import command_at
+    from dmp_hfpc.control.law import command_at
     arm = Arm()
     pose = _pose(arm, Q)
     cmd = HybridCommandSet(pose=pose, twist=np.array([0.1, -0.2, 0.05, 0.3, 0.0, -0.1]),
@@ -162,7 +162,7 @@ def test_a_setpoint_is_extrapolated_along_its_twist_and_acceleration_or_held():
     beta = HybridCommandSet(pose=pose, twist=cmd.twist, ies_beta=0.3)
     assert command_at(beta, dt).ies_beta == 0.3
     # The orientation alone, as the envelope's turn and the replay evaluate it.
-    from dmp_hfpc.control import rotation_at
+    from dmp_hfpc.control.law import rotation_at
     np.testing.assert_array_equal(rotation_at(cmd, dt), at.pose.rotation)
     np.testing.assert_array_equal(rotation_at(cmd, dt, "hold"), pose.rotation)
     np.testing.assert_array_equal(rotation_at(cmd, 0.0), pose.rotation)
@@ -174,7 +174,7 @@ def test_poses_at_is_command_at_for_many_setpoints():
     """The replay's batch evaluation against command_at, setpoint by setpoint, turning
     fast (up to 3 rad/s) and at ages up to a setpoint period and beyond."""
     from scipy.spatial.transform import Rotation
-    from dmp_hfpc.control import command_at, poses_at
+    from dmp_hfpc.control.law import command_at, poses_at
     import pinocchio as pin
     rng = np.random.default_rng(11)
     n = 40
@@ -200,8 +200,8 @@ def test_the_turn_between_setpoints_is_log3_of_their_orientations_at_the_tick():
     pin.log3: random setpoints apart by 1e-5 to 3 rad, at ages 0 to 20 ms."""
     import pinocchio as pin
     from scipy.spatial.transform import Rotation
-    from dmp_hfpc.control import rotation_at
-    from dmp_hfpc.supervisor import _turn
+    from dmp_hfpc.control.law import rotation_at
+    from dmp_hfpc.control.supervisor import _turn
     rng = np.random.default_rng(2)
     for k in range(200):
         Ra = Rotation.random(random_state=k).as_matrix()

@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dmp_hfpc.cdmp import matrix_from_quat
-from dmp_hfpc.task import (FORMAT, VERSION, Demonstration, TaskFormatError, learn_task, load_task, save_task,
+from dmp_hfpc.geometry.quaternion import matrix_from_quat
+from dmp_hfpc.learning.task import (FORMAT, VERSION, Demonstration, TaskFormatError, learn_task, load_task, save_task,
                            task_to_dict)
-from dmp_hfpc.task_executor import TaskExecutor
+from dmp_hfpc.execution.executor import TaskExecutor
 
 from .demos import contact_demo
 
@@ -136,7 +136,7 @@ def test_load_rejects_missing_and_corrupt_files(tmp_path):
     with pytest.raises(TaskFormatError, match="no such task file"):
         load_task(tmp_path / "absent.json")
     bad = tmp_path / "bad.json"
-    bad.write_text('{"format": "dmp_hfpc.task", "vers')
+    bad.write_text('{"format": "dmp_hfpc.learning.task", "vers')
     with pytest.raises(TaskFormatError, match="not valid JSON"):
         load_task(bad)
 
@@ -148,7 +148,7 @@ def test_file_states_format_and_version(task, tmp_path):
 
 
 def test_a_task_name_is_a_plain_file_stem():
-    from dmp_hfpc.task import task_file
+    from dmp_hfpc.learning.task import task_file
     assert task_file("tasks", "slide_sandpaper-2") == Path("tasks") / "slide_sandpaper-2.json"
     for bad in ("", "a b", "a\\b", "../x", "x/y", "tab\there", "new\nline", ".hidden", "x" * 65):
         with pytest.raises(ValueError, match="bad task name"):

@@ -8,11 +8,13 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from dmp_hfpc.cdmp import QuaternionDMP, angle_between, matrix_from_quat, qdist, qexp, qmul
-from dmp_hfpc.contact_dmp import EPSILON
-from dmp_hfpc.dmp import DMPParameters, DMPState
-from dmp_hfpc.task import learn_task
-from dmp_hfpc.task_executor import (FORCE_MODES, TAU_SCALE_RANGE, Extensions, TaskExecutor, _z_axis,
+from dmp_hfpc.primitives.cdmp import QuaternionDMP
+
+from dmp_hfpc.geometry.quaternion import angle_between, matrix_from_quat, qdist, qexp, qmul
+from dmp_hfpc.primitives.contact_dmp import EPSILON
+from dmp_hfpc.primitives.dmp import DMPParameters, DMPState
+from dmp_hfpc.learning.task import learn_task
+from dmp_hfpc.execution.executor import (FORCE_MODES, TAU_SCALE_RANGE, Extensions, TaskExecutor, _z_axis,
                                     configured_extensions, force_mode, tau_scale_for)
 
 from .demos import TABLE_Z, contact_demo, rotation

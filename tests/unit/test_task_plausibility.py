@@ -8,11 +8,11 @@ import copy
 import numpy as np
 import pytest
 
-from dmp_hfpc.envelope import MotionEnvelope
-from dmp_hfpc.robot import Arm
-from dmp_hfpc.task import learn_task
-from dmp_hfpc.task_executor import TAU_SCALE_RANGE
-from dmp_hfpc.task_plausibility import ImplausibleTask, arm_reach, check_plausible, phase_violation
+from dmp_hfpc.control.envelope import MotionEnvelope
+from dmp_hfpc.robot.arm import Arm
+from dmp_hfpc.learning.task import learn_task
+from dmp_hfpc.execution.executor import TAU_SCALE_RANGE
+from dmp_hfpc.execution.plausibility import ImplausibleTask, arm_reach, check_plausible, phase_violation
 
 from .demos import contact_demo
 

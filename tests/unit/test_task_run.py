@@ -8,11 +8,11 @@ import re
 import numpy as np
 import pytest
 
-from dmp_hfpc.ft_sensor import weight_reading
-from dmp_hfpc.robot import Arm
-from dmp_hfpc.task import learn_task
-from dmp_hfpc.task_executor import FORCE_MODES
-from dmp_hfpc.task_run import SETTLE_TIME, TaskRun, to_ns
+from dmp_hfpc.robot.ft_sensor import weight_reading
+from dmp_hfpc.robot.arm import Arm
+from dmp_hfpc.learning.task import learn_task
+from dmp_hfpc.execution.executor import FORCE_MODES
+from dmp_hfpc.execution.run import SETTLE_TIME, TaskRun, to_ns
 
 from .demos import contact_demo
 
@@ -76,7 +76,7 @@ def test_mu0_is_calibrated_from_the_settle(task, free):
     # |F| of the contact wrench is the force noise's norm (a rotation keeps it); torques do not enter.
     level = np.linalg.norm(noise[:len(run.free_space), :3], axis=1)
     np.testing.assert_allclose(run.free_space, level, rtol=1e-9)
-    from dmp_hfpc.contact import estimate_mu0
+    from dmp_hfpc.learning.contact import estimate_mu0
     assert run.executor.classifier.mu0[0] == pytest.approx(max(task.mu0, estimate_mu0(level[len(level) // 2:])))
     assert run.executor.classifier.mu0[0] > task.mu0          # 0.4 N of noise is above the demo's
 
@@ -224,8 +224,8 @@ def test_the_log_is_arrays_that_replay_to_the_recorder_in_another_process(task, 
     log's first arrays (4096 ticks, 1024 commands)."""
     import pickle
 
-    from dmp_hfpc.execution import metrics
-    from dmp_hfpc.task_run import RunLog, replay, write_log
+    from dmp_hfpc.execution.metrics import metrics
+    from dmp_hfpc.execution.run import RunLog, replay, write_log
     run = TaskRun(task, FORCE_MODES["open_loop"], setpoint_rate=250.0)
     push = lambda k: free + np.array([0.0, 0.0, -2e-3 * (k % 1000), 0.0, 0.0, 0.0])
     times = np.arange(5600) * 1e-3

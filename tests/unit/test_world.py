@@ -6,13 +6,14 @@ import mujoco
 import numpy as np
 import pytest
 
-from dmp_hfpc.contact import segment
-from dmp_hfpc.demonstrator import SCRIPTS, DemoScript
-from dmp_hfpc.ft_sensor import NOISE_FORCE, SensorNoise, contact_wrench, weight_reading
-from dmp_hfpc.robot import Arm
-from dmp_hfpc.simulation import record_demonstration, start_configuration
-from dmp_hfpc.task import learn_task
-from dmp_hfpc.world import BASE_HEIGHT, SURFACES, TABLE_HEIGHTS, SceneConfig, World
+from dmp_hfpc.learning.contact import segment
+from dmp_hfpc.sim.demonstrator import SCRIPTS, DemoScript
+from dmp_hfpc.robot.ft_sensor import contact_wrench, weight_reading
+from dmp_hfpc.sim.sensor_noise import NOISE_FORCE, SensorNoise
+from dmp_hfpc.robot.arm import Arm
+from dmp_hfpc.loop.session import record_demonstration, start_configuration
+from dmp_hfpc.learning.task import learn_task
+from dmp_hfpc.sim.world import BASE_HEIGHT, SURFACES, TABLE_HEIGHTS, SceneConfig, World
 
 
 @pytest.fixture(scope="module")
@@ -111,7 +112,7 @@ def test_the_steps_contact_is_the_contact_model_on_the_tools_site(arm, scene):
     """World.step's compiled contact (world._push_contact) against the reference: the
     contact model at mj_objectVelocity's sphere centre and velocity, its force applied at
     the tool's centre of mass; tick by tick while the sphere is pushed along in contact."""
-    from dmp_hfpc.ft_sensor import cross3
+    from dmp_hfpc.robot.ft_sensor import cross3
     world = World(SceneConfig(scene=scene))
     if scene == "bowl":
         centre, radius = world.cfg.bowl_sphere
@@ -206,7 +207,7 @@ def test_renders_a_png_of_each_scene(arm, tmp_path):
     if os.environ.get("DMP_HFPC_RENDERING") != "1":
         pytest.skip("setup found no EGL for offscreen rendering (DMP_HFPC_RENDERING is not 1)")
     import matplotlib.image
-    from dmp_hfpc.render import render_png
+    from dmp_hfpc.sim.render import render_png
     for scene in ("table", "bowl"):
         w = World(SceneConfig(scene=scene))
         w.reset(start_configuration(arm, np.array([0.62, -0.45, w.cfg.surface_z + 0.1])))
@@ -221,7 +222,7 @@ def test_the_safe_hold_only_takes_energy_at_any_damping(damping):
     """The safe hold's damping is implicit: the kinetic energy of a kicked arm never
     grows (gravity is held, the damper only dissipates), also with the light wrist roll
     (~1e-3 kg m^2, under damping * dt / 2, where an explicit damper would be unstable)."""
-    from dmp_hfpc.simulation import SimSession
+    from dmp_hfpc.loop.session import SimSession
     s = SimSession()
     s.reset(start_pose="slide")
     s.world.data.qvel[:] = [0.05, -0.05, 0.05, -0.05, 0.1, -0.1, 0.1]
@@ -242,7 +243,7 @@ def test_a_state_without_the_monitors_reads_the_same_and_restarts_the_low_pass()
     """state(monitor=False): the same time, joints and reading as a full state of the same
     run, no low-passed reading or ground truth; the next full state's low-pass starts
     again at its reading (steady state), as after a reset."""
-    from dmp_hfpc.simulation import SimSession
+    from dmp_hfpc.loop.session import SimSession
     full, lean = SimSession(), SimSession()
     for s in (full, lean):
         s.reset(start_pose="slide")
@@ -263,7 +264,7 @@ def test_a_state_without_the_monitors_reads_the_same_and_restarts_the_low_pass()
 def test_a_demonstration_tells_its_time_and_lets_go_when_stopped():
     """SimSession.demonstration_elapsed counts the sim time since the hand took the arm;
     stop_demonstration lets go: no push on the wrist from the next step on."""
-    from dmp_hfpc.simulation import SimSession
+    from dmp_hfpc.loop.session import SimSession
     s = SimSession()
     assert s.demonstration_elapsed() is None
     duration = s.start_demonstration("slide")

@@ -6,8 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from ..control import SETPOINT_EVALUATIONS
-from ..robot import DEFAULT_ROBOT
+from dmp_hfpc.control.law import SETPOINT_EVALUATIONS
+from dmp_hfpc.robot.arm import DEFAULT_ROBOT
 from .catalogue import EXPERIMENTS, STEADY_TOLERANCE
 from .report_writer import write_report
 from .runner import Runner

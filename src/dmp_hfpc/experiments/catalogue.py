@@ -13,8 +13,8 @@ from typing import Callable
 
 import numpy as np
 
-from ..demonstrator import DemoScript
-from ..world import SceneConfig
+from dmp_hfpc.sim.demonstrator import DemoScript
+from dmp_hfpc.sim.world import SceneConfig
 from .runner import Condition, Setup
 
 NOMINAL = SceneConfig()

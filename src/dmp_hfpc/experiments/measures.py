@@ -8,10 +8,10 @@ from __future__ import annotations
 import numpy as np
 from scipy.signal import sosfilt
 
-from ..execution import CONTACT_FORCE, IMPACT_WINDOW, STEADY_WINDOW
-from ..ft_sensor import LOWPASS_CUTOFF, LowPass
-from ..report import sample_period
-from ..task import Task
+from dmp_hfpc.execution.metrics import CONTACT_FORCE, IMPACT_WINDOW, STEADY_WINDOW
+from dmp_hfpc.robot.ft_sensor import LOWPASS_CUTOFF, LowPass
+from dmp_hfpc.viz.report import sample_period
+from dmp_hfpc.learning.task import Task
 
 FINAL_WINDOW = 0.2      # s at the end of a run averaged for its final position
 BOUNCE_MIN = 0.01       # s out of contact that counts as a bounce

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import report as plots
+from dmp_hfpc.viz import report as plots
 from .measures import frame_forces
 from .sweep import Stat, SweepResult
 

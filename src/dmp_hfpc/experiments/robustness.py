@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import report as plots
+from dmp_hfpc.viz import report as plots
 from .catalogue import NOMINAL, PUSH_TIMEOUT_FACTOR, STEADY_TOLERANCE, STRAIGHT_DOWN, Experiment
 from .runner import Condition, Setup
 from .sweep import SweepResult

@@ -21,20 +21,20 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from ..control import GAIN_NAMES, SETPOINT_EVALUATIONS, HybridGains
-from ..demonstration import Demonstration
-from ..envelope import ENVELOPE_NAMES, MotionEnvelope
-from ..demonstrator import DemoScript
-from ..dmp import DMPParameters
-from ..execution import metrics
-from ..ft_sensor import SensorNoise
-from ..robot import DEFAULT_ROBOT, Arm
-from ..robot_description import load_description
-from ..simulation import SimSession, execute_task, record_demonstration
-from ..task import Task, learn_task
-from ..task_executor import EXTENSION_PARAMETERS, Extensions, configured_extensions, tau_scale_for
-from ..task_run import TIMEOUT_FACTOR
-from ..world import SceneConfig
+from dmp_hfpc.control.law import GAIN_NAMES, SETPOINT_EVALUATIONS, HybridGains
+from dmp_hfpc.learning.demonstration import Demonstration
+from dmp_hfpc.control.envelope import ENVELOPE_NAMES, MotionEnvelope
+from dmp_hfpc.sim.demonstrator import DemoScript
+from dmp_hfpc.primitives.dmp import DMPParameters
+from dmp_hfpc.execution.metrics import metrics
+from dmp_hfpc.sim.sensor_noise import SensorNoise
+from dmp_hfpc.robot.arm import DEFAULT_ROBOT, Arm
+from dmp_hfpc.robot.description import load_description
+from dmp_hfpc.loop.session import SimSession, execute_task, record_demonstration
+from dmp_hfpc.learning.task import Task, learn_task
+from dmp_hfpc.execution.executor import EXTENSION_PARAMETERS, Extensions, configured_extensions, tau_scale_for
+from dmp_hfpc.execution.run import TIMEOUT_FACTOR
+from dmp_hfpc.sim.world import SceneConfig
 from .measures import trial_measures
 
 CONFIG_DIR = Path(__file__).resolve().parents[3] / "config"

@@ -8,7 +8,7 @@ from sensor_msgs.msg import JointState
 
 import numpy as np
 
-from dmp_hfpc.robot import ARM_JOINTS, Arm
+from dmp_hfpc.robot.arm import ARM_JOINTS, Arm
 from dmp_hfpc_msgs.msg import JointEffortCommand
 from dmp_hfpc_ros.spinning import spin_events
 

@@ -48,11 +48,11 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .cdmp import qdist1, qintegrate1
-from .contact import IN_CONTACT, MAKING_CONTACT, SAMPLE_TIME, ContactClassifier, estimate_mu0
-from .contact_dmp import (ALPHA_C, ALPHA_F, ALPHA_NC, EPSILON, DynamicGoal, EpsilonPush, Halting,
+from dmp_hfpc.geometry.quaternion import qdist1, qintegrate1
+from dmp_hfpc.learning.contact import IN_CONTACT, MAKING_CONTACT, SAMPLE_TIME, ContactClassifier, estimate_mu0
+from dmp_hfpc.primitives.contact_dmp import (ALPHA_C, ALPHA_F, ALPHA_NC, EPSILON, DynamicGoal, EpsilonPush, Halting,
                           IncrementalSelection, PhaseHalting)
-from .task import Task
+from dmp_hfpc.learning.task import Task
 
 SELECTION_DONE = 0.01        # S_z below this ends a making-contact phase
 GOAL_REACHED = 1e-4          # m, |y - g| that ends it without eq. 14

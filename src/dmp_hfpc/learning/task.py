@@ -18,7 +18,7 @@ classifier window), as in the paper.  `contact_direction` (3,) is C's z at the
 onset of contact: where the epsilon push moves the goal.
 
 File format (JSON, `FORMAT` / `VERSION` 1):
-    {"format": "dmp_hfpc.task", "version": 1, "name": str,
+    {"format": "dmp_hfpc.learning.task", "version": 1, "name": str,
      "parameters": {"alpha_z", "alpha_s", "n_basis", "ridge"},
      "contact": {"mu0": N, "window": samples},
      "metadata": {"source": str, "created": ISO 8601, ...free-form...},
@@ -44,14 +44,16 @@ from pathlib import Path
 import numpy as np
 from scipy.signal import sosfiltfilt
 
-from .cdmp import QuaternionDMP, angle_between
-from .demonstration import Demonstration
-from .constraint_frame import MIN_FORCE, frame_quaternions, frames_from_forces
-from .contact import BREAKING_CONTACT, IN_CONTACT, MAKING_CONTACT, PHASE_TYPES, WINDOW, segment
-from .ft_sensor import LOWPASS_CUTOFF, LowPass
-from .dmp import DMP, DMPParameters, MIN_SAMPLES, derivatives, fit_weights
+from dmp_hfpc.primitives.cdmp import QuaternionDMP
 
-FORMAT = "dmp_hfpc.task"
+from dmp_hfpc.geometry.quaternion import angle_between
+from dmp_hfpc.learning.demonstration import Demonstration
+from dmp_hfpc.learning.constraint_frame import MIN_FORCE, frame_quaternions, frames_from_forces
+from dmp_hfpc.learning.contact import BREAKING_CONTACT, IN_CONTACT, MAKING_CONTACT, PHASE_TYPES, WINDOW, segment
+from dmp_hfpc.robot.ft_sensor import LOWPASS_CUTOFF, LowPass
+from dmp_hfpc.primitives.dmp import DMP, DMPParameters, MIN_SAMPLES, derivatives, fit_weights
+
+FORMAT = "dmp_hfpc.learning.task"
 VERSION = 1
 SUPPORTED_VERSIONS = (1,)
 QUAT_NORM_TOLERANCE = 1e-6

@@ -44,10 +44,12 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
-from .ft_sensor import SensorNoise, cross3, weight_reading
-from .robot import DEFAULT_ROBOT, sensor_placement
-from .robot_description import RobotDescription, load_description
-from .surface_contact import ContactModel, Plane, SphericalBowl, _contact_force
+from dmp_hfpc.robot.ft_sensor import cross3, weight_reading
+
+from dmp_hfpc.sim.sensor_noise import SensorNoise
+from dmp_hfpc.robot.arm import DEFAULT_ROBOT, sensor_placement
+from dmp_hfpc.robot.description import RobotDescription, load_description
+from dmp_hfpc.sim.surface_contact import ContactModel, Plane, SphericalBowl, _contact_force
 
 BASE_HEIGHT = load_description(DEFAULT_ROBOT).base_height   # m, the default arm's base above the floor
 TIMESTEP = 1e-3                    # s

@@ -27,8 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .cdmp import make_continuous, matrix_from_quat, quat_from_matrix
-from .dmp import check_demo
+from dmp_hfpc.geometry.quaternion import make_continuous, matrix_from_quat, quat_from_matrix
+from dmp_hfpc.primitives.dmp import check_demo
 
 MIN_FORCE = 0.5            # N; below this the force direction is noise
 PARALLEL_ANGLE = np.deg2rad(10.0)

@@ -15,10 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .cdmp import check_quaternions, make_continuous, quat_from_matrix
-from .dmp import check_demo
-from .bag import make_typestore, read_messages, recovery
-from .robot import Arm
+from dmp_hfpc.geometry.quaternion import check_quaternions, make_continuous, quat_from_matrix
+from dmp_hfpc.primitives.dmp import check_demo
+from dmp_hfpc.io.bag import make_typestore, read_messages, recovery
+from dmp_hfpc.robot.arm import Arm
 
 
 @dataclass

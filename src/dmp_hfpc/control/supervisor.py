@@ -36,10 +36,10 @@ import math
 import numpy as np
 from numba import njit
 
-from .control import SETPOINT_EVALUATIONS, ControlOutput, HybridCommandSet, HybridController, HybridGains
-from .control_kernel import CompiledHybridController, log3, rotation_after
-from .envelope import MotionEnvelope
-from .robot import Arm
+from dmp_hfpc.control.law import SETPOINT_EVALUATIONS, ControlOutput, HybridCommandSet, HybridController, HybridGains
+from dmp_hfpc.control.kernel import CompiledHybridController, log3, rotation_after
+from dmp_hfpc.control.envelope import MotionEnvelope
+from dmp_hfpc.robot.arm import Arm
 
 GRAVITY_COMPENSATION, HOLD, HYBRID, SAFETY_STOP = 0, 1, 2, 3
 MODE_NAMES = {GRAVITY_COMPENSATION: "gravity_compensation", HOLD: "hold", HYBRID: "hybrid",
@@ -52,7 +52,7 @@ JOINT_JUMP = 0.05            # rad between two states (50 rad/s at 1 kHz): a tel
 
 @dataclass
 class TickResult:
-    tau: np.ndarray                     # (7,) N m
+    tau: np.ndarray                     # (nq,) N m
     output: ControlOutput | None        # None in gravity compensation
     command: HybridCommandSet | None    # the setpoint followed, as received (output has it at this tick)
     mode: int
@@ -269,7 +269,7 @@ class ControlSupervisor:
         return result
 
     def tick(self, t: float, q: np.ndarray, dq: np.ndarray, wrench: np.ndarray, updated: bool = False) -> TickResult:
-        """Torques (7,) for the state at time t (s) with the sensed wrench (6,), base frame.
+        """Torques (nq,) for the state at time t (s) with the sensed wrench (6,), base frame.
         updated: the arm has been updated at (q, dq) for this tick already."""
         if not updated:
             self.arm.update(q, dq)
@@ -355,7 +355,7 @@ class ControlSupervisor:
 
     def _envelope_violation(self, out: ControlOutput, cmd: HybridCommandSet, t: float, dq: np.ndarray) -> str:
         """The motion envelope's verdict on this tick's setpoint cmd (stamped
-        _command_time), the measured tool and joint speeds dq (7,) rad/s ('' if within).
+        _command_time), the measured tool and joint speeds dq (nq,) rad/s ('' if within).
         After a stale hold the steps are from the setpoint followed before it, so that a
         late stream that resumes on its course is not a jump."""
         position = out.setpoint_position

@@ -13,20 +13,21 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .cdmp import matrix_from_quat
-from .control import HybridGains
-from .demonstration import Demonstration, from_robot_samples
-from .demonstrator import TOOL_DOWN, DemoScript, Demonstrator
-from .envelope import MotionEnvelope
-from .execution import ExecutionRecorder
-from .ft_sensor import LOWPASS_CUTOFF, LowPass, SensorNoise
-from .robot import Arm
-from .task import Task
-from .supervisor import COMMAND_TIMEOUT, HOLD, HYBRID, SAFETY_STOP, ControlSupervisor
-from .task_executor import FORCE_MODES, Extensions
-from .task_run import SETPOINT_RATE, TIMEOUT_FACTOR, TaskRun, to_ns
-from .robot_description import RobotDescription
-from .world import SceneConfig, World
+from dmp_hfpc.geometry.quaternion import matrix_from_quat
+from dmp_hfpc.control.law import HybridGains
+from dmp_hfpc.learning.demonstration import Demonstration, from_robot_samples
+from dmp_hfpc.sim.demonstrator import TOOL_DOWN, DemoScript, Demonstrator
+from dmp_hfpc.control.envelope import MotionEnvelope
+from dmp_hfpc.execution.metrics import ExecutionRecorder
+from dmp_hfpc.robot.ft_sensor import LOWPASS_CUTOFF, LowPass
+from dmp_hfpc.sim.sensor_noise import SensorNoise
+from dmp_hfpc.robot.arm import Arm
+from dmp_hfpc.learning.task import Task
+from dmp_hfpc.control.supervisor import COMMAND_TIMEOUT, HOLD, HYBRID, SAFETY_STOP, ControlSupervisor
+from dmp_hfpc.execution.executor import FORCE_MODES, Extensions
+from dmp_hfpc.execution.run import SETPOINT_RATE, TIMEOUT_FACTOR, TaskRun, to_ns
+from dmp_hfpc.robot.description import RobotDescription
+from dmp_hfpc.sim.world import SceneConfig, World
 
 DT = 1e-3
 
@@ -95,7 +96,7 @@ TARE_MAX_CONTACT = 0.05     # N; tare refuses while the tool touches anything
 
 @dataclass
 class SimState:
-    """One sample of the simulated robot: time s; joints (7,) rad, rad/s, N m (the
+    """One sample of the simulated robot: time s; joints (nq,) rad, rad/s, N m (the
     torque applied during the last step); F/T reading and its low-passed version
     (6,) in the sensor convention, tared; ground truth tool pose and contact force, base
     (the last four None in a state without the monitor's: SimSession.state)."""
@@ -212,14 +213,14 @@ class SimSession:
         return self.offset.copy()
 
     def safe_hold(self, damping: float) -> np.ndarray:
-        """Torques (7,) that hold the arm: gravity less the spring, plus joint damping
+        """Torques (nq,) that hold the arm: gravity less the spring, plus joint damping
         `damping` (N m s/rad) taken implicitly over the step (Arm.braking_torque)."""
         q, dq = self.world.joint_positions(), self.world.joint_velocities()
         self.arm.update(q, dq)
         return self.arm.braking_torque(q, dq, damping, 1.0 / self.rate)
 
     def step(self, tau: np.ndarray) -> None:
-        """One physics step with torques (7,); the demonstrator pushes while it runs."""
+        """One physics step with torques (nq,); the demonstrator pushes while it runs."""
         w = self.world
         wrench = None
         if self.demonstrator is not None:
@@ -266,7 +267,7 @@ def execute_task(session: SimSession, task: Task, extensions: Extensions | None 
                  envelope: MotionEnvelope = MotionEnvelope()) -> RunOutcome:
     """Run a task on the simulator in process, as the ROS graph runs it: reset to the
     demonstrated start pose (plus goal_offset and start_offset (3,) m, base) or to
-    start_joints (7,) rad, hold it for hold_time s (the controller in hold; with
+    start_joints (nq,) rad, hold it for hold_time s (the controller in hold; with
     tare, first 0.25 s more and a tare of the sensor), then one tick per physics step:
     the run (task_run.TaskRun, as the DMP server hosts it) and the controller's
     supervisor (supervisor.ControlSupervisor, as the controller node hosts it), each

@@ -11,7 +11,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from .world import World
+from dmp_hfpc.sim.world import World
 
 WIDTH, HEIGHT = 640, 480
 CAMERAS = ("front", "side")

@@ -1,11 +1,11 @@
 """The hybrid control law (control.py, eq. 1-4) compiled: one call per tick.
 
 A tick of control.HybridController.compute makes about forty numpy calls on
-6- and 7-vectors.  Each costs a microsecond or two warm, and several times that
+6- and nq-vectors.  Each costs a microsecond or two warm, and several times that
 at 1 kHz on a shared machine, where the caches go cold between ticks (the law
 and the setpoint's evaluation took 260 us a tick there, paced).  `hybrid_law` is
 the same arithmetic, written as loops that numba compiles once and caches on disk
-(scripts/setup.sh compiles it: `python -m dmp_hfpc.control_kernel`);
+(scripts/setup.sh compiles it: `python -m dmp_hfpc.control.kernel`);
 control.HybridController stays the reference, and tests/unit/test_control_kernel.py
 pins CompiledHybridController to it.
 
@@ -25,15 +25,14 @@ Packed arrays, so that a call passes few arguments (numba checks each):
 from __future__ import annotations
 
 import math
-import sys
 import time
 
 import numpy as np
 import pinocchio as pin
 from numba import njit
 
-from .control import SINGULAR_DAMPING, ControlOutput, HybridCommandSet, HybridGains
-from .robot import Arm
+from dmp_hfpc.control.law import SINGULAR_DAMPING, ControlOutput, HybridCommandSet, HybridGains
+from dmp_hfpc.robot.arm import Arm
 
 # Offsets into the packed arrays, read by the kernel and the host alike.
 SP_POSITION, SP_ROTATION, SP_TWIST, SP_ACCEL, SP_FRAME, SP_SELECTION, SP_WRENCH, SP_BETA = 0, 3, 12, 18, 24, 33, 39, 45
@@ -155,8 +154,8 @@ def hybrid_law(J, M, nle, jdot_qdot, tool_R, tool_p, q, dq, wrench, posture, eff
     """Eq. 1-4 as control.HybridController.compute gathers them, for the setpoint
     evaluated `age` s after its stamp (control.command_at's "extrapolate"; 0 holds it).
     J (6, 7) tool Jacobian (LOCAL_WORLD_ALIGNED); M (7, 7) mass matrix, upper triangle
-    read; nle (7,) C dq + g less the spring (N m); jdot_qdot (6,); tool_R (3, 3), tool_p
-    (3,) the tool pose; q, dq, posture, effort_limit (7,); wrench (6,) sensed, base.
+    read; nle (nq,) C dq + g less the spring (N m); jdot_qdot (6,); tool_R (3, 3), tool_p
+    (3,) the tool pose; q, dq, posture, effort_limit (nq,); wrench (6,) sensed, base.
     Updates the rings, counters and integral and fills out.  Returns 0, or 1 if M or
     J M^-1 J^T is not positive definite (then nothing is updated)."""
     n = q.shape[0]
@@ -376,15 +375,8 @@ class CompiledHybridController:
 
 
 def compile_kernel() -> float:
-    """Compile (or load from numba's cache) the law, and the loop's smaller compiled
-    helpers (compiled when their modules are imported: the F/T sensor's, the contact
-    model's, the world's, the supervisor's, the run's); the seconds it took."""
+    """Compile (or load from numba's cache) the law; the seconds it took."""
     arm = Arm()
     start = time.perf_counter()
     CompiledHybridController(arm)
-    from . import supervisor, task_run, world  # noqa: F401  (their imports compile the helpers)
     return time.perf_counter() - start
-
-
-if __name__ == "__main__":
-    print(f"dmp_hfpc.control_kernel: compiled in {compile_kernel():.1f} s", file=sys.stderr)

@@ -7,7 +7,7 @@ A run is a state machine over the states of the arm (one `tick` per control step
     settling --(settle_time held at the start pose; mu_0 measured)--> running
     running  --> done | timeout | safety_stop (told by the host) | error
 
-Each tick takes the state's time (s), the joint positions (7,) rad and the raw
+Each tick takes the state's time (s), the joint positions (nq,) rad and the raw
 (tared) F/T reading (6,) in sensor axes; the contact wrench is computed here.
 Setpoints come at `setpoint_rate` Hz of the states' clock: on a setpoint tick the
 executor advances by as many of its steps (1 / setpoint_rate s each) as are due by
@@ -34,13 +34,13 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
-from .control import SETPOINT_EVALUATIONS, HybridCommandSet, poses_at
-from .execution import ExecutionRecorder, command_from_setpoint, metrics, position_errors
-from .ft_sensor import contact_wrenches
-from .robot import Arm
-from .robot_description import RobotDescription
-from .task import Task
-from .task_executor import FORCE_MODES, Extensions, Setpoint, TaskExecutor
+from dmp_hfpc.control.law import SETPOINT_EVALUATIONS, HybridCommandSet, poses_at
+from dmp_hfpc.execution.metrics import ExecutionRecorder, command_from_setpoint, metrics, position_errors
+from dmp_hfpc.robot.ft_sensor import contact_wrenches
+from dmp_hfpc.robot.arm import Arm
+from dmp_hfpc.robot.description import RobotDescription
+from dmp_hfpc.learning.task import Task
+from dmp_hfpc.execution.executor import FORCE_MODES, Extensions, Setpoint, TaskExecutor
 
 SETPOINT_RATE = 250.0           # Hz of sim time (see README, "The schedule"; config/dmp_server.yaml)
 SETTLE_TIME = 0.3               # s of holding the start pose before a run (mu_0 calibration)
@@ -227,7 +227,7 @@ class TaskRun:
             self.status, self.message = status, message
 
     def tick(self, t: float, q: np.ndarray, reading: np.ndarray) -> Setpoint | None:
-        """One state: time t (s), joints q (7,) rad, F/T reading (6,) sensor axes.
+        """One state: time t (s), joints q (nq,) rad, F/T reading (6,) sensor axes.
         Returns the setpoint to send now (stamped t), or None; `command` is then the
         control law's form of it."""
         if self.finished:

@@ -41,7 +41,7 @@ import pinocchio as pin
 from scipy.linalg.lapack import dposv
 from scipy.spatial.transform import Rotation
 
-from .robot import Arm
+from dmp_hfpc.robot.arm import Arm
 
 SINGULAR_DAMPING = 1e-6
 _EYE6 = np.eye(6)
@@ -239,7 +239,7 @@ class HybridController:
 
     def compute(self, q: np.ndarray, dq: np.ndarray, cmd: HybridCommandSet,
                 wrench: np.ndarray, update: bool = True, age: float = 0.0) -> ControlOutput:
-        """Torques (7,) for state (q, dq), setpoint cmd evaluated age s after its stamp
+        """Torques (nq,) for state (q, dq), setpoint cmd evaluated age s after its stamp
         (command_at, "extrapolate"; 0: as it is) and sensed wrench (6,) in base.
         update=False when the caller has just run arm.update(q, dq) itself.
 

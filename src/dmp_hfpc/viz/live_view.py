@@ -38,11 +38,11 @@ from foxglove.messages import (ArrowPrimitive, Color, CubePrimitive, CylinderPri
                                FrameTransforms, LinePrimitive, LinePrimitiveLineType, Point3, Pose, Quaternion,
                                SceneEntity, SceneUpdate, SpherePrimitive, Timestamp, Vector3)
 
-from .cdmp import quat_from_matrix
-from .execution import position_errors
-from .robot import DEFAULT_ROBOT, Arm, urdf_joints
-from .robot_description import RobotDescription, load_description, resolve_package_uri, urdf_packages
-from .world import SceneConfig
+from dmp_hfpc.geometry.quaternion import quat_from_matrix
+from dmp_hfpc.execution.metrics import position_errors
+from dmp_hfpc.robot.arm import DEFAULT_ROBOT, Arm, urdf_joints
+from dmp_hfpc.robot.description import RobotDescription, load_description, resolve_package_uri, urdf_packages
+from dmp_hfpc.sim.world import SceneConfig
 
 CONSTRAINT_FRAME = "constraint_frame"
 DESCRIPTION_TOPIC, TF_TOPIC, SCENE_TOPIC, FORCES_TOPIC, PLOT_TOPIC = (

@@ -1,5 +1,5 @@
-"""The wrist force/torque sensor: its sign convention, noise model, tool-weight
-compensation and the paper's 1.5 Hz low-pass filter.
+"""The wrist force/torque sensor: its sign convention, tool-weight compensation
+and the paper's 1.5 Hz low-pass filter (the simulated noise is dmp_hfpc.sim.sensor_noise's).
 
 Sign convention (stated here once; the simulator, the controller and learning
 all use it): a wrench on /ft_sensor/wrench is the wrench the tool applies to
@@ -15,25 +15,16 @@ is the wrench the tool applies to the environment, base axes, the quantity the
 constraint frame, the contact classifier and the force controller work on.
 The tool's own inertia (shaft + sphere, ~0.1 kg) is neglected: at the paper's
 accelerations (< 1 m/s^2) it is below the sensor noise.
-
-Noise: white Gaussian, NOISE_FORCE = 0.1 N and NOISE_TORQUE = 0.003 N m per axis,
-the order of a HEX-E 200 N's stated resolution, with a constant bias that
-`tare` removes.
 """
 from __future__ import annotations
-
-from dataclasses import dataclass, field
 
 import numpy as np
 from numba import njit
 from scipy.signal import butter, sosfilt_zi
 
 GRAVITY = np.array([0.0, 0.0, -9.81])   # m/s^2, base frame
-NOISE_FORCE = 0.1                       # N, per axis
-NOISE_TORQUE = 0.003                    # N m, per axis
 LOWPASS_CUTOFF = 1.5                    # Hz, the paper's online filter
 LOWPASS_ORDER = 2
-NOISE_BLOCK = 1000                      # readings' noise drawn at once
 
 
 @njit("float64[::1](float64[:], float64[:])", cache=True)
@@ -92,52 +83,6 @@ def _contact_wrenches(readings, R, mass, com):
     out = np.empty((readings.shape[0], 6))
     for k in range(readings.shape[0]):
         out[k] = _contact_wrench(readings[k], R[k], mass, com)
-    return out
-
-
-_NO_OFFSET = np.zeros(6)
-
-
-@dataclass
-class SensorNoise:
-    """Gaussian noise (N, N m per axis) and a constant bias (6,) on every reading."""
-
-    force_sigma: float = NOISE_FORCE
-    torque_sigma: float = NOISE_TORQUE
-    bias: np.ndarray = field(default_factory=lambda: np.zeros(6))
-    seed: int = 0
-
-    def __post_init__(self) -> None:
-        self.bias = np.asarray(self.bias, dtype=float).reshape(6)
-        if self.force_sigma < 0 or self.torque_sigma < 0:
-            raise ValueError("noise sigmas must be non-negative")
-        self.reseed()
-        self._sigma = np.array([self.force_sigma] * 3 + [self.torque_sigma] * 3)
-
-    def reseed(self) -> None:
-        """Restart the noise sequence (a scene reset makes runs repeatable)."""
-        self._rng = np.random.default_rng(self.seed)
-        self._draws = np.empty((0, 6))
-        self._next = 0
-
-    def apply(self, wrench: np.ndarray, scale: float = 1.0, offset: np.ndarray = _NO_OFFSET) -> np.ndarray:
-        """(6,) wrench (6,) times scale, plus the bias and the next sample of the noise, less
-        offset (6,) (a tare): one compiled call, as it runs every physics step."""
-        if self._next == len(self._draws):
-            # Drawn in blocks, the same sequence as one draw of 6 a reading (Generator fills in order).
-            self._draws = self._rng.standard_normal((NOISE_BLOCK, 6))
-            self._next = 0
-        self._next += 1
-        return _noisy(np.asarray(wrench, dtype=float), float(scale), self.bias, self._sigma,
-                      self._draws[self._next - 1], offset)
-
-
-
-@njit("float64[::1](float64[:], float64, float64[:], float64[:], float64[:], float64[:])", cache=True)
-def _noisy(wrench, scale, bias, sigma, draw, offset):
-    out = np.empty(6)
-    for i in range(6):
-        out[i] = wrench[i] * scale + bias[i] + sigma[i] * draw[i] - offset[i]
     return out
 
 

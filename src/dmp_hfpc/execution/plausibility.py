@@ -22,10 +22,10 @@ from functools import lru_cache
 
 import numpy as np
 
-from .control import HybridGains
-from .envelope import MotionEnvelope
-from .robot_description import RobotDescription
-from .task import Phase, Task
+from dmp_hfpc.control.law import HybridGains
+from dmp_hfpc.control.envelope import MotionEnvelope
+from dmp_hfpc.robot.description import RobotDescription
+from dmp_hfpc.learning.task import Phase, Task
 
 # s: five of the executor's steps.  The DMPs' slowest time constant (tau / 12.5 for
 # alpha_z 25) is over 40 of these at the shortest tau allowed, and the check must fit
@@ -51,7 +51,7 @@ def arm_reach(robot: RobotDescription | None = None) -> Reach:
     about the first joint (Baxter's right_s0) whose radius is the sum of the
     joint-to-joint offsets down to the tool centre, a bound no configuration can pass."""
     import pinocchio as pin
-    from .robot import Arm
+    from dmp_hfpc.robot.arm import Arm
     arm = Arm(robot)
     model = arm.model
     data = model.createData()

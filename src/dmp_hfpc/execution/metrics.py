@@ -11,8 +11,8 @@ import numpy as np
 import pinocchio as pin
 from scipy.spatial.transform import Rotation
 
-from .control import HybridCommandSet
-from .task_executor import Setpoint
+from dmp_hfpc.control.law import HybridCommandSet
+from dmp_hfpc.execution.executor import Setpoint
 
 # A contact phase's last STEADY_WINDOW seconds define its steady-state force error.
 STEADY_WINDOW = 0.5

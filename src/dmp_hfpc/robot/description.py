@@ -30,7 +30,7 @@ import yaml
 STEEL_DENSITY = 7850.0     # kg/m^3
 PLASTIC_DENSITY = 1050.0   # kg/m^3, ABS
 # The repository's config/robots (the package is installed editable by scripts/setup.sh).
-ROBOTS_DIR = Path(__file__).resolve().parents[2] / "config" / "robots"
+ROBOTS_DIR = Path(__file__).resolve().parents[3] / "config" / "robots"
 
 
 @dataclass(frozen=True)

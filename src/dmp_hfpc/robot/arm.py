@@ -1,6 +1,6 @@
 """Pinocchio model of a described arm with the wrist F/T sensor and the tool.
 
-The arm comes from its description (dmp_hfpc.robot_description, config/robots/):
+The arm comes from its description (dmp_hfpc.robot.description, config/robots/):
 Baxter's right arm by default, from the real Baxter URDF shipped in the
 `example-robot-data` wheel.  `pin.buildReducedModel` locks every joint but the
 description's.  The tool is appended to the flange's joint at the sensor mount: a
@@ -22,8 +22,8 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pinocchio as pin
 
-from .ft_sensor import _contact_wrench
-from .robot_description import DescriptionError, RobotDescription, load_description
+from dmp_hfpc.robot.ft_sensor import _contact_wrench
+from dmp_hfpc.robot.description import DescriptionError, RobotDescription, load_description
 
 DEFAULT_ROBOT = "baxter"
 # The default description's joints (the tests that play Baxter's graph name them).
