@@ -285,7 +285,7 @@ class HybridControllerNode(Node):
                 return None
             self._index = [where[n] for n in self.robot.joints]
         q = np.array(msg.position)[self._index]
-        dq = np.array(msg.velocity)[self._index] if len(msg.velocity) == len(msg.name) else np.zeros(7)
+        dq = np.array(msg.velocity)[self._index] if len(msg.velocity) == len(msg.name) else np.zeros(len(q))
         return q, dq
 
     def _answer(self, msg, reading: np.ndarray) -> None:

@@ -28,7 +28,9 @@ WALL_LIMIT = 60.0
 class RobotInterface:
     """The test node as a ros2_control robot: broadcasters out, effort commands in."""
 
-    def __init__(self, node):
+    def __init__(self, node, joints=ARM_JOINTS, q=Q, velocities: bool = True):
+        """joints, q: the arm's joints and where they are; without velocities the joint
+        states carry none (a broadcaster of an arm with position interfaces only)."""
         from dmp_hfpc_msgs.msg import ControllerState
         from geometry_msgs.msg import WrenchStamped
         from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -46,11 +48,11 @@ class RobotInterface:
         self.js, self.wrench = JointState(), WrenchStamped()
         self.wrench.header.frame_id = "ft_sensor"
         # The broadcaster's order: the other joints first, the arm's shuffled among them.
-        names = list(OTHER_JOINTS) + [ARM_JOINTS[i] for i in (3, 0, 6, 1, 5, 2, 4)]
-        values = {**OTHER_JOINTS, **dict(zip(ARM_JOINTS, Q))}
+        names = list(OTHER_JOINTS) + [joints[i] for i in np.random.default_rng(0).permutation(len(joints))]
+        values = {**OTHER_JOINTS, **dict(zip(joints, q))}
         self.js.name = names
         self.js.position = [float(values[n]) for n in names]
-        self.js.velocity = [0.0] * len(names)
+        self.js.velocity = [0.0] * len(names) if velocities else []
         self.js.effort = [0.0] * len(names)
         f, t = self.wrench.wrench.force, self.wrench.wrench.torque
         f.x, f.y, f.z, t.x, t.y, t.z = (float(v) for v in READING)
@@ -107,6 +109,30 @@ def test_the_controller_drives_a_ros2_control_effort_interface(start_node, robot
     robot.run_until(lambda: robot.states and np.allclose(_wrench_base(robot.states[-1]), _base_wrench(READING),
                                                          atol=1e-9), "the broadcaster's wrench in the controller state")
     assert ctl.alive()
+
+
+def test_a_ur5_whose_joint_states_carry_no_velocities_is_held_in_gravity_compensation(start_node, rclpy_node):
+    """Six joints, and joint states without velocities (taken as zero): the holding
+    torque of the UR5's model, in the effort controller's order (a 7-joint zero velocity
+    filled in for the missing ones broke the tick on any arm but a 7-joint one)."""
+    from dmp_hfpc.robot.description import load_description
+    ur5 = load_description("ur5")
+    q = np.array(ur5.ik_seed, float)
+    order = list(reversed(ur5.joints))
+    robot = RobotInterface(rclpy_node, ur5.joints, q, velocities=False)
+    try:
+        ctl = start_node(["ros2", "run", "dmp_hfpc_control", "hybrid_controller", "--ros-args", "-p", "robot:=ur5",
+                          "-p", "state_input:=joint_states", "-p", f"wrench_topic:={BROADCASTER}",
+                          "-p", f"effort_command_topic:={COMMANDS}", "-p", f"effort_command_joints:=[{', '.join(order)}]",
+                          "-p", "sync_setpoints:=false"], "ur5_controller")
+        holding = Arm(ur5).holding_torque(q)
+        robot.run_until(lambda: len(robot.commands) >= 50, "50 effort commands from the UR5's controller")
+        for command in robot.commands[-20:]:
+            assert command.shape == (6,)
+            np.testing.assert_allclose(command, holding[[ur5.joints.index(n) for n in order]], atol=1e-9)
+        assert ctl.alive()
+    finally:
+        robot.close()
 
 
 def test_a_wrong_joint_list_is_refused(start_node):
