@@ -606,7 +606,7 @@ class DmpServices(Node):
                 elif feedback is not None and (progress := task_run.progress()) is not None:
                     feedback(progress)
             if running() and not s.controller_gone():   # at shutdown it may be gone already
-                s.set_mode(ControllerState.MODE_HOLD, run_id=new_run_id())      # commands of none taken
+                s.set_mode(ControllerState.MODE_HOLD)      # run id 0 in hold: commands of none taken
             response.success = task_run.status == "done"
             response.message = task_run.message
             if len(log := task_run.log()) >= 2:
