@@ -446,3 +446,38 @@ def test_after_a_fault_rearming_waits_for_a_fresh_setpoint(sup):
     assert sup.tick(0.001, Q, ZERO, np.zeros(6)).mode == SAFETY_STOP
     sup.set_mode(HYBRID)
     assert sup.setpoint_due(0.001)
+
+
+def _overtravel_reference(error, base_R_C, selection, wrench):
+    """force_overtravel's docstring in numpy: max over C's axes of (1 - S_i) max(0, -sign(F_i) e_i)."""
+    error_C, force_C = base_R_C.T @ error, base_R_C.T @ wrench[:3]
+    return float(max(0.0, *((1.0 - selection[:3]) * np.maximum(0.0, -error_C * np.sign(force_C)))))
+
+
+def test_force_overtravel_reads_the_frame_columns_as_cs_axes_in_tilted_frames():
+    from scipy.spatial.transform import Rotation
+    from dmp_hfpc.control.supervisor import _force_overtravel
+    rng = np.random.default_rng(0)
+    transposed_differs = 0
+    for _ in range(200):
+        base_R_C = Rotation.random(random_state=rng).as_matrix()
+        selection = np.r_[rng.choice([0.0, 0.5, 1.0], 3), np.ones(3)]
+        error, wrench = rng.normal(0, 0.02, 3), np.r_[rng.normal(0, 5, 3), np.zeros(3)]
+        expected = _overtravel_reference(error, base_R_C, selection, wrench)
+        assert _force_overtravel(error, base_R_C, selection, wrench) == pytest.approx(expected, abs=1e-15)
+        transposed_differs += abs(_overtravel_reference(error, base_R_C.T, selection, wrench) - expected) > 1e-6
+    assert transposed_differs > 50          # the samples tell a frame from its transpose
+
+
+def test_largest_change_is_numpys_max_abs_difference_nan_included():
+    from dmp_hfpc.control.supervisor import _largest_change
+    rng = np.random.default_rng(1)
+    for _ in range(200):
+        a, b = rng.normal(size=7), rng.normal(size=7)
+        for i in rng.choice(7, rng.integers(0, 3), replace=False):
+            (a if rng.random() < 0.5 else b)[i] = np.nan
+        expected = np.max(np.abs(a - b))
+        got = _largest_change(a, b)
+        assert (np.isnan(got) and np.isnan(expected)) or got == expected, (a, b, got, expected)
+    assert np.isnan(_largest_change(np.r_[0.0, np.nan, 0.0], np.zeros(3)))     # a NaN after a smaller change
+    assert np.isnan(_largest_change(np.r_[5.0, np.nan], np.zeros(2)))          # and after a larger one
