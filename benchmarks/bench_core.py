@@ -19,7 +19,7 @@ from dmp_hfpc.primitives.dmp import DMP, DMPParameters, fit_weights
 from dmp_hfpc.robot.arm import Arm
 from dmp_hfpc.learning.task import learn_task
 from dmp_hfpc.execution.executor import FORCE_MODES, TaskExecutor
-from tests.unit.demos import contact_demo, min_jerk, rotation
+from tests.support.demos import contact_demo, min_jerk, rotation
 
 
 def best_of(fn, repeat=5):

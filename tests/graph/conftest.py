@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-HELPERS = Path(__file__).parent / "helpers"
+HELPERS = Path(__file__).resolve().parents[1] / "support" / "helpers"
 
 
 class NodeProcess:

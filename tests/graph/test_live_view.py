@@ -1,5 +1,5 @@
 """The live view (dmp_hfpc_viz foxglove) in its own process, read by a real Foxglove
-WebSocket client (tests/foxglove_client.py).
+WebSocket client (tests/support/foxglove_client.py).
 
 First the test's node plays the graph (joint states, controller states, the workspace) with
 known values, and the client checks what the view sends: the advertised channels, the
@@ -20,7 +20,7 @@ from scipy.spatial.transform import Rotation
 from dmp_hfpc.viz.live_view import CONSTRAINT_FRAME, DESCRIPTION_TOPIC, FORCES_TOPIC, PLOT_TOPIC, SCENE_TOPIC, TF_TOPIC
 from dmp_hfpc.robot.arm import ARM_JOINTS, Arm
 
-from ..foxglove_client import FoxgloveClient, decode
+from tests.support.foxglove_client import FoxgloveClient, decode
 from .test_pipeline import ROOT
 
 pytestmark = pytest.mark.graph
@@ -327,7 +327,7 @@ def test_the_view_beside_the_real_loop_shows_the_simulated_tool_and_the_sensed_f
     _, base_T_tool = _tool_from_transforms(transforms)
     pose = poses[link_stamp]
     p, o = pose.position, pose.orientation
-    # MuJoCo's tool and Pinocchio's agree to 1e-12 m (tests/unit/test_world.py).
+    # MuJoCo's tool and Pinocchio's agree to 1e-12 m (tests/unit/sim/test_world.py).
     np.testing.assert_allclose(base_T_tool.translation, [p.x, p.y, p.z], atol=1e-9)
     np.testing.assert_allclose(base_T_tool.rotation, Rotation.from_quat([o.x, o.y, o.z, o.w]).as_matrix(), atol=1e-8)
     f = states[force_stamp].wrench_base.force

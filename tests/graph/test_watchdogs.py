@@ -18,7 +18,7 @@ from dmp_hfpc.robot.ft_sensor import contact_wrench
 from dmp_hfpc.robot.arm import ARM_JOINTS, Arm
 from dmp_hfpc.learning.task import learn_task, save_task
 
-from ..unit.demos import contact_demo
+from tests.support.demos import contact_demo
 
 pytestmark = pytest.mark.graph
 

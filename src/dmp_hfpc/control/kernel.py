@@ -6,7 +6,7 @@ at 1 kHz on a shared machine, where the caches go cold between ticks (the law
 and the setpoint's evaluation took 260 us a tick there, paced).  `hybrid_law` is
 the same arithmetic, written as loops that numba compiles once and caches on disk
 (scripts/setup.sh compiles it: `python -m dmp_hfpc.control.kernel`);
-control.HybridController stays the reference, and tests/unit/test_control_kernel.py
+control.HybridController stays the reference, and tests/unit/control/test_kernel.py
 pins CompiledHybridController to it.
 
 Packed arrays, so that a call passes few arguments (numba checks each):

@@ -488,7 +488,7 @@ class World:
 
         MuJoCo's site force/torque sensors report the interaction between the
         tool body and its parent in site axes; SENSOR_SIGN maps that onto the
-        convention (checked against the tool's weight in tests/unit/test_world.py).
+        convention (checked against the tool's weight in tests/unit/sim/test_world.py).
         """
         return self.noise.apply(self._sensordata[self._reading_adr], SENSOR_SIGN, offset)
 
@@ -502,5 +502,5 @@ class World:
 
 
 # Multiplies MuJoCo's site sensor values into ft_sensor.py's convention; fixed by
-# the free-space check in tests/unit/test_world.py.
+# the free-space check in tests/unit/sim/test_world.py.
 SENSOR_SIGN = 1.0

@@ -14,7 +14,7 @@ from dmp_hfpc.learning.task import learn_task
 from dmp_hfpc.execution.executor import TAU_SCALE_RANGE
 from dmp_hfpc.execution.plausibility import ImplausibleTask, arm_reach, check_plausible, phase_violation
 
-from .demos import contact_demo
+from tests.support.demos import contact_demo
 
 
 @pytest.fixture(scope="module")
@@ -95,7 +95,7 @@ def test_half_the_duration_is_checked_at_twice_the_speed(task):
 
 
 # The demo's table for the workspace box: its top 14 mm (the sphere's radius) below the
-# pressing tool centre, z = 0.8 m (tests/unit/demos.contact_demo).
+# pressing tool centre, z = 0.8 m (tests/support/demos.contact_demo).
 SUPPORT = (np.array([0.3, -0.6, 0.786]), np.array([1.0, 0.0, 0.786]))
 
 

@@ -21,7 +21,7 @@ def test_the_loop_runs_the_panda_and_holds_it_still(start_node, rclpy_node, tmp_
     """The simulator publishes the Panda's joints, and the controller, on its Pinocchio
     model of the same description, holds the arm where hold found it: within 0.5 mm over
     1 s of sim time (the hold's gravity torques are the simulator's to 1e-9 N m,
-    tests/unit/test_robot_description.py; what is left is the PD hold's settling)."""
+    tests/unit/robot/test_description.py; what is left is the PD hold's settling)."""
     import rclpy
     from dmp_hfpc_msgs.msg import ControllerState
     from geometry_msgs.msg import PoseStamped

@@ -13,7 +13,7 @@ from rosbags.highlevel import AnyReader
 from dmp_hfpc.io.bag import (MCAP_MAGIC, BagError, BagWriter, make_typestore, read_messages, recovery, reindex,
                           topic_counts)
 
-MSG_DIR = Path(__file__).resolve().parents[2] / "dmp_hfpc_msgs" / "msg"
+MSG_DIR = Path(__file__).resolve().parents[3] / "dmp_hfpc_msgs" / "msg"
 
 
 @pytest.fixture(scope="module")

@@ -12,7 +12,7 @@ from dmp_hfpc.learning.task import (FORMAT, VERSION, Demonstration, TaskFormatEr
                            task_to_dict)
 from dmp_hfpc.execution.executor import TaskExecutor
 
-from .demos import contact_demo
+from tests.support.demos import contact_demo
 
 
 @pytest.fixture(scope="module")

@@ -17,7 +17,7 @@ from dmp_hfpc.learning.task import learn_task
 from dmp_hfpc.execution.executor import (FORCE_MODES, TAU_SCALE_RANGE, Extensions, TaskExecutor, _z_axis,
                                     configured_extensions, force_mode, tau_scale_for)
 
-from .demos import TABLE_Z, contact_demo, rotation
+from tests.support.demos import TABLE_Z, contact_demo, rotation
 
 DT = 1e-3
 STIFFNESS = 2000.0     # N/m, a stiff-ish table under a plastic sphere

@@ -18,7 +18,7 @@ from dmp_hfpc_ros.conversions import (PHASE_TYPE_CODES, command_from_msg, decode
                                       set_wrench, stamp_from_seconds, stamp_ns, wrench_values)
 from geometry_msgs.msg import Wrench
 
-from ..unit.demos import contact_demo
+from tests.support.demos import contact_demo
 
 
 @pytest.fixture(scope="module")

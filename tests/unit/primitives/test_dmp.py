@@ -7,7 +7,7 @@ import pytest
 from dmp_hfpc.primitives.dmp import (ALPHA_S, DMP, MIN_SAMPLES, TAIL_EXTENT, Basis, DMPParameters, check_demo, derivatives,
                           fit_weights, ridge_fit, smooth_derivative)
 
-from .demos import min_jerk
+from tests.support.demos import min_jerk
 
 
 

@@ -13,7 +13,7 @@ from dmp_hfpc.geometry.quaternion import angle_between, matrix_from_quat, qdist,
 from dmp_hfpc.learning.constraint_frame import MIN_FORCE, frames_from_forces
 from dmp_hfpc.primitives.dmp import DMP
 
-from .demos import min_jerk, rotation
+from tests.support.demos import min_jerk, rotation
 
 finite = st.floats(-1.0, 1.0, allow_nan=False, width=64)
 vectors = arrays(np.float64, 3, elements=finite)

@@ -14,7 +14,7 @@ from dmp_hfpc.learning.task import learn_task
 from dmp_hfpc.execution.executor import FORCE_MODES
 from dmp_hfpc.execution.run import SETTLE_TIME, TaskRun, to_ns
 
-from .demos import contact_demo
+from tests.support.demos import contact_demo
 
 Q = np.array([0.3, -0.6, 0.0, 1.6, 0.0, 1.0, 0.0])
 

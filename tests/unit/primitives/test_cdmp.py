@@ -9,7 +9,7 @@ from dmp_hfpc.primitives.cdmp import QuaternionDMP
 from dmp_hfpc.geometry.quaternion import angle_between, check_quaternions, make_continuous, qdist, qdist1, qexp, qintegrate1, qlog, qmul
 from dmp_hfpc.primitives.dmp import DMPParameters
 
-from .demos import min_jerk, rotation
+from tests.support.demos import min_jerk, rotation
 
 
 

@@ -143,7 +143,7 @@ def test_an_impact_spike_does_not_trip_the_force_limit(arm):
 def test_gains_from_the_shipped_config_carry_the_papers_values():
     import yaml
     from pathlib import Path
-    cfg = yaml.safe_load((Path(__file__).parents[2] / "config" / "controller.yaml").read_text())
+    cfg = yaml.safe_load((Path(__file__).parents[3] / "config" / "controller.yaml").read_text())
     import dataclasses
     names = {f.name for f in dataclasses.fields(HybridGains)}
     params = {k: v for k, v in cfg["hybrid_controller"]["ros__parameters"].items() if k in names}

@@ -13,7 +13,7 @@ from dmp_hfpc.viz.live_view import CONSTRAINT_FRAME, FORCES_TOPIC, PLOT_TOPIC, T
 from dmp_hfpc.robot.arm import Arm
 from dmp_hfpc.robot.description import resolve_package_uri, urdf_packages
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 
 
 def test_the_shipped_layout_is_the_one_the_view_is_made_for():
