@@ -24,7 +24,7 @@ dmp_server:
     # A run stops after this many times the task's duration (s of sim time).
     timeout_factor: 3.0
     # Setpoints per second of sim time (the 1 kHz controller evaluates the latest
-    # one at each state; see README, "The schedule").  The authors' server ran at 100 Hz;
-    # at 250 Hz every claim holds as at 1 kHz, the bowl is tracked best, impacts are
-    # 0.1-0.2 N above 1 kHz's, and the loop costs what it did before setpoints were decoupled.
+    # one at each state; docs/schedule.md).  The authors' server ran at 100 Hz; at 250 Hz
+    # every claim holds as at 1 kHz, the bowl is tracked best, and impacts are 0.1-0.2 N
+    # above 1 kHz's.
     setpoint_rate: 250.0

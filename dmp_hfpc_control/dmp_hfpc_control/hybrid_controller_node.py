@@ -23,7 +23,7 @@ force_torque_sensor_broadcaster's (e.g. /force_torque_sensor_broadcaster/wrench)
 the broadcasters' topics, and `effort_command_topic` (e.g. /effort_controller/commands)
 also publishes each tick's torques as std_msgs/Float64MultiArray in the order of
 `effort_command_joints` (the arm's joints, each once: the `joints` parameter of the
-effort_controllers/JointGroupEffortController that takes them).  README, "On a real robot".
+effort_controllers/JointGroupEffortController that takes them); docs/real_robot.md.
 
 The law, the modes, the setpoint's evaluation between setpoints, the motion envelope
 (`max_position_error`, `max_setpoint_step`, `max_setpoint_angular_step`,
@@ -46,14 +46,16 @@ import time
 
 import numpy as np
 import pinocchio as pin
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from dmp_hfpc.control.law import GAIN_NAMES, SETPOINT_EVALUATIONS, HybridCommandSet, HybridGains
-from dmp_hfpc.control.envelope import ENVELOPE_NAMES, MotionEnvelope
+from dmp_hfpc.control.law import GAIN_NAMES, GAIN_PARAMETERS, SETPOINT_EVALUATIONS, HybridCommandSet, HybridGains
+from dmp_hfpc.control.envelope import ENVELOPE_NAMES, ENVELOPE_PARAMETERS, MotionEnvelope
+from dmp_hfpc.parameters import Parameter
 from dmp_hfpc.robot.arm import Arm
-from dmp_hfpc.control.supervisor import HYBRID, SETTABLE_MODES, ControlSupervisor, TickResult
+from dmp_hfpc.control.supervisor import COMMAND_TIMEOUT, HYBRID, SETTABLE_MODES, ControlSupervisor, TickResult
 from dmp_hfpc_msgs.msg import ControllerState, HybridCommand, JointEffortCommand
 from dmp_hfpc_msgs.srv import SetControlMode
 from std_msgs.msg import Float64MultiArray
@@ -61,6 +63,7 @@ from dmp_hfpc_ros.robot_parameter import declare_robot
 from dmp_hfpc_ros.command_gate import COMMAND_TOPIC, REPORT_PERIOD, CommandGate, command_topic
 from dmp_hfpc_ros.conversions import command_from_msg, decode, set_wrench, stamp_from_ns, stamp_ns
 from dmp_hfpc_ros.liveliness import announcing
+from dmp_hfpc_ros.parameters import declare_parameters
 from dmp_hfpc_ros.pairing import STATE_INPUTS, StatePairing, subscribe_state_input
 from dmp_hfpc_ros.scheduling import apply_scheduling, declare_scheduling
 from dmp_hfpc_ros.service_guard import guarded
@@ -69,6 +72,25 @@ from dmp_hfpc_ros.workspace import follow_support_surface
 
 
 _ZERO6 = np.zeros(6)
+# The node's parameters (config/controller.yaml), declared once: the gains', the envelope's, its own.
+PARAMETERS = (
+    *GAIN_PARAMETERS, *ENVELOPE_PARAMETERS,
+    Parameter("command_timeout", COMMAND_TIMEOUT, "s of sim time: an older setpoint is stale, and the arm holds",
+              1e-3, 3600.0),
+    Parameter("state_timeout", 0.5, "s of wall time without a joint state before the controller says so",
+              0.01, 60.0),
+    Parameter("state_decimation", 5, "ticks per /hybrid_controller/state message", 1, 1000),
+    Parameter("state_input", STATE_INPUTS[0], "the 1 kHz input: /arm_state, or /joint_states with wrench_topic",
+              choices=STATE_INPUTS),
+    Parameter("wrench_topic", "/ft_sensor/wrench", "the F/T reading's topic (state_input joint_states)"),
+    Parameter("initial_mode", "gravity_compensation", "the mode at start", choices=tuple(SETTABLE_MODES)),
+    Parameter("sync_setpoints", True, "lockstep: answer a state once its reading and due setpoint came"),
+    Parameter("sync_timeout", 2.0, "s of wall time a lockstep answer may wait before it is a watchdog fault",
+              0.01, 600.0),
+    Parameter("setpoint_evaluation", "extrapolate", "between setpoints: hold the last, or extrapolate it",
+              choices=SETPOINT_EVALUATIONS),
+    Parameter("effort_command_topic", "", "also publish the torques as Float64MultiArray here ('' none)"),
+)
 DMP_SERVER_NODE = "dmp_server"          # the node whose commands on COMMAND_TOPIC are not foreign
 
 
@@ -78,53 +100,33 @@ class HybridControllerNode(Node):
         (dmp_hfpc_bringup.loop), which hand it states (`answer_state`) and setpoints
         (`set_setpoint`) in process; it then takes neither from topics."""
         super().__init__("hybrid_controller")
-        defaults = HybridGains()
-        for name in GAIN_NAMES:
-            value = getattr(defaults, name)
-            self.declare_parameter(name, value.tolist() if isinstance(value, np.ndarray) else float(value))
-        for name in ENVELOPE_NAMES:
-            self.declare_parameter(name, float(getattr(MotionEnvelope(), name)))
-        self.declare_parameter("command_timeout", 0.05)
-        self.declare_parameter("state_timeout", 0.5)
-        self.declare_parameter("state_decimation", 5)
-        self.declare_parameter("state_input", STATE_INPUTS[0])
-        self.declare_parameter("wrench_topic", "/ft_sensor/wrench")
-        self.declare_parameter("initial_mode", "gravity_compensation")
-        self.declare_parameter("sync_setpoints", True)
-        self.declare_parameter("sync_timeout", 2.0)
-        self.declare_parameter("setpoint_evaluation", "extrapolate")
-        self.declare_parameter("effort_command_topic", "")
+        values = declare_parameters(self, PARAMETERS)
         self.robot = declare_robot(self)
-        self.declare_parameter("effort_command_joints", list(self.robot.joints))
+        self.declare_parameter("effort_command_joints", list(self.robot.joints), ParameterDescriptor(
+            description="the effort controller's joints, in its order (default: the arm's)", read_only=True))
         if not local:                  # composed, the process is the simulator's to schedule
             declare_scheduling(self)
-        gains = HybridGains.from_parameters({n: self.get_parameter(n).value for n in GAIN_NAMES})
-        initial = str(self.get_parameter("initial_mode").value)
-        if initial not in SETTABLE_MODES:
-            raise ValueError(f"initial_mode must be one of {sorted(SETTABLE_MODES)}, got {initial!r}")
-        evaluation = str(self.get_parameter("setpoint_evaluation").value)
-        if evaluation not in SETPOINT_EVALUATIONS:
-            raise ValueError(f"setpoint_evaluation must be one of {SETPOINT_EVALUATIONS}, got {evaluation!r}")
+        gains = HybridGains.from_parameters({n: values[n] for n in GAIN_NAMES})
+        initial = values["initial_mode"]
+        evaluation = values["setpoint_evaluation"]
         self.arm = Arm(self.robot)
-        envelope = MotionEnvelope.from_parameters({n: self.get_parameter(n).value for n in ENVELOPE_NAMES})
-        self.supervisor = ControlSupervisor(self.arm, gains, command_timeout=float(
-            self.get_parameter("command_timeout").value), mode=SETTABLE_MODES[initial], evaluation=evaluation,
-            envelope=envelope)
+        envelope = MotionEnvelope.from_parameters({n: values[n] for n in ENVELOPE_NAMES})
+        self.supervisor = ControlSupervisor(self.arm, gains, command_timeout=values["command_timeout"],
+                                            mode=SETTABLE_MODES[initial], evaluation=evaluation, envelope=envelope)
         follow_support_surface(self, lambda lower, upper, _: self.supervisor.set_support_surface(lower, upper))
-        self.state_timeout = float(self.get_parameter("state_timeout").value)
-        self.decimation = max(1, int(self.get_parameter("state_decimation").value))
+        self.state_timeout = values["state_timeout"]
+        self.decimation = values["state_decimation"]
         qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         self.pub_effort = self.create_publisher(JointEffortCommand, "/hybrid_controller/effort_command", qos)
         self.pub_effort_array, self._effort_order = self._effort_array_output(qos)
         # With a liveliness lease: the DMP server and execute clients learn that this node left.
         self.pub_state = self.create_publisher(ControllerState, "/hybrid_controller/state", announcing(qos))
-        self.sync = bool(self.get_parameter("sync_setpoints").value)
+        self.sync = values["sync_setpoints"]
         # Lockstep answers every state; realtime only the newest (a backlog of old states
         # would answer the arm with torques for where it was).
         state_qos = qos if self.sync else QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
         if not local:
-            subscribe_state_input(self, str(self.get_parameter("state_input").value),
-                                  str(self.get_parameter("wrench_topic").value), state_qos, self._on_reading,
+            subscribe_state_input(self, values["state_input"], values["wrench_topic"], state_qos, self._on_reading,
                                   self._on_state)
         self.create_service(SetControlMode, "/hybrid_controller/set_mode", guarded(self, self._on_set_mode))
         # On the steady clock: with use_sim_time a sim-time timer would stop with the simulator.
@@ -147,7 +149,7 @@ class HybridControllerNode(Node):
         if not local:
             self.create_timer(REPORT_PERIOD, self._check_command_publishers,
                               clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.sync_timeout = float(self.get_parameter("sync_timeout").value)
+        self.sync_timeout = values["sync_timeout"]
         self._pairing = StatePairing()
         self._waiting_since = None              # wall time the first waiting state came in
         if not local and (scheduled := apply_scheduling(self)):

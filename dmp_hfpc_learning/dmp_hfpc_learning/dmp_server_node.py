@@ -42,17 +42,18 @@ from rclpy.action import ActionServer, CancelResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from dmp_hfpc.learning.contact import BREAKING_CONTACT
 from dmp_hfpc.learning.demonstration import load_bag
-from dmp_hfpc.primitives.dmp import DMPParameters
+from dmp_hfpc.parameters import Parameter
+from dmp_hfpc.primitives.dmp import DMP_PARAMETERS, DMPParameters
 from dmp_hfpc.robot.arm import Arm
 from dmp_hfpc.robot.description import RobotDescription
 from dmp_hfpc.control.supervisor import MODE_NAMES
 from dmp_hfpc.learning.task import learn_task, load_task, save_task, task_file
-from dmp_hfpc.execution.executor import EXTENSION_PARAMETERS, Extensions, configured_extensions, tau_scale_for
+from dmp_hfpc.execution.executor import (EXTENSION_NAMES, EXTENSION_PARAMETERS, Extensions, configured_extensions,
+                                         tau_scale_for)
 from dmp_hfpc.execution.plausibility import arm_reach, check_plausible
 from dmp_hfpc.execution.run import SETPOINT_RATE, TIMEOUT_FACTOR, RunProgress, TaskRun, write_log
 from dmp_hfpc_msgs.action import ExecuteTask as ExecuteTaskAction
@@ -61,6 +62,7 @@ from dmp_hfpc_msgs.srv import ExecuteTask, LearnTask, ListTasks, SetControlMode
 from dmp_hfpc_ros.command_gate import COMMAND_TOPIC, command_topic
 from dmp_hfpc_ros.conversions import PHASE_TYPE_CODES, decode, fill_command, stamp_from_ns, stamp_from_seconds, stamp_ns
 from dmp_hfpc_ros.liveliness import LEASE, Watch, announcing
+from dmp_hfpc_ros.parameters import declare_parameters
 from dmp_hfpc_ros.pairing import STATE_INPUTS, StatePairing, subscribe_state_input
 from dmp_hfpc_ros.robot_parameter import declare_robot
 from dmp_hfpc_ros.service_guard import Answers
@@ -166,6 +168,20 @@ class Run:
     pub: object = None                # its setpoints' publisher, on its own topic (None in process)
 
 
+# The node's parameters (config/dmp_server.yaml), declared once: its own, the contact terms', the DMPs'.
+PARAMETERS = (
+    Parameter("task_dir", "tasks", "where learned tasks are kept (tasks/<name>.json)"),
+    Parameter("log_dir", "logs", "where each run's log (.npz) is written"),
+    Parameter("state_input", STATE_INPUTS[0], "the 1 kHz input: /arm_state, or /joint_states with wrench_topic",
+              choices=STATE_INPUTS),
+    Parameter("wrench_topic", "/ft_sensor/wrench", "the F/T reading's topic (state_input joint_states)"),
+    Parameter("timeout_factor", TIMEOUT_FACTOR, "a run stops after this many times the task's duration (plus 1 s)",
+              1e-3, 1000.0),
+    Parameter("setpoint_rate", SETPOINT_RATE, "Hz of sim time: setpoints per second of a run", 1.0, 1000.0),
+    *EXTENSION_PARAMETERS,
+    *DMP_PARAMETERS,
+)
+
 class DmpServer(Node):
     """The 1 kHz half: ticks the active run and publishes its setpoints."""
 
@@ -174,16 +190,7 @@ class DmpServer(Node):
         which hand it each state (`tick_state`) and the controller's mode
         (`controller_mode`) in process; its setpoints then also go to `setpoint_sink`."""
         super().__init__("dmp_server")
-        self.declare_parameter("task_dir", "tasks")
-        self.declare_parameter("log_dir", "logs")
-        self.declare_parameter("state_input", STATE_INPUTS[0])
-        self.declare_parameter("wrench_topic", "/ft_sensor/wrench")
-        self.declare_parameter("timeout_factor", TIMEOUT_FACTOR)
-        self.declare_parameter("setpoint_rate", SETPOINT_RATE)
-        for name, value in (("alpha_f", 10.0), ("alpha_c", 5.0), ("alpha_nc", 5.0), ("epsilon", 0.0005),
-                            ("pi_ies_beta", 0.001), ("n_basis", 50), ("alpha_z", 25.0)):
-            self.declare_parameter(name, value)
-        self.declare_parameter("halting_dimensions", ["z"])
+        declare_parameters(self, PARAMETERS)
         self.cpus = os.sched_getaffinity(0)      # before a composed loop pins the process
         self.task_dir = Path(str(self.get_parameter("task_dir").value))
         self.log_dir = Path(str(self.get_parameter("log_dir").value))
@@ -221,7 +228,7 @@ class DmpServer(Node):
         return self.get_parameter(name).value
 
     def extensions(self, mode: str, halting: list[str]) -> Extensions:
-        return configured_extensions(mode, {n: self.param(n) for n in EXTENSION_PARAMETERS}, halting)
+        return configured_extensions(mode, {n: self.param(n) for n in EXTENSION_NAMES}, halting)
 
     def controller_gone(self) -> bool:
         """The controller's liveliness lapsed and no controller came back: DDS still
@@ -451,11 +458,9 @@ class DmpServices(Node):
 
     def stop_worker(self) -> None:
         """End the worker process (a learn already running ends with it), then shut the
-        pool down, cancelling what waits for it.  Left to exit on its own, the worker's
-        interpreter teardown, which Python's exit waits for, took 2.5-3 s with the cores
-        busy.  The shutdown waits for the pool's manager thread, which finds its process
-        gone at once: a thread still closing its wake-up pipe while Python's exit hook
-        wrote to it raised "Bad file descriptor" at exit (once in a CI run)."""
+        pool down, cancelling what waits for it.  Terminated, not left to exit: its
+        interpreter's teardown takes seconds on busy cores.  The shutdown waits for the
+        pool's manager thread, so that no thread still writes to its wake-up pipe at exit."""
         with self._worker_lock:
             if self._worker is not None:
                 for child in multiprocessing.active_children():      # the worker is our only child

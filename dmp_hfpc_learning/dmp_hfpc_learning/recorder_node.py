@@ -25,29 +25,38 @@ from rosgraph_msgs.msg import Clock
 
 from dmp_hfpc.io.bag import BagError, BagWriter, make_typestore, register_msg_dir, reliable_qos
 from dmp_hfpc_msgs.srv import SegmentDemonstration, StartRecording, StopRecording
+from dmp_hfpc.parameters import Parameter
 
 from dmp_hfpc.learning.contact import WINDOW, segment
 from dmp_hfpc.learning.demonstration import load_bag, save_segments
 from dmp_hfpc.robot.arm import Arm
 from dmp_hfpc_msgs.msg import PhaseInfo
+from dmp_hfpc_ros.parameters import declare_parameters
 from dmp_hfpc_ros.robot_parameter import declare_robot
 from dmp_hfpc_ros.service_guard import guarded
 from dmp_hfpc_ros.spinning import init, spin_events
 
 
 DISCOVERY_POLL = 0.02     # s between graph queries while start waits for its topics
+# The node's parameters (config/recorder.yaml), declared once.
+PARAMETERS = (
+    Parameter("topics", ["/joint_states", "/ft_sensor/wrench", "/ft_sensor/wrench_filtered"],
+              "the topics a recording takes when the request names none"),
+    Parameter("output_dir", "bags", "where a bag without a path goes (bags/<date>_<time>)"),
+    Parameter("queue_depth", 1000, "messages each subscription keeps while the bag writes", 1, 1_000_000),
+    Parameter("discovery_period", 0.1, "s between looks for the recorded topics' publishers", 0.01, 10.0),
+    Parameter("ready_topics", ["/joint_states", "/ft_sensor/wrench"],
+              "start waits until each of these has delivered a message"),
+    Parameter("ready_timeout", 2.0, "s start waits for them", 0.0, 60.0),
+    Parameter("window", WINDOW, "samples of the contact classifier's window (segment)", 2, 10_000),
+    Parameter("wrench_topic", "/ft_sensor/wrench", "the F/T reading's topic in the bags (segment)"),
+)
 
 
 class Recorder(Node):
     def __init__(self) -> None:
         super().__init__("recorder")
-        self.declare_parameter("topics", ["/joint_states", "/ft_sensor/wrench",
-                                          "/ft_sensor/wrench_filtered"])
-        self.declare_parameter("output_dir", "bags")
-        self.declare_parameter("queue_depth", 1000)
-        self.declare_parameter("discovery_period", 0.1)
-        self.declare_parameter("ready_topics", ["/joint_states", "/ft_sensor/wrench"])
-        self.declare_parameter("ready_timeout", 2.0)
+        declare_parameters(self, PARAMETERS)
         self._depth = int(self.get_parameter("queue_depth").value)
         self._typestore = make_typestore()
         self._bag: BagWriter | None = None
@@ -59,8 +68,6 @@ class Recorder(Node):
         self.create_service(StartRecording, "~/start", guarded(self, self._on_start))
         self.create_service(StopRecording, "~/stop", guarded(self, self._on_stop))
         self.create_service(SegmentDemonstration, "~/segment", guarded(self, self._on_segment))
-        self.declare_parameter("window", WINDOW)
-        self.declare_parameter("wrench_topic", "/ft_sensor/wrench")
         self.arm = Arm(declare_robot(self))        # the segmentation's forces, from the joints and readings
         self.create_timer(float(self.get_parameter("discovery_period").value), self._discover)
 

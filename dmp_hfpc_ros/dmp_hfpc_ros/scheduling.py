@@ -29,7 +29,11 @@ import struct
 import subprocess
 import sys
 
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.parameter import Parameter
+
+from dmp_hfpc.parameters import Parameter as Spec
+from dmp_hfpc_ros.parameters import declare_parameters
 
 CPU_DMA_LATENCY = "/dev/cpu_dma_latency"
 # SCHED_FIFO priority of a realtime run, ros2_control's controller_manager's default.
@@ -37,16 +41,23 @@ REALTIME_PRIORITY = 50
 _latency_requests: list[int] = []        # open descriptors: the requests last as long as they do
 
 
+# The scheduling parameters every 1 kHz node declares; cpu_affinity (unset: leave it) besides.
+PARAMETERS = (
+    Spec("nice", 0, "the process's niceness (0 leaves it; below 0 needs CAP_SYS_NICE)", -20, 19),
+    Spec("realtime_priority", 0, "SCHED_FIFO priority (0: the normal scheduler)", 0, 99),
+    Spec("cpu_dma_latency", -1, "us: a PM QoS request on /dev/cpu_dma_latency (-1 leaves it)", -1, 10_000_000),
+)
+
+
 def declare_scheduling(node) -> None:
-    node.declare_parameter("cpu_affinity", Parameter.Type.INTEGER_ARRAY)     # unset: leave it
-    node.declare_parameter("nice", 0)
-    node.declare_parameter("realtime_priority", 0)
-    node.declare_parameter("cpu_dma_latency", -1)
+    node.declare_parameter("cpu_affinity", Parameter.Type.INTEGER_ARRAY, ParameterDescriptor(
+        description="the CPUs the process may run on (unset: leave them)", read_only=True))
+    declare_parameters(node, PARAMETERS)
 
 
 def apply_scheduling(node) -> str:
-    """Apply the node's scheduling parameters to this process; returns what was done
-    ("" for nothing).  ValueError for a value out of range or one the OS refused."""
+    """Apply the node's scheduling parameters (their ranges checked at declaration) to this
+    process; returns what was done ("" for nothing).  ValueError for one the OS refused."""
     cpus = [int(c) for c in node.get_parameter_or("cpu_affinity", Parameter("cpu_affinity", value=[])).value]
     nice = int(node.get_parameter("nice").value)
     priority = int(node.get_parameter("realtime_priority").value)
@@ -57,16 +68,12 @@ def apply_scheduling(node) -> str:
             raise ValueError(f"cpu_affinity {cpus}: this machine's CPUs are {sorted(available)}")
         os.sched_setaffinity(0, cpus)
         done.append(f"CPUs {cpus}")
-    if not -20 <= nice <= 19:
-        raise ValueError(f"nice must be in -20..19, got {nice}")
     if nice:
         try:
             os.setpriority(os.PRIO_PROCESS, 0, nice)
         except PermissionError as exc:
             raise ValueError(f"nice {nice} refused ({exc}): lowering the niceness needs CAP_SYS_NICE") from exc
         done.append(f"nice {nice:+d}")
-    if not 0 <= priority <= 99:
-        raise ValueError(f"realtime_priority must be in 0..99, got {priority}")
     if priority:
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
@@ -75,8 +82,6 @@ def apply_scheduling(node) -> str:
                              "or an rtprio limit (ulimit -r)") from exc
         done.append(f"SCHED_FIFO priority {priority}")
     latency = int(node.get_parameter("cpu_dma_latency").value)
-    if latency < -1:
-        raise ValueError(f"cpu_dma_latency must be -1 (leave it) or a latency in us, got {latency}")
     if latency >= 0:
         try:
             fd = os.open(CPU_DMA_LATENCY, os.O_WRONLY)

@@ -45,11 +45,13 @@ from __future__ import annotations
 import gc
 import time
 import traceback
+from dataclasses import dataclass
 
 import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rclpy.action import ActionServer, CancelResponse
+from rclpy.action.server import ServerGoalHandle
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -61,15 +63,18 @@ from std_srvs.srv import Trigger
 
 from dmp_hfpc.sim.demonstrator import DemoScript
 from dmp_hfpc.sim.sensor_noise import SensorNoise
-from dmp_hfpc.loop.session import SimSession
+from dmp_hfpc.loop.session import START_POSES, SimSession
 from dmp_hfpc.control.supervisor import GRAVITY_COMPENSATION, HYBRID, MODE_NAMES
-from dmp_hfpc.sim.world import SceneConfig
+from dmp_hfpc.parameters import Parameter
+from dmp_hfpc.robot.ft_sensor import LOWPASS_CUTOFF
+from dmp_hfpc.sim.world import SCENES, SURFACES, TIMESTEP, SceneConfig
 from dmp_hfpc_msgs.action import RunDemonstration as RunDemonstrationAction
 from dmp_hfpc_msgs.msg import ArmState, JointEffortCommand, Workspace
 from dmp_hfpc_msgs.srv import ResetScene, RunDemonstration
 from dmp_hfpc_ros.robot_parameter import declare_robot
 from dmp_hfpc_ros.conversions import decode, efforts_in_order, set_wrench, stamp_from_seconds, stamp_ns
 from dmp_hfpc_ros.liveliness import announcing
+from dmp_hfpc_ros.parameters import declare_parameters
 from dmp_hfpc_ros.pairing import ARM_STATE_TOPIC
 from dmp_hfpc_ros.scheduling import apply_scheduling, declare_scheduling
 from dmp_hfpc_ros.service_guard import guarded
@@ -84,7 +89,45 @@ LOCAL_SPIN_EVERY = 10
 GC_SLACK = 5e-4
 GC_OVERDUE = 4
 PUBLISH_DEPTH = 1000        # messages of history per published topic (1 s at 1 kHz)
+_SCENE, _NOISE = SceneConfig(), SensorNoise()
+# The node's parameters (config/sim.yaml), declared once; the defaults are the core's.
+PARAMETERS = (
+    Parameter("mode", MODES[0], "lockstep: each step waits for its command; realtime: the wall clock's 1 kHz",
+              choices=MODES),
+    Parameter("rate", 1.0 / TIMESTEP, "Hz: physics steps per second (of wall time in realtime)", 100.0, 10_000.0),
+    Parameter("scene", _SCENE.scene, "the scene", choices=SCENES),
+    Parameter("surface", _SCENE.surface, "the table's surface", choices=tuple(SURFACES)),
+    Parameter("table_height", _SCENE.table_height, "m above the floor (the paper's: 0.74, 0.77, 0.80, 0.86)",
+              0.3, 1.2),
+    Parameter("start_pose", START_POSES[0], "where the arm starts: a demonstration script's start",
+              choices=START_POSES),
+    Parameter("noise_force", _NOISE.force_sigma, "N: the F/T sensor's force noise sigma", 0.0, 100.0),
+    Parameter("noise_torque", _NOISE.torque_sigma, "N m: its torque noise sigma", 0.0, 10.0),
+    Parameter("bias", _NOISE.bias.tolist(), "N, N m: the sensor's constant bias, which a tare removes",
+              -1000.0, 1000.0, sizes=(6,)),
+    Parameter("seed", _NOISE.seed, "the sensor noise's seed", 0, 2 ** 31 - 1),
+    Parameter("filter_cutoff", LOWPASS_CUTOFF, "Hz: the online low-pass of /ft_sensor/wrench_filtered", 0.01, 400.0),
+    Parameter("command_timeout", 0.02, "s of wall time (realtime): an older command trips the safe hold",
+              1e-3, 10.0),
+    Parameter("lockstep_timeout", 5.0, "s of wall time (lockstep) a step waits for its command: then a fault",
+              0.01, 3600.0),
+    Parameter("safe_hold_damping", 2.0, "N m s/rad: the safe hold's joint damping", 0.0, 1000.0),
+    Parameter("monitor_decimation", 10, "steps per monitoring message (filtered wrench, tool pose, contact)",
+              1, 100_000),
+    Parameter("timing_window", 10_000, "steps per /sim/timing report", 100, 10_000_000),
+)
 FEEDBACK_PERIOD = 0.1       # s of wall time between a demonstration goal's feedback messages
+
+
+@dataclass
+class DemonstrationGoal:
+    """A running /sim/demonstrate goal."""
+
+    handle: ServerGoalHandle
+    ended: Future                       # set to (how it ended, s of sim time) by _watch_demonstration
+    start: float                        # s, sim
+    duration: float                     # s of sim time
+    last_feedback: float = 0.0          # s, monotonic
 
 
 class SimBridge(Node):
@@ -94,27 +137,9 @@ class SimBridge(Node):
         each state in process; the effort topic is then not taken."""
         super().__init__("sim_bridge")
         self.local_answer = local_answer
-        p = self.declare_parameter
-        p("mode", "lockstep")
-        p("rate", 1000.0)
-        p("scene", "table")
-        p("surface", "plastic")
-        p("table_height", 0.77)
-        p("start_pose", "straight_down")
-        p("noise_force", 0.1)
-        p("noise_torque", 0.003)
-        p("bias", [0.0] * 6)
-        p("seed", 0)
-        p("filter_cutoff", 1.5)
-        p("command_timeout", 0.02)
-        p("lockstep_timeout", 5.0)
-        p("safe_hold_damping", 2.0)
-        p("monitor_decimation", 10)
-        p("timing_window", 10_000)
+        declare_parameters(self, PARAMETERS)
         declare_scheduling(self)
         self.mode = self._param("mode")
-        if self.mode not in MODES:
-            raise ValueError(f"mode must be one of {MODES}, got {self.mode!r}")
         self.rate = float(self._param("rate"))
         self.dt = 1.0 / self.rate
         noise = SensorNoise(float(self._param("noise_force")), float(self._param("noise_torque")),
@@ -128,11 +153,7 @@ class SimBridge(Node):
         self.lockstep_timeout = float(self._param("lockstep_timeout"))
         self.damping = float(self._param("safe_hold_damping"))
         self.monitor_decimation = int(self._param("monitor_decimation"))
-        if self.monitor_decimation < 1:
-            raise ValueError(f"monitor_decimation must be at least 1, got {self.monitor_decimation}")
         self.timing_window = int(self._param("timing_window"))
-        if self.timing_window < 100:
-            raise ValueError(f"timing_window must be at least 100 steps, got {self.timing_window}")
         self._steps = 0
 
         # Reliable delivery only holds within the writer's history: 1 s of it lets a
@@ -164,7 +185,7 @@ class SimBridge(Node):
         self.demonstrate = ActionServer(self, RunDemonstrationAction, "/sim/demonstrate", self._on_demonstrate,
                                         cancel_callback=lambda _: CancelResponse.ACCEPT)
         # [goal handle, Future of (how it ended, when), start s, duration s, last feedback (wall s)]
-        self._demo_goal: list | None = None
+        self._demo_goal: DemonstrationGoal | None = None
 
         self._command = None            # the newest JointEffortCommand, decoded
         self._command_wall = 0.0
@@ -481,7 +502,7 @@ class SimBridge(Node):
             return result
         result.start = stamp_from_seconds(start)
         ended = Future()
-        self._demo_goal = [goal_handle, ended, start, result.duration, 0.0]
+        self._demo_goal = DemonstrationGoal(goal_handle, ended, start, result.duration)
         try:
             how, at = await ended
         finally:
@@ -504,22 +525,22 @@ class SimBridge(Node):
     def _watch_demonstration(self) -> None:
         """After each step while a demonstration goal runs: end it (done, cancelled, or
         replaced by a reset) or send its feedback."""
-        goal_handle, ended, start, duration, last = self._demo_goal
-        if ended.done():
+        goal = self._demo_goal
+        if goal.ended.done():
             return
         now = self.session.world.time
         elapsed = self.session.demonstration_elapsed()
-        if goal_handle.is_cancel_requested:
+        if goal.handle.is_cancel_requested:
             self.session.stop_demonstration()
-            ended.set_result(("cancelled", now))
+            goal.ended.set_result(("cancelled", now))
         elif elapsed is None:
             # The session lets go once the script's time is over; before it, a reset did.
-            finished = now - start >= duration - 1.5 * self.dt
-            ended.set_result(("done" if finished else "the scene was reset (reset_scene)", now))
-        elif time.monotonic() - last >= FEEDBACK_PERIOD:
-            self._demo_goal[4] = time.monotonic()
-            goal_handle.publish_feedback(RunDemonstrationAction.Feedback(
-                stamp=stamp_from_seconds(now), elapsed=elapsed, duration=duration))
+            finished = now - goal.start >= goal.duration - 1.5 * self.dt
+            goal.ended.set_result(("done" if finished else "the scene was reset (reset_scene)", now))
+        elif time.monotonic() - goal.last_feedback >= FEEDBACK_PERIOD:
+            goal.last_feedback = time.monotonic()
+            goal.handle.publish_feedback(RunDemonstrationAction.Feedback(
+                stamp=stamp_from_seconds(now), elapsed=elapsed, duration=goal.duration))
 
     def _replaced(self) -> None:
         """The state was replaced mid-step: move the clock on one step so that no command

@@ -16,7 +16,6 @@ state with a non-finite value are not shown: a warning says why, once per cause.
 """
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -26,11 +25,23 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from dmp_hfpc.viz.live_view import ControllerView, LiveView
+from dmp_hfpc.parameters import Parameter
 from dmp_hfpc.robot.arm import Arm
 from dmp_hfpc_msgs.msg import ControllerState, Workspace
 from dmp_hfpc_ros.conversions import decode, rotation_matrix, stamp_ns, wrench_values
+from dmp_hfpc_ros.parameters import declare_parameters
 from dmp_hfpc_ros.robot_parameter import declare_robot
 from dmp_hfpc_ros.spinning import init, spin_events
+
+
+# The node's parameters (config/viz.yaml), declared once.
+PARAMETERS = (
+    Parameter("host", "127.0.0.1", "the WebSocket server's address (0.0.0.0: every interface)"),
+    Parameter("port", 8765, "the WebSocket server's port (0: any free one)", 0, 65535),
+    Parameter("rate", 30.0, "states per second sent to the app", 0.1, 1000.0),
+    Parameter("force_scale", 0.01, "m of arrow per N of force", 0.0),
+    Parameter("mcap_path", "", "also record the view into this new MCAP file ('' none)"),
+)
 
 
 def _latched() -> QoSProfile:
@@ -40,13 +51,9 @@ def _latched() -> QoSProfile:
 class FoxgloveView(Node):
     def __init__(self) -> None:
         super().__init__("live_view")
-        host = str(self.declare_parameter("host", "127.0.0.1").value)
-        port = int(self.declare_parameter("port", 8765).value)
-        rate = float(self.declare_parameter("rate", 30.0).value)
-        force_scale = float(self.declare_parameter("force_scale", 0.01).value)
-        mcap_path = str(self.declare_parameter("mcap_path", "").value)
-        if not (math.isfinite(rate) and rate > 0):
-            raise ValueError(f"parameter rate must be a positive number of states per second, got {rate}")
+        values = declare_parameters(self, PARAMETERS)
+        host, port, rate = values["host"], values["port"], values["rate"]
+        force_scale, mcap_path = values["force_scale"], values["mcap_path"]
         if mcap_path and Path(mcap_path).exists():
             raise ValueError(f"parameter mcap_path: {mcap_path} exists; the view records into a new file")
         self.robot = declare_robot(self)

@@ -101,3 +101,9 @@ def test_only_the_simulator_imports_mujoco(library):
             if any(n.split(".")[0] == library for n in names):
                 importers.add(_module_name(path))
     assert importers and all(_subpackage(m) == "sim" for m in importers), importers
+
+
+def test_the_plain_top_level_modules_are_below_every_layer():
+    # dmp_hfpc.parameters (the schema every layer declares with) imports no subpackage.
+    top = {_module_name(p) for p in CORE.glob("*.py") if p.name != "__init__.py"}
+    assert sorted((a, b) for a, b in _graph() if a in top and _subpackage(b)) == []

@@ -13,11 +13,10 @@ sum of 1 kHz samples would command tens of kN.
 
 Ours, beyond the paper: `force_damping` Kv (1/s) adds J^T Lambda Omega(I - S) Kv (xd_d - xd),
 a damper on the force-controlled axes' velocity error.  (Against the desired twist, not
-zero: sliding along the surface moves along a tilted C's z too.)  Eq. 4 alone leaves them undamped
-but for the joints' friction: in the ROS graph a bounce at the sandpaper slide's
-start banked -2.6 N of integral, flung the free tool 3 cm off the table along C's z
-and slammed it back at 400 N.  In contact the normal velocity is ~0, so it leaves
-force tracking alone.
+zero: sliding along the surface moves along a tilted C's z too.)  Eq. 4 alone leaves them
+undamped but for the joints' friction, so a bounce's banked integral throws the free tool
+off the surface and back.  In contact the normal velocity is ~0, so it leaves force
+tracking alone.
 
 Integral error scaling (IES, Wilfinger 1992): an error that opposes the desired
 force direction (the tool pushes harder than asked) enters the integral scaled
@@ -41,6 +40,7 @@ import pinocchio as pin
 from scipy.linalg.lapack import dposv
 from scipy.spatial.transform import Rotation
 
+from dmp_hfpc.parameters import parameter, schema
 from dmp_hfpc.robot.arm import Arm
 
 SINGULAR_DAMPING = 1e-6
@@ -51,17 +51,21 @@ _EYE6 = np.eye(6)
 class HybridGains:
     """Gains of eq. 1-4; the paper gives Kf, KI and beta, the rest are ours."""
 
-    kp: np.ndarray = field(default_factory=lambda: np.array([400.0] * 3 + [2500.0] * 3))   # 1/s^2
-    kd: np.ndarray = field(default_factory=lambda: np.array([40.0] * 3 + [100.0] * 3))     # 1/s
-    kf: np.ndarray = field(default_factory=lambda: np.full(6, 0.2))
-    force_damping: np.ndarray = field(default_factory=lambda: np.full(6, 20.0))            # 1/s
-    ki: np.ndarray = field(default_factory=lambda: np.full(6, 70.0))                       # 1/s
-    integral_window: float = 1.0          # s, Delta t of eq. 4
-    ies_beta: float = 1.0                 # 1 = IES off; the paper uses 0.001
-    null_kp: float = 5.0                  # N m / rad
-    null_kd: float = 1.0                  # N m s / rad
-    force_limit: float = 40.0             # N; above it the controller stops
-    force_limit_window: float = 0.01      # s the force is averaged over for the stop
+    kp: np.ndarray = parameter([400.0] * 3 + [2500.0] * 3, "1/s^2: pose stiffness (x, y, z, rx, ry, rz), eq. 1",
+                               0.0, sizes=(1, 6), factory=np.array)
+    kd: np.ndarray = parameter([40.0] * 3 + [100.0] * 3, "1/s: pose damping, eq. 1", 0.0, sizes=(1, 6),
+                               factory=np.array)
+    kf: np.ndarray = parameter([0.2] * 6, "force error gain Kf, eq. 4", 0.0, sizes=(1, 6), factory=np.array)
+    force_damping: np.ndarray = parameter([20.0] * 6, "1/s: damping on the force-controlled axes", 0.0,
+                                          sizes=(1, 6), factory=np.array)
+    ki: np.ndarray = parameter([70.0] * 6, "1/s: force integral gain KI, eq. 4", 0.0, sizes=(1, 6),
+                               factory=np.array)
+    integral_window: float = parameter(1.0, "s: Delta t of eq. 4's integral (positive)", 0.0)
+    ies_beta: float = parameter(1.0, "integral error scaling beta; 1 = IES off, the paper uses 0.001", 0.0, 1.0)
+    null_kp: float = parameter(5.0, "N m/rad: null-space posture stiffness", 0.0)
+    null_kd: float = parameter(1.0, "N m s/rad: null-space damping", 0.0)
+    force_limit: float = parameter(40.0, "N: above it (averaged) the controller stops", 0.0)
+    force_limit_window: float = parameter(0.01, "s the force is averaged over for the stop", 0.0)
 
     @classmethod
     def from_parameters(cls, params: dict) -> "HybridGains":
@@ -89,11 +93,15 @@ class HybridGains:
             raise ValueError(f"ies_beta must be in [0, 1], got {values['ies_beta']}")
         if values.get("integral_window", 1.0) <= 0.0:
             raise ValueError("integral_window must be positive")
+        specs = {p.name: p for p in schema(cls)}
+        for name, value in values.items():
+            specs[name].check(value.tolist() if isinstance(value, np.ndarray) else value)
         return cls(**values)
 
 
-# The parameter names of the gains (config/controller.yaml), in field order.
-GAIN_NAMES = tuple(f.name for f in dataclasses.fields(HybridGains))
+# The gains' parameters (config/controller.yaml), in field order.
+GAIN_PARAMETERS = schema(HybridGains)
+GAIN_NAMES = tuple(p.name for p in GAIN_PARAMETERS)
 
 
 def omega(S: np.ndarray, base_R_C: np.ndarray) -> np.ndarray:
@@ -197,7 +205,7 @@ class HybridController:
 
     The reference: written for reading, in numpy.  The hosts run
     control_kernel.CompiledHybridController, the same law in one compiled call,
-    pinned to this one by tests/unit/test_control_kernel.py."""
+    pinned to this one by tests/unit/control/test_kernel.py."""
 
     def __init__(self, arm: Arm, gains: HybridGains = HybridGains(), dt: float = 1e-3,
                  posture: np.ndarray | None = None):

@@ -1,7 +1,7 @@
 """Execution: a learned task's phases stepped as setpoints (executor), the run, its metrics and the plausibility check of its rollout."""
 from dmp_hfpc.execution.executor import (SELECTION_DONE, GOAL_REACHED, FREE_GOAL_REACHED, HALTING_MODES,
     SELECTION_MODES, FRAME_MODES, AXES, WORLD_FRAME, Extensions, FORCE_MODES, force_mode,
-    EXTENSION_PARAMETERS, configured_extensions, Setpoint, TAU_SCALE_RANGE, tau_scale_for, TaskExecutor)
+    EXTENSION_PARAMETERS, EXTENSION_NAMES, configured_extensions, Setpoint, TAU_SCALE_RANGE, tau_scale_for, TaskExecutor)
 from dmp_hfpc.execution.metrics import (STEADY_WINDOW, CONTACT_FORCE, IMPACT_WINDOW, command_from_values,
     command_from_setpoint, LOG_COLUMNS, ExecutionRecorder, position_errors, metrics)
 from dmp_hfpc.execution.plausibility import (DT, ImplausibleTask, Reach, arm_reach, phase_violation,
@@ -12,7 +12,7 @@ from dmp_hfpc.execution.run import (SETPOINT_RATE, SETTLE_TIME, TIMEOUT_FACTOR, 
 __all__ = [
     'SELECTION_DONE', 'GOAL_REACHED', 'FREE_GOAL_REACHED', 'HALTING_MODES', 'SELECTION_MODES',
     'FRAME_MODES', 'AXES', 'WORLD_FRAME', 'Extensions', 'FORCE_MODES', 'force_mode',
-    'EXTENSION_PARAMETERS', 'configured_extensions', 'Setpoint', 'TAU_SCALE_RANGE', 'tau_scale_for',
+    'EXTENSION_PARAMETERS', 'EXTENSION_NAMES', 'configured_extensions', 'Setpoint', 'TAU_SCALE_RANGE', 'tau_scale_for',
     'TaskExecutor', 'STEADY_WINDOW', 'CONTACT_FORCE', 'IMPACT_WINDOW', 'command_from_values',
     'command_from_setpoint', 'LOG_COLUMNS', 'ExecutionRecorder', 'position_errors', 'metrics', 'DT',
     'ImplausibleTask', 'Reach', 'arm_reach', 'phase_violation', 'check_plausible', 'SETPOINT_RATE',

@@ -42,7 +42,7 @@ from dmp_hfpc.robot.description import RobotDescription
 from dmp_hfpc.learning.task import Task
 from dmp_hfpc.execution.executor import FORCE_MODES, Extensions, Setpoint, TaskExecutor
 
-SETPOINT_RATE = 250.0           # Hz of sim time (see README, "The schedule"; config/dmp_server.yaml)
+SETPOINT_RATE = 250.0           # Hz of sim time (docs/schedule.md; config/dmp_server.yaml)
 SETTLE_TIME = 0.3               # s of holding the start pose before a run (mu_0 calibration)
 TIMEOUT_FACTOR = 3.0            # a run stops after this many times the task's duration (plus 1 s)
 # How a run ends; "aborted": its host ended it (the controller left hybrid mode, a shutdown).

@@ -32,7 +32,7 @@ from dmp_hfpc.robot.arm import DEFAULT_ROBOT, Arm
 from dmp_hfpc.robot.description import load_description
 from dmp_hfpc.loop.session import SimSession, execute_task, record_demonstration
 from dmp_hfpc.learning.task import Task, learn_task
-from dmp_hfpc.execution.executor import EXTENSION_PARAMETERS, Extensions, configured_extensions, tau_scale_for
+from dmp_hfpc.execution.executor import EXTENSION_NAMES, Extensions, configured_extensions, tau_scale_for
 from dmp_hfpc.execution.run import TIMEOUT_FACTOR
 from dmp_hfpc.sim.world import SceneConfig
 from .measures import trial_measures
@@ -150,7 +150,7 @@ class Runner:
         self.envelope = MotionEnvelope.from_parameters({k: v for k, v in controller.items() if k in ENVELOPE_NAMES})
         server = node_parameters("dmp_server.yaml", "dmp_server", config_dir)
         self.sim = node_parameters("sim.yaml", "sim_bridge", config_dir)
-        self.params = {k: server[k] for k in EXTENSION_PARAMETERS}
+        self.params = {k: server[k] for k in EXTENSION_NAMES}
         self.alpha_z, self.n_basis = float(server["alpha_z"]), int(server["n_basis"])
         self.setpoint_rate = float(server["setpoint_rate"] if setpoint_rate is None else setpoint_rate)
         self.evaluation = str(controller["setpoint_evaluation"] if evaluation is None else evaluation)

@@ -25,6 +25,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.signal import savgol_filter
 
+from dmp_hfpc.parameters import parameter, schema
+
 ALPHA_Z = 25.0
 ALPHA_S = float(-np.log(0.01))
 N_BASIS = 50
@@ -44,9 +46,9 @@ FIT_SAMPLES_PER_BASIS = 40
 class DMPParameters:
     """Gains of the transformation and canonical systems (see module docstring)."""
 
-    alpha_z: float = ALPHA_Z
+    alpha_z: float = parameter(ALPHA_Z, "the transformation system's gain (critically damped)", 1.0, 1000.0)
     alpha_s: float = ALPHA_S
-    n_basis: int = N_BASIS
+    n_basis: int = parameter(N_BASIS, "basis functions per DMP dimension", 2, 1000)
     ridge: float = RIDGE
 
     @property
@@ -56,6 +58,9 @@ class DMPParameters:
     @property
     def beta_v(self) -> float:
         return self.alpha_z
+
+
+DMP_PARAMETERS = schema(DMPParameters)       # what a node configures (alpha_z, n_basis)
 
 
 class Basis:
