@@ -5,7 +5,7 @@ from dmp_hfpc.control.kernel import (SETPOINT_SIZE, GAINS_SIZE, MAX_JOINTS, OUT_
 from dmp_hfpc.control.law import (SINGULAR_DAMPING, HybridGains, GAIN_NAMES, GAIN_PARAMETERS, omega, pose_error,
     HybridCommandSet, SETPOINT_EVALUATIONS, command_at, rotation_at, poses_at, ControlOutput,
     HybridController)
-from dmp_hfpc.control.supervisor import (MODE_NAMES, SETTABLE_MODES, COMMAND_TIMEOUT, JOINT_JUMP, TickResult,
+from dmp_hfpc.control.supervisor import (SupervisorState, MODE_NAMES, SETTABLE_MODES, COMMAND_TIMEOUT, JOINT_JUMP, TickResult,
     force_overtravel, MEASURES, ControlSupervisor)
 
 __all__ = [
@@ -13,6 +13,6 @@ __all__ = [
     'rotation_after', 'log3', 'hybrid_law', 'CompiledHybridController', 'compile_kernel',
     'SINGULAR_DAMPING', 'HybridGains', 'GAIN_NAMES', 'GAIN_PARAMETERS', 'omega', 'pose_error', 'HybridCommandSet',
     'SETPOINT_EVALUATIONS', 'command_at', 'rotation_at', 'poses_at', 'ControlOutput', 'HybridController',
-    'MODE_NAMES', 'SETTABLE_MODES', 'COMMAND_TIMEOUT', 'JOINT_JUMP', 'TickResult', 'force_overtravel',
+    'SupervisorState', 'MODE_NAMES', 'SETTABLE_MODES', 'COMMAND_TIMEOUT', 'JOINT_JUMP', 'TickResult', 'force_overtravel',
     'MEASURES', 'ControlSupervisor',
 ]

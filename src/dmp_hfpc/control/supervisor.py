@@ -153,6 +153,31 @@ def _tick_measures(setpoint, previous, controlled, twist, error, base_R_C, selec
     out[M_OUTSIDE] = outside
 
 
+@dataclass
+class SupervisorState:
+    """What the supervisor carries from one tick to the next."""
+
+    mode: int = GRAVITY_COMPENSATION
+    safety_reason: str = ""                       # why the last safety stop came ("" none)
+    q: np.ndarray | None = None                   # the last tick's joints
+    t: float = -np.inf                            # s, the last tick's time
+    command: HybridCommandSet | None = None       # the newest setpoint
+    command_time: float = -np.inf                 # s, its stamp
+    next_setpoint: float | None = None            # s, when the next is due; None: none since the mode was set
+    pending_mode: tuple[int, float] | None = None   # a mode set for a later tick, and that tick's time (s)
+    hold: HybridCommandSet | None = None          # HOLD's latched pose
+    stale_hold: HybridCommandSet | None = None    # HYBRID's hold while the setpoint is stale
+    rest_q: np.ndarray | None = None              # SAFETY_STOP: the joints held once at rest
+    # The setpoint followed last in HYBRID and its stamp (s); None: none since the mode
+    # was set or the joints jumped, so the next one steps from the tool.
+    followed: HybridCommandSet | None = None
+    followed_t: float = 0.0
+    since: str = "hybrid mode started"            # why followed is None, for the envelope's message
+    last_setpoint: np.ndarray | None = None       # the last HYBRID tick's setpoint position (m)
+    last_setpoint_t: float = 0.0                  # s, that tick's time
+    feedforward_violation: str = ""               # the envelope's verdict on the setpoint's twist, accel
+
+
 class ControlSupervisor:
     def __init__(self, arm: Arm, gains: HybridGains = HybridGains(), dt: float = 1e-3,
                  command_timeout: float = COMMAND_TIMEOUT, posture: np.ndarray | None = None,
@@ -171,56 +196,54 @@ class ControlSupervisor:
         self._measures = np.zeros(MEASURES)
         self._measured: HybridCommandSet | None = None      # the command whose arrays _arrays holds
         self._arrays: tuple = ()                            # its base_R_C, S and desired wrench, float
-        self._last_setpoint: np.ndarray | None = None   # the last HYBRID tick's setpoint position (m)
-        self._last_setpoint_t = 0.0                     # s, that tick's time
-        # The setpoint followed last in HYBRID and its stamp (s); None: none since the
-        # mode was set or the joints jumped, so the next one steps from the tool.
-        self._followed: HybridCommandSet | None = None
-        self._followed_t = 0.0
-        self._since = "hybrid mode started"             # why _followed is None, for the envelope's message
         self.dt = dt
-        self._feedforward_violation = ""                # the envelope's verdict on the setpoint's twist, accel
-        self.mode = mode
-        self._hold: HybridCommandSet | None = None
-        self._rest_q: np.ndarray | None = None       # SAFETY_STOP: the joints held once at rest
-        self._command: HybridCommandSet | None = None
-        self._command_time = -np.inf
-        self._next_setpoint: float | None = None    # s; None: no setpoint since the mode was set
-        self._pending_mode: tuple[int, float] | None = None
-        self._stale_hold: HybridCommandSet | None = None
-        self.safety_reason = ""
-        self._q: np.ndarray | None = None
-        self._t = -np.inf                           # s, the last tick's time
+        self.state = SupervisorState(mode=mode)
+
+    @property
+    def mode(self) -> int:
+        return self.state.mode
+
+    @mode.setter
+    def mode(self, mode: int) -> None:
+        self.state.mode = mode
+
+    @property
+    def safety_reason(self) -> str:
+        return self.state.safety_reason
+
+    @safety_reason.setter
+    def safety_reason(self, reason: str) -> None:
+        self.state.safety_reason = reason
 
     def set_mode(self, mode: int, at: float | None = None) -> str:
         """Switch mode now, or at the first tick at or after time `at` (s, the states'
         clock); HOLD latches the pose of that tick.  Returns a description."""
         if mode not in SETTABLE_MODES.values():
             raise ValueError(f"mode must be 0 (gravity compensation), 1 (hold) or 2 (hybrid), got {mode}")
-        if mode == HOLD and self._q is None:
+        if mode == HOLD and self.state.q is None:
             raise ValueError("no joint state received yet: cannot latch a pose to hold")
         if at is not None:
             if not np.isfinite(at):
                 raise ValueError(f"the switch time must be finite, got {at}")
-            self._pending_mode = (mode, float(at))
+            self.state.pending_mode = (mode, float(at))
             return f"{MODE_NAMES[mode]} from t = {at:.3f} s"
-        self._pending_mode = None
-        return self._switch(mode, self._t)
+        self.state.pending_mode = None
+        return self._switch(mode, self.state.t)
 
     def _switch(self, mode: int, t: float) -> str:
         if mode == HOLD:
             # Latched at the next state, not the last one seen: after a simulator reset
             # the last one may be a pose the arm has just left.
-            self._hold = None
+            self.state.hold = None
         self.mode = mode
         self.safety_reason = ""
-        self._last_setpoint = None
-        self._followed, self._since = None, "hybrid mode started"
+        self.state.last_setpoint = None
+        self.state.followed, self.state.since = None, "hybrid mode started"
         self.controller.reset_integral()
         self.controller.reset_force_limit()
-        self._stale_hold = None
-        if self._command_time < t:        # a setpoint stamped for the switching tick counts
-            self._next_setpoint = None
+        self.state.stale_hold = None
+        if self.state.command_time < t:        # a setpoint stamped for the switching tick counts
+            self.state.next_setpoint = None
         return MODE_NAMES[mode]
 
     def fault(self, reason: str) -> None:
@@ -228,35 +251,35 @@ class ControlSupervisor:
         about to switch to it, the arm stops as at a limit (SAFETY_STOP with the reason,
         the pose of the next tick held), so that whoever runs the task learns why; in
         the other modes nothing is controlled that could wait for it."""
-        pending_hybrid = self._pending_mode is not None and self._pending_mode[0] == HYBRID
+        pending_hybrid = self.state.pending_mode is not None and self.state.pending_mode[0] == HYBRID
         if self.mode != HYBRID and not pending_hybrid:
             return
-        self._pending_mode = None
+        self.state.pending_mode = None
         self.mode = SAFETY_STOP
         self.safety_reason = reason
-        self._rest_q = None
-        self._next_setpoint = None
+        self.state.rest_q = None
+        self.state.next_setpoint = None
         self.controller.reset_integral()
 
     def set_command(self, command: HybridCommandSet, t: float, next_time: float | None = None) -> None:
         """The setpoint stamped t (s); next_time: when the next one is due (None: none is)."""
-        self._command, self._command_time = command, t
-        self._next_setpoint = np.inf if next_time is None else next_time
-        self._feedforward_violation = self.envelope.feedforward_violation(command.twist, command.accel)
+        self.state.command, self.state.command_time = command, t
+        self.state.next_setpoint = np.inf if next_time is None else next_time
+        self.state.feedforward_violation = self.envelope.feedforward_violation(command.twist, command.accel)
 
     def setpoint_due(self, t: float) -> bool:
         """Whether the tick at t (s) needs a setpoint not yet received: in HYBRID, the
         first tick after the mode was set, then each tick at or after the announced time."""
-        if self._pending_mode is not None and t >= self._pending_mode[1]:
-            if self._pending_mode[0] != HYBRID:
+        if self.state.pending_mode is not None and t >= self.state.pending_mode[1]:
+            if self.state.pending_mode[0] != HYBRID:
                 return False
-            return self._command_time < t or t >= self._next_setpoint
-        return self.mode == HYBRID and (self._next_setpoint is None or t >= self._next_setpoint)
+            return self.state.command_time < t or t >= self.state.next_setpoint
+        return self.mode == HYBRID and (self.state.next_setpoint is None or t >= self.state.next_setpoint)
 
     def _pose_here(self) -> HybridCommandSet:
         """Hold the current pose (the arm updated at this tick's joints), with the current
         joints as the null-space posture."""
-        self.controller.posture = self._q.copy()
+        self.controller.posture = self.state.q.copy()
         return HybridCommandSet(pose=self.arm.tool_pose().copy())
 
     def tick_sensed(self, t: float, q: np.ndarray, dq: np.ndarray, reading: np.ndarray) -> TickResult:
@@ -273,18 +296,18 @@ class ControlSupervisor:
         updated: the arm has been updated at (q, dq) for this tick already."""
         if not updated:
             self.arm.update(q, dq)
-        if self._q is not None and _largest_change(q, self._q) > JOINT_JUMP:
+        if self.state.q is not None and _largest_change(q, self.state.q) > JOINT_JUMP:
             # No arm moves this far in one tick: the simulator was reset under us.  Hold
             # where the arm now is, not where it was (that pull flung it across the room).
-            self._hold = None
-            self._stale_hold = None
-            self._rest_q = None
-            self._last_setpoint = None
-            self._followed, self._since = None, "the joints jumped (a simulator reset?)"
+            self.state.hold = None
+            self.state.stale_hold = None
+            self.state.rest_q = None
+            self.state.last_setpoint = None
+            self.state.followed, self.state.since = None, "the joints jumped (a simulator reset?)"
             self.controller.reset_integral()
-        self._q, self._t = q, t
-        if self._pending_mode is not None and t >= self._pending_mode[1]:
-            mode, self._pending_mode = self._pending_mode[0], None
+        self.state.q, self.state.t = q, t
+        if self.state.pending_mode is not None and t >= self.state.pending_mode[1]:
+            mode, self.state.pending_mode = self.state.pending_mode[0], None
             self._switch(mode, t)
         stale = False
         age = 0.0
@@ -293,22 +316,22 @@ class ControlSupervisor:
         if self.mode == SAFETY_STOP:
             return self._stopping(q, dq)
         if self.mode == HYBRID:
-            if self._command is None or t - self._command_time > self.command_timeout:
+            if self.state.command is None or t - self.state.command_time > self.command_timeout:
                 stale = True
-                if self._stale_hold is None:
-                    self._stale_hold = self._pose_here()
+                if self.state.stale_hold is None:
+                    self.state.stale_hold = self._pose_here()
                     self.controller.reset_integral()
-                cmd = self._stale_hold
+                cmd = self.state.stale_hold
             else:
-                self._stale_hold = None
-                cmd = self._command
+                self.state.stale_hold = None
+                cmd = self.state.command
                 if self.evaluation == "extrapolate":
                     # In whole nanoseconds, as stamps hold them: the same at any absolute time.
-                    age = round((t - self._command_time) * 1e9) * 1e-9
+                    age = round((t - self.state.command_time) * 1e9) * 1e-9
         else:
-            if self._hold is None:
-                self._hold = self._pose_here()
-            cmd = self._hold
+            if self.state.hold is None:
+                self.state.hold = self._pose_here()
+            cmd = self.state.hold
         out = self.controller.compute(q, dq, cmd, wrench, update=False, age=age)
         if self.mode == HYBRID:
             reason = ""
@@ -317,11 +340,11 @@ class ControlSupervisor:
                 reason = (f"contact force {self.controller.mean_contact_force:.1f} N (mean over "
                           f"{gains.force_limit_window * 1e3:.0f} ms) above the limit {gains.force_limit:.1f} N")
             elif not stale:
-                reason = self._feedforward_violation or self._envelope_violation(out, cmd, t, dq)
+                reason = self.state.feedforward_violation or self._envelope_violation(out, cmd, t, dq)
             if reason:
                 self.mode = SAFETY_STOP
                 self.safety_reason = reason
-                self._rest_q = None
+                self.state.rest_q = None
                 self.controller.reset_integral()
                 return self._stopping(q, dq)
         return TickResult(out.tau, out, cmd, self.mode, stale, self.safety_reason)
@@ -342,11 +365,11 @@ class ControlSupervisor:
         """SAFETY_STOP's torques: brake the joints until every one is slower than
         stop_rest_speed, then hold them there (module docstring of envelope)."""
         env, arm = self.envelope, self.arm
-        if self._rest_q is None and np.abs(dq).max() <= env.stop_rest_speed:
-            self._rest_q = q.copy()
+        if self.state.rest_q is None and np.abs(dq).max() <= env.stop_rest_speed:
+            self.state.rest_q = q.copy()
         tau = arm.braking_torque(q, dq, env.stop_damping, self.dt)
-        if self._rest_q is not None:
-            tau += env.stop_stiffness * (self._rest_q - q)
+        if self.state.rest_q is not None:
+            tau += env.stop_stiffness * (self.state.rest_q - q)
         clipped = np.minimum(np.maximum(tau, -arm.effort_limit), arm.effort_limit)
         tool = arm.tool_pose().translation.copy()
         out = ControlOutput(clipped, np.zeros(6), np.zeros(6), bool((clipped != tau).any()), False,
@@ -359,28 +382,28 @@ class ControlSupervisor:
         After a stale hold the steps are from the setpoint followed before it, so that a
         late stream that resumes on its course is not a jump."""
         position = out.setpoint_position
-        starting = self._since if self._followed is None else ""
+        starting = self.state.since if self.state.followed is None else ""
         arm = self.arm
         ticks = 1
-        if self._last_setpoint is None:
+        if self.state.last_setpoint is None:
             previous = arm.base_p_tool
         else:
-            previous = self._last_setpoint
+            previous = self.state.last_setpoint
             # A host that skipped states (realtime under load) checks the mean step a tick.
-            ticks = max(1, round((self._t - self._last_setpoint_t) / self.dt))
-        self._last_setpoint, self._last_setpoint_t = position, self._t
+            ticks = max(1, round((self.state.t - self.state.last_setpoint_t) / self.dt))
+        self.state.last_setpoint, self.state.last_setpoint_t = position, self.state.t
         turn = 0.0
-        if cmd is not self._followed:
+        if cmd is not self.state.followed:
             # Both orientations as they stand at this tick (control.command_at).
             extrapolate = self.evaluation == "extrapolate"
-            before = self._followed
+            before = self.state.followed
             if starting:
-                turn = _turn(cmd.pose.rotation, cmd.twist, cmd.accel, (t - self._command_time) * extrapolate,
+                turn = _turn(cmd.pose.rotation, cmd.twist, cmd.accel, (t - self.state.command_time) * extrapolate,
                              arm.base_R_tool, _ZERO6, _ZERO6, 0.0)
             else:
-                turn = _turn(cmd.pose.rotation, cmd.twist, cmd.accel, (t - self._command_time) * extrapolate,
-                             before.pose.rotation, before.twist, before.accel, (t - self._followed_t) * extrapolate)
-            self._followed, self._followed_t = cmd, self._command_time
+                turn = _turn(cmd.pose.rotation, cmd.twist, cmd.accel, (t - self.state.command_time) * extrapolate,
+                             before.pose.rotation, before.twist, before.accel, (t - self.state.followed_t) * extrapolate)
+            self.state.followed, self.state.followed_t = cmd, self.state.command_time
         if cmd is not self._measured:
             self._measured = cmd
             self._arrays = tuple(np.asarray(a, dtype=float) for a in (cmd.frame, cmd.selection, cmd.wrench))
