@@ -53,7 +53,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from dmp_hfpc.control.law import GAIN_NAMES, GAIN_PARAMETERS, SETPOINT_EVALUATIONS, HybridCommandSet, HybridGains
 from dmp_hfpc.control.envelope import ENVELOPE_NAMES, ENVELOPE_PARAMETERS, MotionEnvelope
-from dmp_hfpc.parameters import Parameter
+from dmp_hfpc.parameters import ParameterSpec
 from dmp_hfpc.robot.arm import Arm
 from dmp_hfpc.control.supervisor import COMMAND_TIMEOUT, HYBRID, SETTABLE_MODES, ControlSupervisor, TickResult
 from dmp_hfpc_msgs.msg import ControllerState, HybridCommand, JointEffortCommand
@@ -75,21 +75,21 @@ _ZERO6 = np.zeros(6)
 # The node's parameters (config/controller.yaml), declared once: the gains', the envelope's, its own.
 PARAMETERS = (
     *GAIN_PARAMETERS, *ENVELOPE_PARAMETERS,
-    Parameter("command_timeout", COMMAND_TIMEOUT, "s of sim time: an older setpoint is stale, and the arm holds",
+    ParameterSpec("command_timeout", COMMAND_TIMEOUT, "s of sim time: an older setpoint is stale, and the arm holds",
               1e-3, 3600.0),
-    Parameter("state_timeout", 0.5, "s of wall time without a joint state before the controller says so",
+    ParameterSpec("state_timeout", 0.5, "s of wall time without a joint state before the controller says so",
               0.01, 60.0),
-    Parameter("state_decimation", 5, "ticks per /hybrid_controller/state message", 1, 1000),
-    Parameter("state_input", STATE_INPUTS[0], "the 1 kHz input: /arm_state, or /joint_states with wrench_topic",
+    ParameterSpec("state_decimation", 5, "ticks per /hybrid_controller/state message", 1, 1000),
+    ParameterSpec("state_input", STATE_INPUTS[0], "the 1 kHz input: /arm_state, or /joint_states with wrench_topic",
               choices=STATE_INPUTS),
-    Parameter("wrench_topic", "/ft_sensor/wrench", "the F/T reading's topic (state_input joint_states)"),
-    Parameter("initial_mode", "gravity_compensation", "the mode at start", choices=tuple(SETTABLE_MODES)),
-    Parameter("sync_setpoints", True, "lockstep: answer a state once its reading and due setpoint came"),
-    Parameter("sync_timeout", 2.0, "s of wall time a lockstep answer may wait before it is a watchdog fault",
+    ParameterSpec("wrench_topic", "/ft_sensor/wrench", "the F/T reading's topic (state_input joint_states)"),
+    ParameterSpec("initial_mode", "gravity_compensation", "the mode at start", choices=tuple(SETTABLE_MODES)),
+    ParameterSpec("sync_setpoints", True, "lockstep: answer a state once its reading and due setpoint came"),
+    ParameterSpec("sync_timeout", 2.0, "s of wall time a lockstep answer may wait before it is a watchdog fault",
               0.01, 600.0),
-    Parameter("setpoint_evaluation", "extrapolate", "between setpoints: hold the last, or extrapolate it",
+    ParameterSpec("setpoint_evaluation", "extrapolate", "between setpoints: hold the last, or extrapolate it",
               choices=SETPOINT_EVALUATIONS),
-    Parameter("effort_command_topic", "", "also publish the torques as Float64MultiArray here ('' none)"),
+    ParameterSpec("effort_command_topic", "", "also publish the torques as Float64MultiArray here ('' none)"),
 )
 DMP_SERVER_NODE = "dmp_server"          # the node whose commands on COMMAND_TOPIC are not foreign
 

@@ -42,11 +42,12 @@ from rclpy.action import ActionServer, CancelResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from dmp_hfpc.learning.contact import BREAKING_CONTACT
 from dmp_hfpc.learning.demonstration import load_bag
-from dmp_hfpc.parameters import Parameter
+from dmp_hfpc.parameters import ParameterSpec
 from dmp_hfpc.primitives.dmp import DMP_PARAMETERS, DMPParameters
 from dmp_hfpc.robot.arm import Arm
 from dmp_hfpc.robot.description import RobotDescription
@@ -170,14 +171,14 @@ class Run:
 
 # The node's parameters (config/dmp_server.yaml), declared once: its own, the contact terms', the DMPs'.
 PARAMETERS = (
-    Parameter("task_dir", "tasks", "where learned tasks are kept (tasks/<name>.json)"),
-    Parameter("log_dir", "logs", "where each run's log (.npz) is written"),
-    Parameter("state_input", STATE_INPUTS[0], "the 1 kHz input: /arm_state, or /joint_states with wrench_topic",
+    ParameterSpec("task_dir", "tasks", "where learned tasks are kept (tasks/<name>.json)"),
+    ParameterSpec("log_dir", "logs", "where each run's log (.npz) is written"),
+    ParameterSpec("state_input", STATE_INPUTS[0], "the 1 kHz input: /arm_state, or /joint_states with wrench_topic",
               choices=STATE_INPUTS),
-    Parameter("wrench_topic", "/ft_sensor/wrench", "the F/T reading's topic (state_input joint_states)"),
-    Parameter("timeout_factor", TIMEOUT_FACTOR, "a run stops after this many times the task's duration (plus 1 s)",
+    ParameterSpec("wrench_topic", "/ft_sensor/wrench", "the F/T reading's topic (state_input joint_states)"),
+    ParameterSpec("timeout_factor", TIMEOUT_FACTOR, "a run stops after this many times the task's duration (plus 1 s)",
               1e-3, 1000.0),
-    Parameter("setpoint_rate", SETPOINT_RATE, "Hz of sim time: setpoints per second of a run", 1.0, 1000.0),
+    ParameterSpec("setpoint_rate", SETPOINT_RATE, "Hz of sim time: setpoints per second of a run", 1.0, 1000.0),
     *EXTENSION_PARAMETERS,
     *DMP_PARAMETERS,
 )

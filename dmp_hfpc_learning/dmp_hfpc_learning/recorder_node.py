@@ -25,7 +25,7 @@ from rosgraph_msgs.msg import Clock
 
 from dmp_hfpc.io.bag import BagError, BagWriter, make_typestore, register_msg_dir, reliable_qos
 from dmp_hfpc_msgs.srv import SegmentDemonstration, StartRecording, StopRecording
-from dmp_hfpc.parameters import Parameter
+from dmp_hfpc.parameters import ParameterSpec
 
 from dmp_hfpc.learning.contact import WINDOW, segment
 from dmp_hfpc.learning.demonstration import load_bag, save_segments
@@ -40,16 +40,16 @@ from dmp_hfpc_ros.spinning import init, spin_events
 DISCOVERY_POLL = 0.02     # s between graph queries while start waits for its topics
 # The node's parameters (config/recorder.yaml), declared once.
 PARAMETERS = (
-    Parameter("topics", ["/joint_states", "/ft_sensor/wrench", "/ft_sensor/wrench_filtered"],
+    ParameterSpec("topics", ["/joint_states", "/ft_sensor/wrench", "/ft_sensor/wrench_filtered"],
               "the topics a recording takes when the request names none"),
-    Parameter("output_dir", "bags", "where a bag without a path goes (bags/<date>_<time>)"),
-    Parameter("queue_depth", 1000, "messages each subscription keeps while the bag writes", 1, 1_000_000),
-    Parameter("discovery_period", 0.1, "s between looks for the recorded topics' publishers", 0.01, 10.0),
-    Parameter("ready_topics", ["/joint_states", "/ft_sensor/wrench"],
+    ParameterSpec("output_dir", "bags", "where a bag without a path goes (bags/<date>_<time>)"),
+    ParameterSpec("queue_depth", 1000, "messages each subscription keeps while the bag writes", 1, 1_000_000),
+    ParameterSpec("discovery_period", 0.1, "s between looks for the recorded topics' publishers", 0.01, 10.0),
+    ParameterSpec("ready_topics", ["/joint_states", "/ft_sensor/wrench"],
               "start waits until each of these has delivered a message"),
-    Parameter("ready_timeout", 2.0, "s start waits for them", 0.0, 60.0),
-    Parameter("window", WINDOW, "samples of the contact classifier's window (segment)", 2, 10_000),
-    Parameter("wrench_topic", "/ft_sensor/wrench", "the F/T reading's topic in the bags (segment)"),
+    ParameterSpec("ready_timeout", 2.0, "s start waits for them", 0.0, 60.0),
+    ParameterSpec("window", WINDOW, "samples of the contact classifier's window (segment)", 2, 10_000),
+    ParameterSpec("wrench_topic", "/ft_sensor/wrench", "the F/T reading's topic in the bags (segment)"),
 )
 
 

@@ -1,4 +1,4 @@
-"""A node's parameters declared from its schema (dmp_hfpc.parameters.Parameter), each with
+"""A node's parameters declared from its schema (dmp_hfpc.parameters.ParameterSpec), each with
 a ParameterDescriptor: its description, its range (FloatingPointRange / IntegerRange,
 which rclpy enforces at declaration and on every later set), the constraints rclpy
 cannot enforce (an array's lengths and element range, a string's choices) as text, and
@@ -13,14 +13,14 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.parameter import Parameter as RosParameter
 
-from dmp_hfpc.parameters import Parameter
+from dmp_hfpc.parameters import ParameterSpec
 
 _INT64 = (-(2 ** 63), 2 ** 63 - 1)
 _ARRAY_TYPES = {bool: RosParameter.Type.BOOL_ARRAY, int: RosParameter.Type.INTEGER_ARRAY,
                 float: RosParameter.Type.DOUBLE_ARRAY, str: RosParameter.Type.STRING_ARRAY}
 
 
-def descriptor(p: Parameter) -> ParameterDescriptor:
+def descriptor(p: ParameterSpec) -> ParameterDescriptor:
     """The ROS descriptor of one schema entry."""
     d = ParameterDescriptor(name=p.name, description=p.description, read_only=p.read_only)
     default = p.default
@@ -36,7 +36,7 @@ def descriptor(p: Parameter) -> ParameterDescriptor:
     return d
 
 
-def _default(p: Parameter) -> Any:
+def _default(p: ParameterSpec) -> Any:
     """The default as rclpy declares it; an empty array needs its type."""
     if isinstance(p.default, (list, tuple)):
         if not p.default:
@@ -45,7 +45,7 @@ def _default(p: Parameter) -> Any:
     return p.default
 
 
-def declare_parameters(node, schema: Sequence[Parameter]) -> dict[str, Any]:
+def declare_parameters(node, schema: Sequence[ParameterSpec]) -> dict[str, Any]:
     """Declare every parameter of the schema on the node; name -> value (arrays as lists).
     ValueError: a value outside its range, naming the parameter, the value and the range."""
     values = {}

@@ -32,7 +32,7 @@ import sys
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.parameter import Parameter
 
-from dmp_hfpc.parameters import Parameter as Spec
+from dmp_hfpc.parameters import ParameterSpec
 from dmp_hfpc_ros.parameters import declare_parameters
 
 CPU_DMA_LATENCY = "/dev/cpu_dma_latency"
@@ -43,9 +43,9 @@ _latency_requests: list[int] = []        # open descriptors: the requests last a
 
 # The scheduling parameters every 1 kHz node declares; cpu_affinity (unset: leave it) besides.
 PARAMETERS = (
-    Spec("nice", 0, "the process's niceness (0 leaves it; below 0 needs CAP_SYS_NICE)", -20, 19),
-    Spec("realtime_priority", 0, "SCHED_FIFO priority (0: the normal scheduler)", 0, 99),
-    Spec("cpu_dma_latency", -1, "us: a PM QoS request on /dev/cpu_dma_latency (-1 leaves it)", -1, 10_000_000),
+    ParameterSpec("nice", 0, "the process's niceness (0 leaves it; below 0 needs CAP_SYS_NICE)", -20, 19),
+    ParameterSpec("realtime_priority", 0, "SCHED_FIFO priority (0: the normal scheduler)", 0, 99),
+    ParameterSpec("cpu_dma_latency", -1, "us: a PM QoS request on /dev/cpu_dma_latency (-1 leaves it)", -1, 10_000_000),
 )
 
 

@@ -65,7 +65,7 @@ from dmp_hfpc.sim.demonstrator import DemoScript
 from dmp_hfpc.sim.sensor_noise import SensorNoise
 from dmp_hfpc.loop.session import START_POSES, SimSession
 from dmp_hfpc.control.supervisor import GRAVITY_COMPENSATION, HYBRID, MODE_NAMES
-from dmp_hfpc.parameters import Parameter
+from dmp_hfpc.parameters import ParameterSpec
 from dmp_hfpc.robot.ft_sensor import LOWPASS_CUTOFF
 from dmp_hfpc.sim.world import SCENES, SURFACES, TIMESTEP, SceneConfig
 from dmp_hfpc_msgs.action import RunDemonstration as RunDemonstrationAction
@@ -92,29 +92,29 @@ PUBLISH_DEPTH = 1000        # messages of history per published topic (1 s at 1 
 _SCENE, _NOISE = SceneConfig(), SensorNoise()
 # The node's parameters (config/sim.yaml), declared once; the defaults are the core's.
 PARAMETERS = (
-    Parameter("mode", MODES[0], "lockstep: each step waits for its command; realtime: the wall clock's 1 kHz",
+    ParameterSpec("mode", MODES[0], "lockstep: each step waits for its command; realtime: the wall clock's 1 kHz",
               choices=MODES),
-    Parameter("rate", 1.0 / TIMESTEP, "Hz: physics steps per second (of wall time in realtime)", 100.0, 10_000.0),
-    Parameter("scene", _SCENE.scene, "the scene", choices=SCENES),
-    Parameter("surface", _SCENE.surface, "the table's surface", choices=tuple(SURFACES)),
-    Parameter("table_height", _SCENE.table_height, "m above the floor (the paper's: 0.74, 0.77, 0.80, 0.86)",
+    ParameterSpec("rate", 1.0 / TIMESTEP, "Hz: physics steps per second (of wall time in realtime)", 100.0, 10_000.0),
+    ParameterSpec("scene", _SCENE.scene, "the scene", choices=SCENES),
+    ParameterSpec("surface", _SCENE.surface, "the table's surface", choices=tuple(SURFACES)),
+    ParameterSpec("table_height", _SCENE.table_height, "m above the floor (the paper's: 0.74, 0.77, 0.80, 0.86)",
               0.3, 1.2),
-    Parameter("start_pose", START_POSES[0], "where the arm starts: a demonstration script's start",
+    ParameterSpec("start_pose", START_POSES[0], "where the arm starts: a demonstration script's start",
               choices=START_POSES),
-    Parameter("noise_force", _NOISE.force_sigma, "N: the F/T sensor's force noise sigma", 0.0, 100.0),
-    Parameter("noise_torque", _NOISE.torque_sigma, "N m: its torque noise sigma", 0.0, 10.0),
-    Parameter("bias", _NOISE.bias.tolist(), "N, N m: the sensor's constant bias, which a tare removes",
+    ParameterSpec("noise_force", _NOISE.force_sigma, "N: the F/T sensor's force noise sigma", 0.0, 100.0),
+    ParameterSpec("noise_torque", _NOISE.torque_sigma, "N m: its torque noise sigma", 0.0, 10.0),
+    ParameterSpec("bias", _NOISE.bias.tolist(), "N, N m: the sensor's constant bias, which a tare removes",
               -1000.0, 1000.0, sizes=(6,)),
-    Parameter("seed", _NOISE.seed, "the sensor noise's seed", 0, 2 ** 31 - 1),
-    Parameter("filter_cutoff", LOWPASS_CUTOFF, "Hz: the online low-pass of /ft_sensor/wrench_filtered", 0.01, 400.0),
-    Parameter("command_timeout", 0.02, "s of wall time (realtime): an older command trips the safe hold",
+    ParameterSpec("seed", _NOISE.seed, "the sensor noise's seed", 0, 2 ** 31 - 1),
+    ParameterSpec("filter_cutoff", LOWPASS_CUTOFF, "Hz: the online low-pass of /ft_sensor/wrench_filtered", 0.01, 400.0),
+    ParameterSpec("command_timeout", 0.02, "s of wall time (realtime): an older command trips the safe hold",
               1e-3, 10.0),
-    Parameter("lockstep_timeout", 5.0, "s of wall time (lockstep) a step waits for its command: then a fault",
+    ParameterSpec("lockstep_timeout", 5.0, "s of wall time (lockstep) a step waits for its command: then a fault",
               0.01, 3600.0),
-    Parameter("safe_hold_damping", 2.0, "N m s/rad: the safe hold's joint damping", 0.0, 1000.0),
-    Parameter("monitor_decimation", 10, "steps per monitoring message (filtered wrench, tool pose, contact)",
+    ParameterSpec("safe_hold_damping", 2.0, "N m s/rad: the safe hold's joint damping", 0.0, 1000.0),
+    ParameterSpec("monitor_decimation", 10, "steps per monitoring message (filtered wrench, tool pose, contact)",
               1, 100_000),
-    Parameter("timing_window", 10_000, "steps per /sim/timing report", 100, 10_000_000),
+    ParameterSpec("timing_window", 10_000, "steps per /sim/timing report", 100, 10_000_000),
 )
 FEEDBACK_PERIOD = 0.1       # s of wall time between a demonstration goal's feedback messages
 

@@ -25,7 +25,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from dmp_hfpc.viz.live_view import ControllerView, LiveView
-from dmp_hfpc.parameters import Parameter
+from dmp_hfpc.parameters import ParameterSpec
 from dmp_hfpc.robot.arm import Arm
 from dmp_hfpc_msgs.msg import ControllerState, Workspace
 from dmp_hfpc_ros.conversions import decode, rotation_matrix, stamp_ns, wrench_values
@@ -36,11 +36,11 @@ from dmp_hfpc_ros.spinning import init, spin_events
 
 # The node's parameters (config/viz.yaml), declared once.
 PARAMETERS = (
-    Parameter("host", "127.0.0.1", "the WebSocket server's address (0.0.0.0: every interface)"),
-    Parameter("port", 8765, "the WebSocket server's port (0: any free one)", 0, 65535),
-    Parameter("rate", 30.0, "states per second sent to the app", 0.1, 1000.0),
-    Parameter("force_scale", 0.01, "m of arrow per N of force", 0.0),
-    Parameter("mcap_path", "", "also record the view into this new MCAP file ('' none)"),
+    ParameterSpec("host", "127.0.0.1", "the WebSocket server's address (0.0.0.0: every interface)"),
+    ParameterSpec("port", 8765, "the WebSocket server's port (0: any free one)", 0, 65535),
+    ParameterSpec("rate", 30.0, "states per second sent to the app", 0.1, 1000.0),
+    ParameterSpec("force_scale", 0.01, "m of arrow per N of force", 0.0),
+    ParameterSpec("mcap_path", "", "also record the view into this new MCAP file ('' none)"),
 )
 
 

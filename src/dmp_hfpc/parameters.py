@@ -1,10 +1,10 @@
 """Parameters declared once: each one's type, default, description and range.
 
 A core dataclass declares its fields with `parameter(...)`; `schema(cls)` reads them
-back as `Parameter`s, which the ROS nodes turn into ParameterDescriptors
+back as `ParameterSpec`s, which the ROS nodes turn into ParameterDescriptors
 (dmp_hfpc_ros.parameters) and the experiments read through the same dataclasses.
-A node's own parameters are `Parameter`s in its schema, next to the dataclasses'.
-`Parameter.check` refuses a value outside its range, naming the parameter, the
+A node's own parameters are `ParameterSpec`s in its schema, next to the dataclasses'.
+`ParameterSpec.check` refuses a value outside its range, naming the parameter, the
 value and the range.
 """
 from __future__ import annotations
@@ -18,7 +18,7 @@ INF = math.inf
 
 
 @dataclass(frozen=True)
-class Parameter:
+class ParameterSpec:
     name: str
     default: Any                          # bool, int, float, str, or a list of float/int/str
     description: str
@@ -58,7 +58,7 @@ class Parameter:
 def parameter(default: Any, description: str, low: float = -INF, high: float = INF,
               choices: Sequence[str] = (), sizes: Sequence[int] = (), read_only: bool = True,
               factory: Any = None) -> Any:
-    """A dataclass field with its Parameter in the metadata; factory builds a mutable
+    """A dataclass field with its ParameterSpec in the metadata; factory builds a mutable
     default (an array) from `default`."""
     spec = dict(default=default, description=description, low=low, high=high, choices=tuple(choices),
                 sizes=tuple(sizes), read_only=read_only)
@@ -67,9 +67,9 @@ def parameter(default: Any, description: str, low: float = -INF, high: float = I
     return dataclasses.field(default=default, metadata={"parameter": spec})
 
 
-def schema(cls: type) -> tuple[Parameter, ...]:
-    """The Parameters of a dataclass's fields declared with `parameter`, in field order."""
-    return tuple(Parameter(name=f.name, **f.metadata["parameter"]) for f in dataclasses.fields(cls)
+def schema(cls: type) -> tuple[ParameterSpec, ...]:
+    """The ParameterSpecs of a dataclass's fields declared with `parameter`, in field order."""
+    return tuple(ParameterSpec(name=f.name, **f.metadata["parameter"]) for f in dataclasses.fields(cls)
                  if "parameter" in f.metadata)
 
 
@@ -80,6 +80,6 @@ def check_fields(obj: Any) -> None:
         p.check(value.tolist() if hasattr(value, "tolist") else value)
 
 
-def defaults(params: Sequence[Parameter]) -> dict[str, Any]:
+def defaults(params: Sequence[ParameterSpec]) -> dict[str, Any]:
     """name -> default."""
     return {p.name: p.default for p in params}

@@ -9,15 +9,15 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy")
 
-from dmp_hfpc.parameters import Parameter  # noqa: E402
+from dmp_hfpc.parameters import ParameterSpec  # noqa: E402
 
 SCHEMA = (
-    Parameter("gain", 2.0, "a gain", 0.0, 10.0),
-    Parameter("count", 5, "a count", 1, 100),
-    Parameter("mode", "a", "a choice", choices=("a", "b")),
-    Parameter("vector", [0.0] * 3, "a vector", -1.0, 1.0, sizes=(3,)),
-    Parameter("open", 1.0, "bounded below only", 0.0),
-    Parameter("free", "x", "any string"),
+    ParameterSpec("gain", 2.0, "a gain", 0.0, 10.0),
+    ParameterSpec("count", 5, "a count", 1, 100),
+    ParameterSpec("mode", "a", "a choice", choices=("a", "b")),
+    ParameterSpec("vector", [0.0] * 3, "a vector", -1.0, 1.0, sizes=(3,)),
+    ParameterSpec("open", 1.0, "bounded below only", 0.0),
+    ParameterSpec("free", "x", "any string"),
 )
 
 

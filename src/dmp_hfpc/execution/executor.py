@@ -53,7 +53,7 @@ from dmp_hfpc.learning.contact import IN_CONTACT, MAKING_CONTACT, SAMPLE_TIME, C
 from dmp_hfpc.primitives.contact_dmp import (ALPHA_C, ALPHA_F, ALPHA_NC, EPSILON, DynamicGoal, EpsilonPush, Halting,
                           IncrementalSelection, PhaseHalting)
 from dmp_hfpc.learning.task import Task
-from dmp_hfpc.parameters import Parameter
+from dmp_hfpc.parameters import ParameterSpec
 
 SELECTION_DONE = 0.01        # S_z below this ends a making-contact phase
 GOAL_REACHED = 1e-4          # m, |y - g| that ends it without eq. 14
@@ -117,13 +117,13 @@ def force_mode(name: str) -> Extensions:
 
 # The paper's contact parameters as the DMP server and the experiments configure them.
 EXTENSION_PARAMETERS = (
-    Parameter("alpha_f", ALPHA_F, "eq. 11: how much a sensed contact force slows the halted dimensions", 0.0),
-    Parameter("alpha_c", ALPHA_C, "1/s, eq. 13: the dynamic goal's pull toward the tool in contact", 0.0),
-    Parameter("alpha_nc", ALPHA_NC, "1/s, eq. 13: its pull back to the demonstrated goal without contact", 0.0),
-    Parameter("epsilon", EPSILON, "m, eq. 14: how far the setpoint leads the tool into the surface", 0.0, 0.05),
-    Parameter("pi_ies_beta", FORCE_MODES["pi_ies"].ies_beta, "the PI+IES baseline's integral error scaling",
+    ParameterSpec("alpha_f", ALPHA_F, "eq. 11: how much a sensed contact force slows the halted dimensions", 0.0),
+    ParameterSpec("alpha_c", ALPHA_C, "1/s, eq. 13: the dynamic goal's pull toward the tool in contact", 0.0),
+    ParameterSpec("alpha_nc", ALPHA_NC, "1/s, eq. 13: its pull back to the demonstrated goal without contact", 0.0),
+    ParameterSpec("epsilon", EPSILON, "m, eq. 14: how far the setpoint leads the tool into the surface", 0.0, 0.05),
+    ParameterSpec("pi_ies_beta", FORCE_MODES["pi_ies"].ies_beta, "the PI+IES baseline's integral error scaling",
               0.0, 1.0),
-    Parameter("halting_dimensions", ["z"], "base axes that eq. 11 halts", choices=("x", "y", "z")),
+    ParameterSpec("halting_dimensions", ["z"], "base axes that eq. 11 halts", choices=("x", "y", "z")),
 )
 EXTENSION_NAMES = tuple(p.name for p in EXTENSION_PARAMETERS)
 
