@@ -4,11 +4,11 @@ the DMP server, three nodes composed on one executor (ROS 2's manual composition
 Each node keeps its name, parameters, services and monitoring topics; the 1 kHz
 path between them is no topic but a call, as ros2_control's controller manager
 reads its hardware interface, updates its controllers and writes the commands in
-one loop: for each state the simulator's loop calls `answer`, which ticks the
-server's run (its setpoint goes straight to the controller's supervisor), then
-the controller, then tells the server the controller's mode, and steps the
-physics with the torques.  That is the order the in-process runner
-(dmp_hfpc.loop.session.execute_task) keeps, and lockstep's topics give.  The 1 kHz
+one loop: for each state the simulator's loop asks the tick order
+(dmp_hfpc.loop.tick.TickOrder, which the in-process runner execute_task hosts too)
+to tick the server's run (its setpoint goes straight to the controller), then the
+controller, then to tell the server the controller's mode, and steps the physics with
+the torques.  Lockstep's topics give the same order.  The 1 kHz
 topics (/arm_state, /joint_states, the wrench, the effort command, the setpoints)
 are still published, for any subscriber outside (a recorder, a monitor), and
 only then.  Measured on a 2-core machine (benchmarks/bench_graph.py): a message
@@ -34,6 +34,7 @@ import numpy as np
 from rclpy.experimental import EventsExecutor
 
 from dmp_hfpc.loop.session import SimState
+from dmp_hfpc.loop.tick import TickOrder
 
 from dmp_hfpc_control.hybrid_controller_node import HybridControllerNode
 from dmp_hfpc_learning.dmp_server_node import DmpServer, start_services
@@ -45,12 +46,10 @@ def main(args: list[str] | None = None) -> None:
     init(args)
     controller = HybridControllerNode(local=True)
     server = DmpServer(local=True)
-    server.setpoint_sink = controller.set_setpoint
+    order = TickOrder(server, controller)
 
     def answer(t_ns: int, state: SimState) -> tuple[np.ndarray, int]:
-        server.tick_state(t_ns, state.positions, state.wrench)
-        result = controller.answer_state(t_ns, state.positions, state.velocities, state.wrench)
-        server.controller_mode(result.mode, result.safety_reason)
+        result = order.answer(t_ns, state.positions, state.velocities, state.wrench)
         return result.tau, result.mode
 
     sim = SimBridge(local_answer=answer)

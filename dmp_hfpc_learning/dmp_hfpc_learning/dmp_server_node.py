@@ -56,7 +56,7 @@ from dmp_hfpc.learning.task import learn_task, load_task, save_task, task_file
 from dmp_hfpc.execution.executor import (EXTENSION_NAMES, EXTENSION_PARAMETERS, Extensions, configured_extensions,
                                          tau_scale_for)
 from dmp_hfpc.execution.plausibility import arm_reach, check_plausible
-from dmp_hfpc.execution.run import SETPOINT_RATE, TIMEOUT_FACTOR, RunProgress, TaskRun, write_log
+from dmp_hfpc.execution.run import SETPOINT_RATE, Handoff, TIMEOUT_FACTOR, RunProgress, TaskRun, write_log
 from dmp_hfpc_msgs.action import ExecuteTask as ExecuteTaskAction
 from dmp_hfpc_msgs.msg import ControllerState, ExecutionMetrics, HybridCommand, PhaseInfo
 from dmp_hfpc_msgs.srv import ExecuteTask, LearnTask, ListTasks, SetControlMode
@@ -188,8 +188,9 @@ class DmpServer(Node):
 
     def __init__(self, local: bool = False) -> None:
         """local: composed with the simulator and the controller (dmp_hfpc_bringup.loop),
-        which hand it each state (`tick_state`) and the controller's mode
-        (`controller_mode`) in process; its setpoints then also go to `setpoint_sink`."""
+        which hand it each state (`tick_state`, which returns the new setpoint for the
+        controller) and the controller's mode (`controller_mode`) in process
+        (dmp_hfpc.loop.tick.TickOrder)."""
         super().__init__("dmp_server")
         declare_parameters(self, PARAMETERS)
         self.cpus = os.sched_getaffinity(0)      # before a composed loop pins the process
@@ -207,8 +208,7 @@ class DmpServer(Node):
             self._controller_watch = Watch(self._controller_left)
             self.create_subscription(ControllerState, "/hybrid_controller/state", self._on_controller,
                                      announcing(qos), raw=True, event_callbacks=self._controller_watch.event_callbacks)
-        # In process (local): called with (HybridCommandSet, t s, next setpoint's t s or None).
-        self.setpoint_sink = None
+        self._local = local
         self.mode_client = self.create_client(SetControlMode, "/hybrid_controller/set_mode")
         self.lock = threading.Lock()
         self.run: Run | None = None
@@ -239,12 +239,12 @@ class DmpServer(Node):
 
     def run_publisher(self, run_id: int):
         """The publisher of run_id's setpoints, on the run's own topic (command_topic), the
-        only one the controller takes them from; None in process (setpoint_sink).  The
+        only one the controller takes them from; None in process (local).  The
         previous run's is destroyed here, long after its last tick."""
         if self._run_pub is not None:
             self.destroy_publisher(self._run_pub)
             self._run_pub = None
-        if self.setpoint_sink is None:
+        if not self._local:
             self._run_pub = self.create_publisher(HybridCommand, command_topic(run_id), QoSProfile(
                 depth=100, reliability=ReliabilityPolicy.RELIABLE))
         return self._run_pub
@@ -335,14 +335,15 @@ class DmpServer(Node):
                         return
                 self._tick(run, stamp, np.array(msg.position)[self._index], reading)
 
-    def tick_state(self, t_ns: int, q: np.ndarray, reading: np.ndarray) -> None:
-        """In process (local): the state stamped t_ns (ns), joints q (nq,) in the robot's joint order
-        order, raw F/T reading (6,), sensor axes."""
+    def tick_state(self, t_ns: int, q: np.ndarray, reading: np.ndarray) -> Handoff | None:
+        """In process (local): the state stamped t_ns (ns), joints q (nq,) in the robot's joint
+        order, raw F/T reading (6,), sensor axes; the run's new setpoint for the controller."""
         self.latest_time = t_ns * 1e-9
         self._latest_joints = q
         run = self.run
         if run is not None and not run.task_run.finished and self.latest_time >= run.start:
-            self._tick(run, t_ns, q, reading)
+            return self._tick(run, t_ns, q, reading)
+        return None
 
     def latest_q(self) -> np.ndarray | None:
         """The newest state's joints (nq,) rad in the robot's order, or None before one (or
@@ -355,16 +356,17 @@ class DmpServer(Node):
             return None
         return np.array([joints.position[names.index(n)] for n in self.robot.joints], float)
 
-    def _tick(self, run: Run, stamp: int, q: np.ndarray, reading: np.ndarray) -> None:
-        """One tick of the run for the state stamped `stamp` (ns)."""
+    def _tick(self, run: Run, stamp: int, q: np.ndarray, reading: np.ndarray) -> Handoff | None:
+        """One tick of the run for the state stamped `stamp` (ns); its new setpoint (the
+        command, its stamp, the next one's, s) or None."""
         if run.first_tick is None:
             run.first_tick = stamp * 1e-9
         task_run = run.task_run
         sp = task_run.tick(self.latest_time, q, reading)
+        handoff = None
         if sp is not None:
             nxt = task_run.next_time
-            if self.setpoint_sink is not None:
-                self.setpoint_sink(task_run.command, self.latest_time, nxt)
+            handoff = task_run.command, self.latest_time, nxt
             observed = self.pub.get_subscription_count()
             if run.pub is not None or observed:
                 fill_command(self._msg, stamp_from_ns(stamp), sp)
@@ -375,6 +377,7 @@ class DmpServer(Node):
                     self.pub.publish(self._msg)
         if task_run.finished:
             run.done.set()
+        return handoff
 
     def _finish(self, run: Run, status: str, message: str) -> None:
         run.task_run.stop(status, message)

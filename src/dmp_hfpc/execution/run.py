@@ -42,6 +42,9 @@ from dmp_hfpc.robot.description import RobotDescription
 from dmp_hfpc.learning.task import Task
 from dmp_hfpc.execution.executor import FORCE_MODES, Extensions, Setpoint, TaskExecutor
 
+# A run's new setpoint handed to the controller: the command, its stamp (s), the next one's (s, None: none).
+Handoff = tuple[HybridCommandSet, float, "float | None"]
+
 SETPOINT_RATE = 250.0           # Hz of sim time (docs/schedule.md; config/dmp_server.yaml)
 SETTLE_TIME = 0.3               # s of holding the start pose before a run (mu_0 calibration)
 TIMEOUT_FACTOR = 3.0            # a run stops after this many times the task's duration (plus 1 s)

@@ -8,6 +8,7 @@ samples a recorder would store (joint states, F/T readings) and the ground truth
 """
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass
 
@@ -23,11 +24,12 @@ from dmp_hfpc.robot.ft_sensor import LOWPASS_CUTOFF, LowPass
 from dmp_hfpc.sim.sensor_noise import SensorNoise
 from dmp_hfpc.robot.arm import Arm
 from dmp_hfpc.learning.task import Task
-from dmp_hfpc.control.supervisor import COMMAND_TIMEOUT, HOLD, HYBRID, SAFETY_STOP, ControlSupervisor
+from dmp_hfpc.control.supervisor import COMMAND_TIMEOUT, HOLD, HYBRID, SAFETY_STOP, ControlSupervisor, TickResult
 from dmp_hfpc.execution.executor import FORCE_MODES, Extensions
-from dmp_hfpc.execution.run import SETPOINT_RATE, TIMEOUT_FACTOR, TaskRun, to_ns
+from dmp_hfpc.execution.run import SETPOINT_RATE, TIMEOUT_FACTOR, Handoff, TaskRun, to_ns
 from dmp_hfpc.robot.description import RobotDescription
 from dmp_hfpc.sim.world import SceneConfig, World
+from dmp_hfpc.loop.tick import TickOrder
 
 DT = 1e-3
 
@@ -257,6 +259,36 @@ class RunOutcome:
     message: str
 
 
+class _InProcessRun:
+    """execute_task's run side of the tick order: the TaskRun, ticked from `switch` (s) on."""
+
+    def __init__(self, run: TaskRun) -> None:
+        self.run, self.switch = run, math.inf
+
+    def tick_state(self, t_ns: int, q: np.ndarray, reading: np.ndarray) -> Handoff | None:
+        t = t_ns * 1e-9
+        if t >= self.switch and self.run.tick(t, q, reading) is not None:
+            return self.run.command, t, self.run.next_time
+        return None
+
+    def controller_mode(self, mode: int, safety_reason: str) -> None:
+        if mode == SAFETY_STOP:
+            self.run.stop("safety_stop", f"controller safety stop: {safety_reason}")
+
+
+class _InProcessController:
+    """execute_task's controller side: the supervisor, as the controller node hosts it."""
+
+    def __init__(self, supervisor: ControlSupervisor) -> None:
+        self.supervisor = supervisor
+
+    def set_setpoint(self, command, t: float, next_time: float | None) -> None:
+        self.supervisor.set_command(command, t, next_time)
+
+    def answer_state(self, t_ns: int, q: np.ndarray, dq: np.ndarray, reading: np.ndarray) -> TickResult:
+        return self.supervisor.tick_sensed(t_ns * 1e-9, q, dq, reading)
+
+
 def execute_task(session: SimSession, task: Task, extensions: Extensions | None = None,
                  frame_mode: str = "learned", tau_scale: float = 1.0, gains: HybridGains | None = None,
                  goal_offset: np.ndarray | None = None, timeout_factor: float = TIMEOUT_FACTOR,
@@ -293,30 +325,20 @@ def execute_task(session: SimSession, task: Task, extensions: Extensions | None 
                                    evaluation=evaluation, envelope=envelope)
     supervisor.set_support_surface(*session.cfg.support_surface)
 
-    def tick(on_state=None) -> None:
+    runs = _InProcessRun(run)
+    order = TickOrder(runs, _InProcessController(supervisor))
+
+    def tick() -> None:
         st = session.state(monitor=filtered)
-        t = to_ns(st.time) * 1e-9
         reading = st.wrench_filtered if filtered else st.wrench
-        if on_state is not None:
-            on_state(t, st, reading)
-        result = supervisor.tick_sensed(t, st.positions, st.velocities, reading)
-        if result.mode == SAFETY_STOP:
-            run.stop("safety_stop", f"controller safety stop: {result.safety_reason}")
-        session.step(result.tau)
+        session.step(order.answer(to_ns(st.time), st.positions, st.velocities, reading).tau)
 
     if tare:
         for _ in range(TARE_SAMPLES + 50):
             tick()
         session.tare()
-    switch = to_ns(session.world.time + hold_time) * 1e-9
-    supervisor.set_mode(HYBRID, at=switch)
-
-    def step_run(t: float, st: SimState, reading: np.ndarray) -> None:
-        if t >= switch:
-            sp = run.tick(t, st.positions, reading)
-            if sp is not None:
-                supervisor.set_command(run.command, t, run.next_time)
-
+    runs.switch = to_ns(session.world.time + hold_time) * 1e-9
+    supervisor.set_mode(HYBRID, at=runs.switch)
     while not run.finished:
-        tick(step_run)
+        tick()
     return RunOutcome(run.recorder, run.status, run.message)
