@@ -42,7 +42,6 @@ lockstep then steps at once, realtime at the next tick of wall time.
 """
 from __future__ import annotations
 
-import gc
 import time
 import traceback
 from dataclasses import dataclass
@@ -63,6 +62,7 @@ from std_srvs.srv import Trigger
 
 from dmp_hfpc.sim.demonstrator import DemoScript
 from dmp_hfpc.sim.sensor_noise import SensorNoise
+from dmp_hfpc.loop.pacing import StepTimes, StepTiming, TickClock
 from dmp_hfpc.loop.session import START_POSES, SimSession
 from dmp_hfpc.control.supervisor import GRAVITY_COMPENSATION, HYBRID, MODE_NAMES
 from dmp_hfpc.parameters import ParameterSpec
@@ -84,10 +84,6 @@ MODES = ("lockstep", "realtime")
 # Composed (a local controller answers in process), lockstep: the executor is spun
 # once every this many steps, for services and timers (a spin costs ~100 us here).
 LOCAL_SPIN_EVERY = 10
-# Realtime: a garbage collection (100-300 us here) waits for a tick at least this far
-# away (s), unless GC_OVERDUE times the collector's threshold has piled up.
-GC_SLACK = 5e-4
-GC_OVERDUE = 4
 PUBLISH_DEPTH = 1000        # messages of history per published topic (1 s at 1 kHz)
 _SCENE, _NOISE = SceneConfig(), SensorNoise()
 # The node's parameters (config/sim.yaml), declared once; the defaults are the core's.
@@ -283,32 +279,15 @@ class SimBridge(Node):
     def run(self, executor, collector: GcPauses) -> None:
         """The simulation loop, on the calling thread; callbacks (commands, services)
         run inside executor.spin_once between steps, so no locking is needed.  The
-        garbage collector runs between steps: in realtime mode while waiting for a
-        tick at least GC_SLACK s away (or any time, once GC_OVERDUE times its threshold
-        has piled up), else after the step."""
+        garbage collector runs between steps: in realtime mode while waiting for the
+        tick (dmp_hfpc.loop.pacing.TickClock), else after the step."""
         def spin(timeout: float) -> None:
             executor.spin_once(timeout_sec=timeout)
 
-        def wait_for_tick() -> None:
-            nonlocal next_tick
-            next_tick += self.dt
-            if collector.due() and (next_tick - time.monotonic() > GC_SLACK or gc.get_count()[0] > gc_overdue):
-                collector.collect()
-            while True:
-                left = next_tick - time.monotonic()
-                if left <= 0:
-                    break
-                spin(left)
-            if next_tick - time.monotonic() < -0.1:
-                next_tick = time.monotonic()        # far behind: do not try to catch up
-        wall0, sim0 = time.monotonic(), 0.0
-        next_tick = time.monotonic()
-        periods = np.empty(self.timing_window)      # s, wall, between consecutive steps
-        n_periods = 0
-        last_step = time.monotonic()
+        ticks = TickClock(self.dt)
+        times = StepTimes(self.timing_window, self.dt, sim_start=self.session.world.time)
         warned = graph_checked = 0.0
         controlled = False
-        gc_overdue = GC_OVERDUE * gc.get_threshold()[0]
         while running():
             now = time.monotonic()
             if self.local_answer is None and now - graph_checked > 0.2:   # a graph query is too slow for every step
@@ -330,7 +309,7 @@ class SimBridge(Node):
                 # then steps at once, realtime at the next tick of wall time.
                 tau, self._controller_mode = self.local_answer(step_ns, state)
                 if self.mode == "realtime":
-                    wait_for_tick()
+                    ticks.wait(spin, collector)
                 elif self._steps % LOCAL_SPIN_EVERY == 0:
                     spin(0.0)
             # Lockstep waits once the controller has answered a state: until then its
@@ -355,7 +334,7 @@ class SimBridge(Node):
                             f"({self.watchdog_trips} faults so far)")
             else:
                 # realtime, or lockstep with nobody controlling: 1 kHz of wall time.
-                wait_for_tick()
+                ticks.wait(spin, collector)
                 if self.mode == "realtime" and self._command is not None:
                     if self._controller_answering():
                         tau = self._torques(self._command)
@@ -369,32 +348,18 @@ class SimBridge(Node):
             if self.mode == "lockstep":
                 collector.collect()
             now = time.monotonic()
-            periods[n_periods] = now - last_step
-            n_periods += 1
-            last_step = now
-            if n_periods == self.timing_window:
-                self._report_timing(periods)
-                n_periods = 0
-            if now - wall0 >= 1.0:
-                rtf = (self.session.world.time - sim0) / (now - wall0)
-                self.pub_rtf.publish(Float64(data=float(rtf)))
-                wall0, sim0 = now, self.session.world.time
+            if timing := times.step(now):
+                self._report_timing(timing)
+            if (rtf := times.real_time_factor(now, self.session.world.time)) is not None:
+                self.pub_rtf.publish(Float64(data=rtf))
 
-    def _report_timing(self, periods: np.ndarray) -> None:
-        """Publish [p50, p99, max] of the step period (s, wall; order statistics) and the
-        missed deadlines (periods over 1.5 dt) per 10,000 steps, over the last
-        timing_window steps (periods, reordered in place: one partition, ~0.2 ms for
-        10,000, where np.percentile took ~1.2 ms and made the next step late)."""
-        n = len(periods)
-        ranks = [n // 2, min(n - 1, (99 * n) // 100)]
-        periods.partition(ranks)
-        p50, p99 = periods[ranks]
-        missed = float(np.count_nonzero(periods > 1.5 * self.dt)) * 10_000 / n
-        stats = [float(p50), float(p99), float(periods.max()), missed]
+    def _report_timing(self, timing: StepTiming) -> None:
+        """Publish [p50, p99, max] of the step period (s, wall) and the late steps per 10,000."""
+        stats = timing.as_list()
         self.pub_timing.publish(Float64MultiArray(data=stats))
         if self.mode == "realtime":
             self.get_logger().info(f"step period p50 {stats[0] * 1e6:.0f} us, p99 {stats[1] * 1e6:.0f} us, "
-                                   f"max {stats[2] * 1e6:.0f} us, {missed:.0f} missed per 10k steps")
+                                   f"max {stats[2] * 1e6:.0f} us, {timing.late_per_10k:.0f} missed per 10k steps")
 
     def _answers(self, step_ns: int) -> bool:
         return self._command is not None and stamp_ns(self._command.state_stamp) == step_ns
