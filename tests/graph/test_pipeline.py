@@ -191,9 +191,9 @@ def test_list_tasks_names_each_file_once_and_reports_what_it_cannot_load(graph, 
 
 
 def test_learn_overwrites_only_when_asked_and_execute_refuses_an_implausible_file(graph, demo_bag, learned, node):
-    """A task of that name is replaced only with LearnTask.overwrite (before: silently);
+    """A task of that name is replaced only with LearnTask.overwrite;
     a task file edited to weights of 1e9 is refused before anything moves, naming the
-    phase and the limit (before: it ran, with setpoints up to 1.5e8 m)."""
+    phase and the limit."""
     import json
     from dmp_hfpc_msgs.msg import ControllerState
     from dmp_hfpc_msgs.srv import ExecuteTask, LearnTask
@@ -300,9 +300,7 @@ def test_a_command_flood_neither_steers_nor_ends_a_run(graph, learned, runs, nod
     /hybrid_controller/command: the controller names it, and takes none of them (it
     subscribes only to the running execution's topic), in hold or in a run.  A second
     one sends them on the run's own topic at 1 kHz: those are dropped unread by run
-    id, counted and said once a second.  The run finishes as the unflooded one did
-    (before: an execute was stopped at once on the speed limit, and a later fix let the
-    flood's backlog starve a lockstep run of its setpoints).  What the flood costs is
+    id, counted and said once a second.  The run finishes as the unflooded one did.  What the flood costs is
     benchmarks/bench_flood.py's."""
     import subprocess
     import sys
@@ -370,8 +368,7 @@ def test_bad_bags_are_refused_and_the_server_keeps_running(graph, node, demo_bag
 def test_a_demonstration_cut_off_by_a_crash_is_not_learned_as_a_task(graph, node, demo_bag, tmp_path):
     """The slide's bag cut at 60 % of its bytes, as a SIGKILLed recorder leaves it mid-slide,
     then rebuilt by reindex: learn refuses it, naming the missing breaking-contact phase
-    and what reindex says the bag lost; asked for explicitly, it learns it and says so
-    (before: "learned 'k5': making_contact 15.07 s, in_contact 2.70 s", nothing more)."""
+    and what reindex says the bag lost; asked for explicitly, it learns it and says so."""
     import subprocess
     from dmp_hfpc_msgs.srv import LearnTask
     cut = tmp_path / "cut"
@@ -436,8 +433,7 @@ def test_execute_errors(learned, node):
         r = call(node, ExecuteTask, "/dmp_server/execute", ExecuteTask.Request(task_name=TASK, tau=tau))
         assert not r.success and f"tau {tau} s refused" in r.message and "times that" in r.message, r.message
     # The probe's goal offsets (5 m along x, 5 m down), from hold: the run's own rollout,
-    # from where the arm is, is refused before anything moves (before: the tool moved
-    # 17.5 and 21 mm, at up to 0.42 m/s, until the envelope stopped it).
+    # from where the arm is, is refused before anything moves.
     for offset in ((5.0, 0.0, 0.0), (0.0, 0.0, -5.0)):
         r = call(node, ExecuteTask, "/dmp_server/execute",
                  ExecuteTask.Request(task_name=TASK, goal_offset=Vector3(x=offset[0], y=offset[1], z=offset[2])))
@@ -464,10 +460,9 @@ def test_second_execute_is_refused_while_one_runs(learned, node):
 
 @pytest.mark.timeout(ONE_RUN + 100)
 def test_a_reset_or_a_demonstration_during_an_execute_is_refused_and_the_run_goes_on(graph, learned, node):
-    """reset_scene mid-slide once teleported the arm, and the old trajectory drove it
-    into the table at 100 N (issue 12). The simulator now refuses it while the
-    controller is in hybrid mode, and run_demonstration unless it is in gravity
-    compensation; the run goes on and finishes, never pushing 40 N."""
+    """reset_scene mid-slide would teleport the arm under a running trajectory: the
+    simulator refuses it while the controller is in hybrid mode, and run_demonstration
+    unless it is in gravity compensation; the run goes on and finishes, never pushing 40 N."""
     import rclpy
     from dmp_hfpc_msgs.srv import ExecuteTask, ResetScene, RunDemonstration
     _reset_to_start(node)
@@ -494,8 +489,7 @@ def test_a_reset_or_a_demonstration_during_an_execute_is_refused_and_the_run_goe
 
 @pytest.mark.timeout(2 * ONE_RUN)
 def test_a_mode_change_during_an_execute_aborts_the_run(graph, learned, node):
-    """set_mode gravity_compensation mid-slide (before, the execute answered success with
-    a 0.35 m position error, per issue 12): the run ends as "aborted", naming the mode,
+    """set_mode gravity_compensation mid-slide: the run ends as "aborted", naming the mode,
     and its log is saved."""
     import rclpy
     from dmp_hfpc_msgs.msg import ControllerState
@@ -720,8 +714,7 @@ def test_a_run_started_at_once_after_the_server_starts_gets_its_first_setpoints(
 @pytest.mark.timeout(ONE_RUN)
 def test_controller_holds_when_the_server_dies_mid_run(graph, learned, node):
     """kill -9 of the server mid-slide: the controller holds the arm, and the execute
-    client says within 2 s that the server left (before: it waited 600 s, then blamed
-    reachability)."""
+    client says within 2 s that the server left."""
     import rclpy
     from dmp_hfpc_msgs.msg import ControllerState
     from geometry_msgs.msg import WrenchStamped
@@ -762,8 +755,7 @@ def test_controller_holds_when_the_server_dies_mid_run(graph, learned, node):
 @pytest.mark.timeout(ONE_RUN)
 def test_the_run_aborts_when_the_controller_dies_mid_run(graph, learned, node):
     """kill -9 of the controller mid-slide: the execute client says within 2 s that the
-    controller left, and the server ends the run as aborted, naming it (before: the
-    client reported "no contact reached?")."""
+    controller left, and the server ends the run as aborted, naming it."""
     from dmp_hfpc_msgs.msg import ControllerState
     from dmp_hfpc_msgs.srv import ListTasks
     _reset_to_start(node)
@@ -776,8 +768,7 @@ def test_the_run_aborts_when_the_controller_dies_mid_run(graph, learned, node):
         # The client and the server each watch the controller: either may tell first.
         assert _exits_naming(cli, time.monotonic(), "the hybrid controller (hybrid_controller)",
                              answer="aborted: the hybrid controller left the graph") < 2.0
-        # The server's answer is as quick (before: 6.4 s, its set_mode(HOLD) waited 5 s
-        # for the dead controller's service, which DDS lists for its participant's lease).
+        # The server's answer is as quick.
         server = graph.nodes["dmp_server"]
         end = time.monotonic() + 30.0
         while not (line := re.search(r"\[INFO\] \[([0-9.]+)\] \[dmp_server\]: execute 'slide': aborted: the "

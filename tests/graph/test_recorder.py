@@ -119,8 +119,7 @@ def test_signal_mid_recording_leaves_a_readable_bag(start_node, rclpy_node, tmp_
 
 
 def test_sigkill_mid_recording_loses_under_0_2_s_and_reindex_rebuilds_the_bag(start_node, rclpy_node, tmp_path):
-    """kill -9 leaves no metadata.yaml and no MCAP summary (before: nothing could read
-    the bag, and at least the last 0.77 s were lost).  `reindex` rebuilds both; the
+    """kill -9 leaves no metadata.yaml and no MCAP summary.  `reindex` rebuilds both; the
     recovered messages reach to within 0.2 s of the kill (the writer flushes every 0.1 s)."""
     import subprocess
     recorder, bag = _recording_a_stream(start_node, rclpy_node, tmp_path, "rec_kill", "killed9")

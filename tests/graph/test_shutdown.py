@@ -91,8 +91,7 @@ def test_an_idle_dmp_server_stays_idle_under_load(start_node, rclpy_node, tmp_pa
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_a_signal_mid_run_aborts_it_saves_its_log_and_leaves_no_traceback(tmp_path, rclpy_node, sig):
     """The server stopped 1 s into a slide: the execute answers success false, "aborted:
-    shutdown", with its metrics and the log of what ran saved (before: InvalidHandle, no
-    metrics, no log, and tracebacks in the server's log); the server exits within 2 s."""
+    shutdown", with its metrics and the log of what ran saved; the server exits within 2 s."""
     import rclpy
     from dmp_hfpc.sim.demonstrator import DemoScript
     from dmp_hfpc.viz.report import load_log

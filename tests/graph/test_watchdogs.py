@@ -224,8 +224,7 @@ def test_bad_commands_are_dropped_with_a_log_line_and_the_last_good_one_kept(sta
 
 
 def test_a_setpoint_a_metre_away_is_a_safety_stop_that_holds_the_measured_pose(start_node, sim, rclpy_node):
-    """The motion envelope in the node: a setpoint 1 m from the tool (before, the tool
-    moved 1.71 m and the force limit stopped it at 50 N) stops at once, holding where
+    """The motion envelope in the node: a setpoint 1 m from the tool stops at once, holding where
     the arm is, with the reason in ControllerState."""
     from dmp_hfpc_msgs.msg import ControllerState
     ctl, here, tool_xyzw, pub = _hybrid_with_a_publisher(start_node, sim, rclpy_node)

@@ -275,9 +275,7 @@ def test_the_held_pose_becomes_the_null_space_posture(sup):
 
 def test_a_watchdog_fault_stops_a_run_with_its_reason_and_holds_the_next_joints(sup):
     """A setpoint that never came (the host's sync watchdog): due or running, HYBRID
-    ends in SAFETY_STOP naming it, so the DMP server ends the run with the reason
-    (before: HOLD, which the server could not tell from a hold before its first tick, and
-    the run timed out 28 s later as 'no contact reached?'); in HOLD it changes nothing."""
+    ends in SAFETY_STOP naming it, so the DMP server ends the run with the reason; in HOLD it changes nothing."""
     sup.tick(0.0, Q, ZERO, np.zeros(6))
     sup.set_mode(HOLD)
     sup.fault("watchdog fault: nothing")

@@ -1,6 +1,6 @@
 """A task's rollout checked against the arm's reach, the controller's envelope and its
-force limit before it is learned or run (issue 12, defect 5: weights of 1e9 loaded and
-ran with setpoints up to 1.5e8 m; a goal 2 m up ran too)."""
+force limit before it is learned or run (weights of 1e9, a goal 2 m up, goal offsets
+that fling the arm)."""
 from __future__ import annotations
 
 import copy
