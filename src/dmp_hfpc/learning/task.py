@@ -18,7 +18,7 @@ classifier window), as in the paper.  `contact_direction` (3,) is C's z at the
 onset of contact: where the epsilon push moves the goal.
 
 File format (JSON, `FORMAT` / `VERSION` 1):
-    {"format": "dmp_hfpc.learning.task", "version": 1, "name": str,
+    {"format": "dmp_hfpc.task", "version": 1, "name": str,
      "parameters": {"alpha_z", "alpha_s", "n_basis", "ridge"},
      "contact": {"mu0": N, "window": samples},
      "metadata": {"source": str, "created": ISO 8601, ...free-form...},
@@ -53,7 +53,7 @@ from dmp_hfpc.learning.contact import BREAKING_CONTACT, IN_CONTACT, MAKING_CONTA
 from dmp_hfpc.robot.ft_sensor import LOWPASS_CUTOFF, LowPass
 from dmp_hfpc.primitives.dmp import DMP, DMPParameters, MIN_SAMPLES, derivatives, fit_weights
 
-FORMAT = "dmp_hfpc.learning.task"
+FORMAT = "dmp_hfpc.task"         # the files' own name for the format, the same since the first one was written
 VERSION = 1
 SUPPORTED_VERSIONS = (1,)
 QUAT_NORM_TOLERANCE = 1e-6

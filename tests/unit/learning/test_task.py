@@ -136,7 +136,7 @@ def test_load_rejects_missing_and_corrupt_files(tmp_path):
     with pytest.raises(TaskFormatError, match="no such task file"):
         load_task(tmp_path / "absent.json")
     bad = tmp_path / "bad.json"
-    bad.write_text('{"format": "dmp_hfpc.learning.task", "vers')
+    bad.write_text('{"format": "dmp_hfpc.task", "vers')
     with pytest.raises(TaskFormatError, match="not valid JSON"):
         load_task(bad)
 
@@ -182,3 +182,15 @@ def test_a_recovered_bags_loss_is_named_when_learning_from_it():
     task = learn_task("whole", type(contact_demo())(*[getattr(contact_demo(), f) for f in
                                                       ("times", "positions", "orientations", "forces")], "b", note))
     assert task.metadata["recovered"] == note
+
+
+def test_a_task_file_written_by_an_earlier_release_loads_and_saves_back_the_same(tmp_path):
+    """tests/support/data/task_format_1.json was saved by the release before the core's
+    move into layers: its format name ("dmp_hfpc.task") is the files', not a module path."""
+    import json
+    from pathlib import Path
+    from dmp_hfpc.learning.task import task_to_dict
+    old = Path(__file__).resolve().parents[2] / "support" / "data" / "task_format_1.json"
+    task = load_task(old)
+    assert task.name == "written_by_0_1" and len(task.phases) == 3
+    assert task_to_dict(task) == json.loads(old.read_text())
