@@ -221,7 +221,8 @@ def execution(mode: str, rates: list[float], topology: str, scheduling: tuple[st
     from dmp_hfpc.experiments.runner import Condition, Runner
     from dmp_hfpc.sim.sensor_noise import SensorNoise
     from dmp_hfpc.loop.session import SimSession, execute_task, record_demonstration
-    from dmp_hfpc.learning.task import learn_task, save_task
+    from dmp_hfpc.learning.task import learn_task
+    from dmp_hfpc.learning.task_file import save_task
     from dmp_hfpc.execution.run import SETTLE_TIME
     from dmp_hfpc.sim.world import SceneConfig
     from dmp_hfpc_msgs.msg import ControllerState

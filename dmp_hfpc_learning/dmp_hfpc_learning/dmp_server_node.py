@@ -52,7 +52,8 @@ from dmp_hfpc.primitives.dmp import DMP_PARAMETERS, DMPParameters
 from dmp_hfpc.robot.arm import Arm
 from dmp_hfpc.robot.description import RobotDescription
 from dmp_hfpc.control.supervisor import MODE_NAMES
-from dmp_hfpc.learning.task import learn_task, load_task, save_task, task_file
+from dmp_hfpc.learning.task import learn_task
+from dmp_hfpc.learning.task_file import load_task, save_task, task_file
 from dmp_hfpc.execution.executor import (EXTENSION_NAMES, EXTENSION_PARAMETERS, Extensions, configured_extensions,
                                          tau_scale_for)
 from dmp_hfpc.execution.plausibility import arm_reach, check_plausible
@@ -61,7 +62,8 @@ from dmp_hfpc_msgs.action import ExecuteTask as ExecuteTaskAction
 from dmp_hfpc_msgs.msg import ControllerState, ExecutionMetrics, HybridCommand, PhaseInfo
 from dmp_hfpc_msgs.srv import ExecuteTask, LearnTask, ListTasks, SetControlMode
 from dmp_hfpc_ros.command_gate import COMMAND_TOPIC, command_topic
-from dmp_hfpc_ros.conversions import PHASE_TYPE_CODES, decode, fill_command, stamp_from_ns, stamp_from_seconds, stamp_ns
+from dmp_hfpc_ros.conversions import (PHASE_TYPE_CODES, decode, fill_command, stamp_from_ns, stamp_from_seconds,
+                                      stamp_ns)
 from dmp_hfpc_ros.liveliness import LEASE, Watch, announcing
 from dmp_hfpc_ros.parameters import declare_parameters
 from dmp_hfpc_ros.pairing import STATE_INPUTS, StatePairing, subscribe_state_input

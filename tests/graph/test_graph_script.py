@@ -66,7 +66,8 @@ class GraphScript:
 def test_graph_script_restarts_a_recorder_keeps_each_runs_logs_and_names_what_left(tmp_path, rclpy_node):
     from dmp_hfpc.sim.demonstrator import DemoScript
     from dmp_hfpc.loop.session import record_demonstration
-    from dmp_hfpc.learning.task import learn_task, save_task
+    from dmp_hfpc.learning.task import learn_task
+    from dmp_hfpc.learning.task_file import save_task
     from dmp_hfpc_msgs.msg import ControllerState
     from dmp_hfpc_msgs.srv import ListTasks, ResetScene, SetControlMode, StartRecording, StopRecording
     from std_srvs.srv import Trigger

@@ -44,7 +44,7 @@ TOPOLOGIES = {"separate": (("sim", SIM), ("controller", ()), ("dmp_server", ()))
 
 @pytest.fixture(scope="module", params=list(TOPOLOGIES))
 def graph(request, tmp_path_factory, task):
-    from dmp_hfpc.learning.task import save_task
+    from dmp_hfpc.learning.task_file import save_task
     work = tmp_path_factory.mktemp(f"lockstep_{request.param}")
     save_task(task, work / "tasks" / "slide.json")
     nodes = {name: NodeProcess(["bash", str(ROOT / "scripts" / f"{name}.sh"), *extra], work / f"{name}.log", work)
@@ -129,7 +129,7 @@ def test_the_graph_computes_what_the_in_process_loop_computes(graph, runs):
     from dmp_hfpc.experiments.runner import Condition, Runner
     from dmp_hfpc.sim.sensor_noise import SensorNoise
     from dmp_hfpc.loop.session import SimSession, execute_task
-    from dmp_hfpc.learning.task import load_task
+    from dmp_hfpc.learning.task_file import load_task
     from dmp_hfpc.sim.world import SceneConfig
     (graph_log, _), _ = runs
     task = load_task(graph[0] / "tasks" / "slide.json")       # the very file the server executed

@@ -60,7 +60,7 @@ def test_the_realtime_pipeline_records_learns_and_executes(graph, rclpy_node):
     from dmp_hfpc.experiments.runner import Condition, Runner
     from dmp_hfpc.sim.sensor_noise import SensorNoise
     from dmp_hfpc.loop.session import SimSession, execute_task
-    from dmp_hfpc.learning.task import load_task
+    from dmp_hfpc.learning.task_file import load_task
     from dmp_hfpc.sim.world import SceneConfig
     from dmp_hfpc_msgs.msg import ControllerState
     from dmp_hfpc_msgs.srv import (ExecuteTask, LearnTask, ResetScene, RunDemonstration, SetControlMode,

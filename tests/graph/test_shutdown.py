@@ -96,7 +96,8 @@ def test_a_signal_mid_run_aborts_it_saves_its_log_and_leaves_no_traceback(tmp_pa
     from dmp_hfpc.sim.demonstrator import DemoScript
     from dmp_hfpc.viz.report import load_log
     from dmp_hfpc.loop.session import record_demonstration
-    from dmp_hfpc.learning.task import learn_task, save_task
+    from dmp_hfpc.learning.task import learn_task
+    from dmp_hfpc.learning.task_file import save_task
     from dmp_hfpc_msgs.msg import ControllerState
     from dmp_hfpc_msgs.srv import ExecuteTask, ResetScene, SetControlMode
     from std_srvs.srv import Trigger

@@ -16,7 +16,8 @@ import pytest
 
 from dmp_hfpc.robot.ft_sensor import contact_wrench
 from dmp_hfpc.robot.arm import ARM_JOINTS, Arm
-from dmp_hfpc.learning.task import learn_task, save_task
+from dmp_hfpc.learning.task import learn_task
+from dmp_hfpc.learning.task_file import save_task
 
 from tests.support.demos import contact_demo
 

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from dmp_hfpc.geometry.quaternion import matrix_from_quat
-from dmp_hfpc.learning.task import (FORMAT, VERSION, Demonstration, TaskFormatError, learn_task, load_task, save_task,
-                           task_to_dict)
+from dmp_hfpc.learning.task import Demonstration, learn_task
+from dmp_hfpc.learning.task_file import FORMAT, VERSION, TaskFormatError, load_task, save_task, task_to_dict
 from dmp_hfpc.execution.executor import TaskExecutor
 
 from tests.support.demos import contact_demo
@@ -148,7 +148,7 @@ def test_file_states_format_and_version(task, tmp_path):
 
 
 def test_a_task_name_is_a_plain_file_stem():
-    from dmp_hfpc.learning.task import task_file
+    from dmp_hfpc.learning.task_file import task_file
     assert task_file("tasks", "slide_sandpaper-2") == Path("tasks") / "slide_sandpaper-2.json"
     for bad in ("", "a b", "a\\b", "../x", "x/y", "tab\there", "new\nline", ".hidden", "x" * 65):
         with pytest.raises(ValueError, match="bad task name"):
@@ -189,7 +189,7 @@ def test_a_task_file_written_by_an_earlier_release_loads_and_saves_back_the_same
     move into layers: its format name ("dmp_hfpc.task") is the files', not a module path."""
     import json
     from pathlib import Path
-    from dmp_hfpc.learning.task import task_to_dict
+    from dmp_hfpc.learning.task_file import task_to_dict
     old = Path(__file__).resolve().parents[2] / "support" / "data" / "task_format_1.json"
     task = load_task(old)
     assert task.name == "written_by_0_1" and len(task.phases) == 3
