@@ -62,7 +62,7 @@ from std_srvs.srv import Trigger
 
 from dmp_hfpc.sim.demonstrator import DemoScript
 from dmp_hfpc.sim.sensor_noise import SensorNoise
-from dmp_hfpc.loop.pacing import StepTimes, StepTiming, TickClock
+from dmp_hfpc.loop.pacing import AnswerWatchdog, StepTimes, StepTiming, TickClock
 from dmp_hfpc.loop.session import START_POSES, SimSession
 from dmp_hfpc.control.supervisor import GRAVITY_COMPENSATION, HYBRID, MODE_NAMES
 from dmp_hfpc.parameters import ParameterSpec
@@ -187,7 +187,7 @@ class SimBridge(Node):
         self._command_wall = 0.0
         self._controller_mode: int | None = None    # of the newest answer (supervisor's codes)
         self._index = {name: i for i, name in enumerate(self.robot.joints)}
-        self.watchdog_trips = 0
+        self.watchdog = AnswerWatchdog(self.lockstep_timeout, STOP_POLL)     # lockstep's wait; realtime counts too
         self._epoch = 0             # bumped by every service that replaces the world's state
         self._msgs = self._preallocate()
         if scheduled := apply_scheduling(self):
@@ -286,7 +286,7 @@ class SimBridge(Node):
 
         ticks = TickClock(self.dt)
         times = StepTimes(self.timing_window, self.dt, sim_start=self.session.world.time)
-        warned = graph_checked = 0.0
+        graph_checked = 0.0
         controlled = False
         while running():
             now = time.monotonic()
@@ -315,23 +315,15 @@ class SimBridge(Node):
             # Lockstep waits once the controller has answered a state: until then its
             # subscription may not have matched, and the state would never reach it.
             elif self.mode == "lockstep" and controlled and self._command is not None:
-                deadline = time.monotonic() + self.lockstep_timeout
-                while not self._answers(step_ns) and running():
-                    left = deadline - time.monotonic()
-                    if left <= 0:
-                        break
-                    spin(min(left, STOP_POLL))
+                self.watchdog.wait(lambda: self._answers(step_ns), spin, running)
                 if not running():
                     break
                 tau = self._torques(self._command) if self._answers(step_ns) else None
-                if tau is None:
-                    self.watchdog_trips += 1
-                    if time.monotonic() - warned > 1.0:
-                        warned = time.monotonic()
-                        self.get_logger().error(
-                            f"watchdog fault: no valid command answered the state at t = {step_ns * 1e-9:.3f} s "
-                            f"within {self.lockstep_timeout} s (is the controller running?): safe hold "
-                            f"({self.watchdog_trips} faults so far)")
+                if tau is None and self.watchdog.fault():
+                    self.get_logger().error(
+                        f"watchdog fault: no valid command answered the state at t = {step_ns * 1e-9:.3f} s "
+                        f"within {self.lockstep_timeout} s (is the controller running?): safe hold "
+                        f"({self.watchdog.faults} faults so far)")
             else:
                 # realtime, or lockstep with nobody controlling: 1 kHz of wall time.
                 ticks.wait(spin, collector)
@@ -339,7 +331,7 @@ class SimBridge(Node):
                     if self._controller_answering():
                         tau = self._torques(self._command)
                     else:
-                        self.watchdog_trips += 1
+                        self.watchdog.faults += 1
             if self._epoch != epoch:
                 continue            # a service reset the world while we waited: publish the new state first
             self.session.step(tau if tau is not None else self.session.safe_hold(self.damping))

@@ -5,11 +5,14 @@
 waits) and running a due garbage collection in the wait when there is room for it.
 `StepTimes` keeps the periods between consecutive steps and gives, once per window,
 their p50, p99, max and the late steps per 10,000, and once per second of wall time
-the real-time factor.  The host's clock is passed in, so tests run on a fake one.
+the real-time factor.  `AnswerWatchdog` is lockstep's wait for the command that answers
+a state, and its count of the states left unanswered.  The host's clock is passed in,
+so tests run on a fake one.
 """
 from __future__ import annotations
 
 import gc
+import math
 import time
 from dataclasses import dataclass
 from typing import Callable, Protocol
@@ -23,6 +26,7 @@ GC_OVERDUE = 4
 FAR_BEHIND = 0.1          # s late: the clock restarts from now instead of catching up
 LATE = 1.5                # a period over this many dt is a late step
 RTF_PERIOD = 1.0          # s of wall time between real-time factors
+LOG_PERIOD = 1.0          # s of wall time between two logs of a watchdog's faults
 
 
 class Collector(Protocol):
@@ -114,3 +118,33 @@ def window_timing(periods: np.ndarray, dt: float) -> StepTiming:
     p50, p99 = periods[ranks]
     late = float(np.count_nonzero(periods > LATE * dt)) * 10_000 / n
     return StepTiming(float(p50), float(p99), float(periods.max()), late)
+
+
+class AnswerWatchdog:
+    """Lockstep: spin the host until the state's answer came or `timeout` s of wall time
+    passed, waking at least every `poll` s (to see a stop); a state left unanswered is a
+    fault, counted, and to be logged at most once per LOG_PERIOD."""
+
+    def __init__(self, timeout: float, poll: float, clock: Callable[[], float] = time.monotonic) -> None:
+        self.timeout, self.poll, self.clock = timeout, poll, clock
+        self.faults = 0
+        self._logged = -math.inf
+
+    def wait(self, answered: Callable[[], bool], spin: Callable[[float], None],
+             running: Callable[[], bool]) -> None:
+        """Until answered(), the timeout, or running() turns false."""
+        deadline = self.clock() + self.timeout
+        while not answered() and running():
+            left = deadline - self.clock()
+            if left <= 0:
+                break
+            spin(min(left, self.poll))
+
+    def fault(self) -> bool:
+        """Count a fault; whether the host should log it now."""
+        self.faults += 1
+        now = self.clock()
+        if now - self._logged > LOG_PERIOD:
+            self._logged = now
+            return True
+        return False

@@ -99,3 +99,38 @@ def test_step_times_report_once_per_window_and_the_real_time_factor_once_per_sec
     assert len(factors) == 2 and factors == pytest.approx([0.5, 0.5], rel=1e-3)
     with pytest.raises(ValueError, match="at least 2 steps"):
         StepTimes(1, DT, clock)
+
+
+def test_the_lockstep_wait_ends_when_the_answer_comes_spinning_at_most_poll_at_a_time():
+    from dmp_hfpc.loop.pacing import AnswerWatchdog
+    clock = FakeClock()
+    watchdog = AnswerWatchdog(timeout=5.0, poll=0.1, clock=clock)
+    spins = []
+
+    def spin(left):
+        spins.append(left)
+        clock.now += left
+    start = clock.now
+    watchdog.wait(lambda: clock.now - start >= 0.25, spin, lambda: True)    # the answer after 0.25 s
+    assert spins == pytest.approx([0.1, 0.1, 0.1]) and watchdog.faults == 0
+
+
+def test_the_lockstep_wait_gives_up_at_its_timeout_or_a_stop_and_faults_are_logged_once_a_second():
+    from dmp_hfpc.loop.pacing import LOG_PERIOD, AnswerWatchdog
+    clock = FakeClock()
+    watchdog = AnswerWatchdog(timeout=0.35, poll=0.1, clock=clock)
+    spins = []
+
+    def spin(left):
+        spins.append(left)
+        clock.now += left
+    watchdog.wait(lambda: False, spin, lambda: True)
+    assert spins == pytest.approx([0.1, 0.1, 0.1, 0.05]) and clock.now == pytest.approx(100.35)
+    spins.clear()
+    watchdog.wait(lambda: False, spin, lambda: False)                       # a stop: no wait at all
+    assert spins == []
+    logged = []
+    for _ in range(30):                                                      # 30 faults over 3 s
+        logged.append(watchdog.fault())
+        clock.now += 0.1
+    assert watchdog.faults == 30 and sum(logged) == 3 and logged[0] and LOG_PERIOD == 1.0
