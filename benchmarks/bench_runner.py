@@ -1,6 +1,6 @@
 """The in-process experiment runner: real-time factor of whole trials, and where a
 1 kHz tick's time goes (state, the run, kinematics, wrench, supervisor and control
-law, physics), timed inside simulation.execute_task.  Prints figures; asserts nothing.
+law, physics), timed inside loop.session.execute_task.  Prints figures; asserts nothing.
 
 usage (repository root, after source scripts/env.sh): python -m benchmarks.bench_runner [--workers N]
 (--workers: also a sweep's wall time serial and in N processes)

@@ -41,12 +41,12 @@ DISCOVERY_POLL = 0.02     # s between graph queries while start waits for its to
 # The node's parameters (config/recorder.yaml), declared once.
 PARAMETERS = (
     ParameterSpec("topics", ["/joint_states", "/ft_sensor/wrench", "/ft_sensor/wrench_filtered"],
-              "the topics a recording takes when the request names none"),
+                  "the topics a recording takes when the request names none"),
     ParameterSpec("output_dir", "bags", "where a bag without a path goes (bags/<date>_<time>)"),
     ParameterSpec("queue_depth", 1000, "messages each subscription keeps while the bag writes", 1, 1_000_000),
     ParameterSpec("discovery_period", 0.1, "s between looks for the recorded topics' publishers", 0.01, 10.0),
     ParameterSpec("ready_topics", ["/joint_states", "/ft_sensor/wrench"],
-              "start waits until each of these has delivered a message"),
+                  "start waits until each of these has delivered a message"),
     ParameterSpec("ready_timeout", 2.0, "s start waits for them", 0.0, 60.0),
     ParameterSpec("window", WINDOW, "samples of the contact classifier's window (segment)", 2, 10_000),
     ParameterSpec("wrench_topic", "/ft_sensor/wrench", "the F/T reading's topic in the bags (segment)"),

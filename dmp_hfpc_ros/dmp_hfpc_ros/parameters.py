@@ -11,13 +11,10 @@ from typing import Any, Sequence
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.parameter import Parameter as RosParameter
 
 from dmp_hfpc.parameters import ParameterSpec
 
 _INT64 = (-(2 ** 63), 2 ** 63 - 1)
-_ARRAY_TYPES = {bool: RosParameter.Type.BOOL_ARRAY, int: RosParameter.Type.INTEGER_ARRAY,
-                float: RosParameter.Type.DOUBLE_ARRAY, str: RosParameter.Type.STRING_ARRAY}
 
 
 def descriptor(p: ParameterSpec) -> ParameterDescriptor:

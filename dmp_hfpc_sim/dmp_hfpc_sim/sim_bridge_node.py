@@ -89,27 +89,27 @@ _SCENE, _NOISE = SceneConfig(), SensorNoise()
 # The node's parameters (config/sim.yaml), declared once; the defaults are the core's.
 PARAMETERS = (
     ParameterSpec("mode", MODES[0], "lockstep: each step waits for its command; realtime: the wall clock's 1 kHz",
-              choices=MODES),
+                  choices=MODES),
     ParameterSpec("rate", 1.0 / TIMESTEP, "Hz: physics steps per second (of wall time in realtime)", 100.0, 10_000.0),
     ParameterSpec("scene", _SCENE.scene, "the scene", choices=SCENES),
     ParameterSpec("surface", _SCENE.surface, "the table's surface", choices=tuple(SURFACES)),
     ParameterSpec("table_height", _SCENE.table_height, "m above the floor (the paper's: 0.74, 0.77, 0.80, 0.86)",
-              0.3, 1.2),
+                  0.3, 1.2),
     ParameterSpec("start_pose", START_POSES[0], "where the arm starts: a demonstration script's start",
-              choices=START_POSES),
+                  choices=START_POSES),
     ParameterSpec("noise_force", _NOISE.force_sigma, "N: the F/T sensor's force noise sigma", 0.0, 100.0),
     ParameterSpec("noise_torque", _NOISE.torque_sigma, "N m: its torque noise sigma", 0.0, 10.0),
     ParameterSpec("bias", _NOISE.bias.tolist(), "N, N m: the sensor's constant bias, which a tare removes",
-              -1000.0, 1000.0, sizes=(6,)),
+                  -1000.0, 1000.0, sizes=(6,)),
     ParameterSpec("seed", _NOISE.seed, "the sensor noise's seed", 0, 2 ** 31 - 1),
     ParameterSpec("filter_cutoff", LOWPASS_CUTOFF, "Hz: the online low-pass of /ft_sensor/wrench_filtered", 0.01, 400.0),
     ParameterSpec("command_timeout", 0.02, "s of wall time (realtime): an older command trips the safe hold",
-              1e-3, 10.0),
+                  1e-3, 10.0),
     ParameterSpec("lockstep_timeout", 5.0, "s of wall time (lockstep) a step waits for its command: then a fault",
-              0.01, 3600.0),
+                  0.01, 3600.0),
     ParameterSpec("safe_hold_damping", 2.0, "N m s/rad: the safe hold's joint damping", 0.0, 1000.0),
     ParameterSpec("monitor_decimation", 10, "steps per monitoring message (filtered wrench, tool pose, contact)",
-              1, 100_000),
+                  1, 100_000),
     ParameterSpec("timing_window", 10_000, "steps per /sim/timing report", 100, 10_000_000),
 )
 FEEDBACK_PERIOD = 0.1       # s of wall time between a demonstration goal's feedback messages
@@ -187,7 +187,7 @@ class SimBridge(Node):
         self._command_wall = 0.0
         self._controller_mode: int | None = None    # of the newest answer (supervisor's codes)
         self._index = {name: i for i, name in enumerate(self.robot.joints)}
-        self.watchdog = AnswerWatchdog(self.lockstep_timeout, STOP_POLL)     # lockstep's wait; realtime counts too
+        self.watchdog = AnswerWatchdog(self.lockstep_timeout, STOP_POLL)     # lockstep's wait, both modes' faults
         self._epoch = 0             # bumped by every service that replaces the world's state
         self._msgs = self._preallocate()
         if scheduled := apply_scheduling(self):
@@ -331,7 +331,7 @@ class SimBridge(Node):
                     if self._controller_answering():
                         tau = self._torques(self._command)
                     else:
-                        self.watchdog.faults += 1
+                        self.watchdog.fault()           # counted; realtime logs no fault per step
             if self._epoch != epoch:
                 continue            # a service reset the world while we waited: publish the new state first
             self.session.step(tau if tau is not None else self.session.safe_hold(self.damping))

@@ -72,14 +72,3 @@ def schema(cls: type) -> tuple[ParameterSpec, ...]:
     return tuple(ParameterSpec(name=f.name, **f.metadata["parameter"]) for f in dataclasses.fields(cls)
                  if "parameter" in f.metadata)
 
-
-def check_fields(obj: Any) -> None:
-    """Every field of a dataclass instance declared with `parameter` within its range."""
-    for p in schema(type(obj)):
-        value = getattr(obj, p.name)
-        p.check(value.tolist() if hasattr(value, "tolist") else value)
-
-
-def defaults(params: Sequence[ParameterSpec]) -> dict[str, Any]:
-    """name -> default."""
-    return {p.name: p.default for p in params}

@@ -64,7 +64,7 @@ setpoints of at most 0.05 mrad (1.6 mrad were the setpoints held, not extrapolat
 rad/s at 250 Hz), first setpoints exactly at the tool, the tool at most 7.5 mm past the setpoint along
 the desired force (the bowl in the world frame; seeds 0-2), setpoints at most 0.26 m/s,
 2.4 m/s^2, 0.39 rad/s and 6.3 rad/s^2 (the bowl), which the fastest tau allowed
-(task_executor.TAU_SCALE_RANGE, half the demonstrated time) doubles and quadruples.  A violation is a reason string; the supervisor then stops as for the force
+(execution.executor.TAU_SCALE_RANGE, half the demonstrated time) doubles and quadruples.  A violation is a reason string; the supervisor then stops as for the force
 limit (SAFETY_STOP: the stop above), and the DMP server ends the run with it.
 """
 from __future__ import annotations

@@ -6,7 +6,7 @@
     tau_f = J^T Omega(I - S) (Kf (F_d - F) + KI sum_{t - Dt}^{t} (F_d - F) dt)        (4)
 
 Lambda = (J M^-1 J^T)^-1, J# = M^-1 J^T Lambda.  C dq + g: Coriolis and gravity
-less Baxter's shoulder spring (robot_description.GravitySpring).  tau_0 is a low-gain joint PD
+less Baxter's shoulder spring (robot.description.GravitySpring).  tau_0 is a low-gain joint PD
 towards a posture.  The sum in eq. 4 is read as an integral over the last
 `integral_window` seconds (samples times dt): with the paper's KI = 70, a plain
 sum of 1 kHz samples would command tens of kN.
@@ -93,9 +93,6 @@ class HybridGains:
             raise ValueError(f"ies_beta must be in [0, 1], got {values['ies_beta']}")
         if values.get("integral_window", 1.0) <= 0.0:
             raise ValueError("integral_window must be positive")
-        specs = {p.name: p for p in schema(cls)}
-        for name, value in values.items():
-            specs[name].check(value.tolist() if isinstance(value, np.ndarray) else value)
         return cls(**values)
 
 
@@ -204,7 +201,7 @@ class HybridController:
     """eq. 1-4 on a Arm; keeps the windowed force integral between ticks.
 
     The reference: written for reading, in numpy.  The hosts run
-    control_kernel.CompiledHybridController, the same law in one compiled call,
+    control.kernel.CompiledHybridController, the same law in one compiled call,
     pinned to this one by tests/unit/control/test_kernel.py."""
 
     def __init__(self, arm: Arm, gains: HybridGains = HybridGains(), dt: float = 1e-3,

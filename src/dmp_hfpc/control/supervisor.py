@@ -106,7 +106,7 @@ _ZERO6 = np.zeros(6)
 def _turn(R_a, twist_a, accel_a, age_a, R_b, twist_b, accel_b, age_b):
     """|log3(R_a(age_a) R_b(age_b)^T)| (rad): the angle between two setpoints'
     orientations (3, 3), each moved on by its twist and accel (6,) over its age (s;
-    control_kernel.rotation_after).  Compiled: it runs at each new setpoint."""
+    control.kernel.rotation_after).  Compiled: it runs at each new setpoint."""
     Ra, Rb, rel = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
     rotation_after(R_a, twist_a, accel_a, age_a, Ra)
     rotation_after(R_b, twist_b, accel_b, age_b, Rb)

@@ -122,7 +122,7 @@ EXTENSION_PARAMETERS = (
     ParameterSpec("alpha_nc", ALPHA_NC, "1/s, eq. 13: its pull back to the demonstrated goal without contact", 0.0),
     ParameterSpec("epsilon", EPSILON, "m, eq. 14: how far the setpoint leads the tool into the surface", 0.0, 0.05),
     ParameterSpec("pi_ies_beta", FORCE_MODES["pi_ies"].ies_beta, "the PI+IES baseline's integral error scaling",
-              0.0, 1.0),
+                  0.0, 1.0),
     ParameterSpec("halting_dimensions", ["z"], "base axes that eq. 11 halts", choices=("x", "y", "z")),
 )
 EXTENSION_NAMES = tuple(p.name for p in EXTENSION_PARAMETERS)

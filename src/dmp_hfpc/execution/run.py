@@ -1,5 +1,5 @@
 """One execution of a learned task, whoever hosts it: the DMP server node on the ROS
-graph, or the in-process loop of the experiments (simulation.execute_task).
+graph, or the in-process loop of the experiments (loop.session.execute_task).
 
 A run is a state machine over the states of the arm (one `tick` per control step,
 1 kHz of sim time):

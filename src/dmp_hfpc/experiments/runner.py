@@ -9,7 +9,7 @@ sensor noise, start pose, table height and friction.
 Everything is read from config/controller.yaml, config/dmp_server.yaml and
 config/sim.yaml, the files the ROS nodes read (gains, the extensions' parameters,
 the setpoint rate and evaluation, the watchdog, the sensor's noise and bias), and
-the closed loop is simulation.execute_task: the run, the supervisor and the MuJoCo
+the closed loop is loop.session.execute_task: the run, the supervisor and the MuJoCo
 world the nodes host, on the same schedule, without the messages in between.
 """
 from __future__ import annotations

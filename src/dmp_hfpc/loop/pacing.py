@@ -83,7 +83,6 @@ class StepTimes:
         if window < 2:
             raise ValueError(f"a timing window needs at least 2 steps, got {window}")
         self.dt = dt
-        self.clock = clock
         self._periods = np.empty(window)
         self._n = 0
         self._last_step = clock()

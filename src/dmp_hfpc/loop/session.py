@@ -255,7 +255,7 @@ class SimSession:
 @dataclass
 class RunOutcome:
     recorder: ExecutionRecorder
-    status: str              # one of task_run.FINISHED
+    status: str              # one of execution.run.FINISHED
     message: str
 
 
@@ -301,7 +301,7 @@ def execute_task(session: SimSession, task: Task, extensions: Extensions | None 
     demonstrated start pose (plus goal_offset and start_offset (3,) m, base) or to
     start_joints (nq,) rad, hold it for hold_time s (the controller in hold; with
     tare, first 0.25 s more and a tare of the sensor), then one tick per physics step:
-    the run (task_run.TaskRun, as the DMP server hosts it) and the controller's
+    the run (execution.run.TaskRun, as the DMP server hosts it) and the controller's
     supervisor (supervisor.ControlSupervisor, as the controller node hosts it), each
     with its own arm model.  goal_offset also moves every goal.
 

@@ -10,7 +10,7 @@ w = -m g_s (so +m|g| along -g_s).  Pressing the sphere down onto a table with
 N newtons reads +N along the direction the tool pushes (downwards in base).
 
 `contact_wrench` removes the tool's weight (mass and centre of mass below the
-sensing plane, from robot_description.ToolSpec) and rotates into the base frame: the result
+sensing plane, from robot.description.ToolSpec) and rotates into the base frame: the result
 is the wrench the tool applies to the environment, base axes, the quantity the
 constraint frame, the contact classifier and the force controller work on.
 The tool's own inertia (shaft + sphere, ~0.1 kg) is neglected: at the paper's

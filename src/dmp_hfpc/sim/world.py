@@ -15,7 +15,7 @@ only); the tool's sphere collides with the scene.
 
 Tool.  At the description's sensor mount on the flange (Baxter's `right_hand_link`)
 sits the F/T sensor body (part of the wrist), and under its sensing plane the tool
-body: the steel shaft and the plastic sphere (robot_description.ToolSpec, the same
+body: the steel shaft and the plastic sphere (robot.description.ToolSpec, the same
 masses as the controller's model).  MuJoCo force and torque sensors on the site "ft_sensor" at the sensing
 plane measure what passes from the tool to the wrist; `sensor_reading` turns
 that into the convention of ft_sensor.py and adds noise and bias.

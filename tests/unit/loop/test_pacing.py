@@ -17,6 +17,16 @@ class FakeClock:
         return self.now
 
 
+def _spinner(clock: FakeClock):
+    """A host's spin that takes all the time it is given: (the times given, spin)."""
+    spins = []
+
+    def spin(left):
+        spins.append(left)
+        clock.now += left
+    return spins, spin
+
+
 class FakeCollector:
     def __init__(self, clock: FakeClock, due: bool = True, cost: float = 0.0) -> None:
         self.clock, self._due, self.cost, self.runs = clock, due, cost, []
@@ -32,11 +42,7 @@ class FakeCollector:
 def test_each_wait_ends_at_the_next_tick_with_the_host_spinning_in_between():
     clock = FakeClock()
     ticks = TickClock(DT, clock, gc_count=lambda: 0, gc_threshold=700)
-    spins = []
-
-    def spin(left):
-        spins.append(left)
-        clock.now += left                    # the host's callbacks took all the time left
+    spins, spin = _spinner(clock)                # the host's callbacks take all the time left
     start = clock.now
     for k in range(1, 6):
         clock.now += 0.0002                  # the step's own work
@@ -105,11 +111,7 @@ def test_the_lockstep_wait_ends_when_the_answer_comes_spinning_at_most_poll_at_a
     from dmp_hfpc.loop.pacing import AnswerWatchdog
     clock = FakeClock()
     watchdog = AnswerWatchdog(timeout=5.0, poll=0.1, clock=clock)
-    spins = []
-
-    def spin(left):
-        spins.append(left)
-        clock.now += left
+    spins, spin = _spinner(clock)
     start = clock.now
     watchdog.wait(lambda: clock.now - start >= 0.25, spin, lambda: True)    # the answer after 0.25 s
     assert spins == pytest.approx([0.1, 0.1, 0.1]) and watchdog.faults == 0
@@ -119,11 +121,7 @@ def test_the_lockstep_wait_gives_up_at_its_timeout_or_a_stop_and_faults_are_logg
     from dmp_hfpc.loop.pacing import LOG_PERIOD, AnswerWatchdog
     clock = FakeClock()
     watchdog = AnswerWatchdog(timeout=0.35, poll=0.1, clock=clock)
-    spins = []
-
-    def spin(left):
-        spins.append(left)
-        clock.now += left
+    spins, spin = _spinner(clock)
     watchdog.wait(lambda: False, spin, lambda: True)
     assert spins == pytest.approx([0.1, 0.1, 0.1, 0.05]) and clock.now == pytest.approx(100.35)
     spins.clear()
