@@ -4,6 +4,8 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
+import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -41,6 +43,43 @@ class NodeProcess:
                 self.proc.wait()
         self._log.close()
         return self.proc.returncode
+
+
+class TimedProcess:
+    """A client process whose output lines are kept with the monotonic time each was
+    read: when it *said* something, apart from how long its exit then took."""
+
+    def __init__(self, cmd: list[str]):
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                     start_new_session=True)   # a test can signal its group alone
+        self.pid = self.proc.pid
+        self.lines: list[tuple[float, str]] = []
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        for line in self.proc.stdout:
+            self.lines.append((time.monotonic(), line))
+
+    def poll(self) -> int | None:
+        return self.proc.poll()
+
+    def kill(self) -> None:
+        self.proc.kill()
+
+    @property
+    def returncode(self) -> int | None:
+        return self.proc.returncode
+
+    def communicate(self, timeout: float) -> tuple[str, None]:
+        """Wait for the exit (and the last line); all the output."""
+        self.proc.wait(timeout)
+        self._reader.join(timeout)
+        return "".join(line for _, line in self.lines), None
+
+    def said_at(self, text: str) -> float | None:
+        """The monotonic time the first line holding `text` was read, or None."""
+        return next((t for t, line in self.lines if text in line), None)
 
 
 @pytest.fixture

@@ -17,7 +17,7 @@ from rosbags.highlevel import AnyReader
 from dmp_hfpc.io.bag import BagWriter, make_typestore, reliable_qos
 from dmp_hfpc.experiments.runner import node_parameters
 
-from .conftest import NodeProcess, call
+from .conftest import NodeProcess, TimedProcess, call
 
 pytestmark = pytest.mark.graph
 
@@ -610,9 +610,7 @@ def _execute_cli_until_in_contact(node, states):
     ControllerStates) until the run is 4.2 s in: pressing on the sandpaper."""
     import rclpy
     from dmp_hfpc_msgs.msg import ControllerState
-    # Its own session: a test can send Ctrl-C's SIGINT to it (and to ros2 run's child) alone.
-    cli = subprocess.Popen(["ros2", "run", "dmp_hfpc_learning", "execute", "--task", TASK],
-                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    cli = TimedProcess(["ros2", "run", "dmp_hfpc_learning", "execute", "--task", TASK])
     end = time.monotonic() + 120.0
     while not any(s.mode == ControllerState.MODE_HYBRID for s in states[-50:]):
         if cli.poll() is not None or time.monotonic() > end:
@@ -666,13 +664,14 @@ def _restart(graph, node, name: str) -> None:
 
 def _exits_naming(cli, killed_at: float, who: str, answer: str | None = None) -> float:
     """The client's exit: code 3, naming `who` (or code 1 with the server's `answer`,
-    when the server saw it first); returns the s it took after killed_at."""
+    when the server saw it first); returns the s after killed_at until it said so (the
+    process's own teardown after that is not counted)."""
     out, _ = cli.communicate(timeout=30)
-    took = time.monotonic() - killed_at
     said = [line for line in out.splitlines() if line.startswith(("message:", "error:"))]
-    assert ((cli.returncode == 3 and f"{who} left the graph" in out)
-            or (answer is not None and cli.returncode == 1 and f"message: {answer}" in out)), (cli.returncode, said)
-    return took
+    if cli.returncode == 3 and f"{who} left the graph" in out:
+        return cli.said_at(f"{who} left the graph") - killed_at
+    assert answer is not None and cli.returncode == 1 and f"message: {answer}" in out, (cli.returncode, said)
+    return cli.said_at(f"message: {answer}") - killed_at
 
 
 @pytest.mark.timeout(ONE_RUN)
