@@ -17,7 +17,9 @@ between two processes costs about 110 us of CPU to publish and 110 us to take
 executor spin of 40-100 us; the loop's three messages per step cost more than
 the control law.  Consequences: the composed controller takes its setpoints from
 the composed server only, and services and timers run between steps (every
-LOCAL_SPIN_EVERY steps in lockstep, while waiting for the next tick in realtime).
+dmp_hfpc.loop.stepping.SPIN_EVERY steps in lockstep, while waiting for the next tick in
+realtime).  The nodes are the separate topology's, without the topic seams their own
+`main` adds.
 
 Parameters: pass each node's parameters file (`--params-file`, keyed by node
 name).  A `-p name:=value` on the command line goes to every node here that
@@ -34,6 +36,7 @@ import numpy as np
 from rclpy.experimental import EventsExecutor
 
 from dmp_hfpc.loop.session import SimState
+from dmp_hfpc.loop.stepping import InProcessAnswers
 from dmp_hfpc.loop.tick import TickOrder
 
 from dmp_hfpc_control.hybrid_controller_node import HybridControllerNode
@@ -44,15 +47,15 @@ from dmp_hfpc_sim.sim_bridge_node import SimBridge, serve
 
 def main(args: list[str] | None = None) -> None:
     init(args)
-    controller = HybridControllerNode(local=True)
-    server = DmpServer(local=True)
+    controller = HybridControllerNode()
+    server = DmpServer()
     order = TickOrder(server, controller)
 
     def answer(t_ns: int, state: SimState) -> tuple[np.ndarray, int]:
         result = order.answer(t_ns, state.positions, state.velocities, state.wrench)
         return result.tau, result.mode
 
-    sim = SimBridge(local_answer=answer)
+    sim = SimBridge(InProcessAnswers(answer))
     executor = EventsExecutor()
     executor.add_node(controller)
     executor.add_node(server)

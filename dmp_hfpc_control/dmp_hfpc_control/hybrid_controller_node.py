@@ -43,32 +43,34 @@ arrived for `state_timeout` s.
 from __future__ import annotations
 
 import time
+from typing import Callable
 
 import numpy as np
 import pinocchio as pin
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from dmp_hfpc.control.law import GAIN_NAMES, GAIN_PARAMETERS, SETPOINT_EVALUATIONS, HybridCommandSet, HybridGains
 from dmp_hfpc.control.envelope import ENVELOPE_NAMES, ENVELOPE_PARAMETERS, MotionEnvelope
 from dmp_hfpc.parameters import ParameterSpec
 from dmp_hfpc.robot.arm import Arm
 from dmp_hfpc.control.supervisor import COMMAND_TIMEOUT, HYBRID, SETTABLE_MODES, ControlSupervisor, TickResult
-from dmp_hfpc_msgs.msg import ControllerState, HybridCommand, JointEffortCommand
+from dmp_hfpc_msgs.msg import ControllerState, JointEffortCommand
 from dmp_hfpc_msgs.srv import SetControlMode
 from std_msgs.msg import Float64MultiArray
 from dmp_hfpc_ros.robot_parameter import declare_robot
-from dmp_hfpc_ros.command_gate import COMMAND_TOPIC, REPORT_PERIOD, CommandGate, command_topic
-from dmp_hfpc_ros.conversions import command_from_msg, decode, set_wrench, stamp_from_ns, stamp_ns
+from dmp_hfpc_ros.conversions import set_wrench, stamp_from_ns
 from dmp_hfpc_ros.liveliness import announcing
 from dmp_hfpc_ros.parameters import declare_parameters
-from dmp_hfpc_ros.pairing import STATE_INPUTS, StatePairing, subscribe_state_input
+from dmp_hfpc_ros.pairing import STATE_INPUTS
 from dmp_hfpc_ros.scheduling import apply_scheduling, declare_scheduling
 from dmp_hfpc_ros.service_guard import guarded
 from dmp_hfpc_ros.spinning import init, spin_events
 from dmp_hfpc_ros.workspace import follow_support_surface
+
+from dmp_hfpc_control.topic_inputs import ControllerTopics
 
 
 _ZERO6 = np.zeros(6)
@@ -91,21 +93,18 @@ PARAMETERS = (
                   choices=SETPOINT_EVALUATIONS),
     ParameterSpec("effort_command_topic", "", "also publish the torques as Float64MultiArray here ('' none)"),
 )
-DMP_SERVER_NODE = "dmp_server"          # the node whose commands on COMMAND_TOPIC are not foreign
 
 
 class HybridControllerNode(Node):
-    def __init__(self, local: bool = False) -> None:
-        """local: the node is composed with the simulator and the DMP server
-        (dmp_hfpc_bringup.loop), which hand it states (`answer_state`) and setpoints
-        (`set_setpoint`) in process; it then takes neither from topics."""
+    def __init__(self) -> None:
+        """States come by answer_state and setpoints by set_setpoint: composed, from the
+        simulator's loop (dmp_hfpc_bringup.loop); separate, from the topics that
+        ControllerTopics subscribes to (main)."""
         super().__init__("hybrid_controller")
         values = declare_parameters(self, PARAMETERS)
         self.robot = declare_robot(self)
         self.declare_parameter("effort_command_joints", list(self.robot.joints), ParameterDescriptor(
             description="the effort controller's joints, in its order (default: the arm's)", read_only=True))
-        if not local:                  # composed, the process is the simulator's to schedule
-            declare_scheduling(self)
         gains = HybridGains.from_parameters({n: values[n] for n in GAIN_NAMES})
         initial = values["initial_mode"]
         evaluation = values["setpoint_evaluation"]
@@ -122,38 +121,19 @@ class HybridControllerNode(Node):
         # With a liveliness lease: the DMP server and execute clients learn that this node left.
         self.pub_state = self.create_publisher(ControllerState, "/hybrid_controller/state", announcing(qos))
         self.sync = values["sync_setpoints"]
-        # Lockstep answers every state; realtime only the newest (a backlog of old states
-        # would answer the arm with torques for where it was).
-        state_qos = qos if self.sync else QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
-        if not local:
-            subscribe_state_input(self, values["state_input"], values["wrench_topic"], state_qos, self._on_reading,
-                                  self._on_state)
         self.create_service(SetControlMode, "/hybrid_controller/set_mode", guarded(self, self._on_set_mode))
         # On the steady clock: with use_sim_time a sim-time timer would stop with the simulator.
         self.create_timer(0.1, self._check_state_age, clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self._reading = np.zeros(6)               # the last finite reading
+        self.reading = np.zeros(6)               # the last finite reading
         self._state = ControllerState()
         self._effort = JointEffortCommand()
         self._effort.name = list(self.robot.joints)
-        self._index = None
         self._last_state_wall = None
         self._last_q = None
         self._stale_logged = False
         self._ticks = 0
-        self._bad_commands = 0                  # HybridCommands refused (logged: the first, then a count)
-        self._local = local
-        self._gate = CommandGate(None)          # the commands taken, and from where (_take_commands)
-        self._command_sub = None
-        self._foreign_publishers: set[str] = set()
-        self._take_commands(0 if initial == "hybrid" else None)
-        if not local:
-            self.create_timer(REPORT_PERIOD, self._check_command_publishers,
-                              clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.sync_timeout = values["sync_timeout"]
-        self._pairing = StatePairing()
-        self._waiting_since = None              # wall time the first waiting state came in
-        if not local and (scheduled := apply_scheduling(self)):
-            self.get_logger().info(f"process scheduling: {scheduled}")
+        self.initial_run_id = 0 if initial == "hybrid" else None     # whose commands are taken at start
+        self.mode_listeners: list[Callable[[int | None], None]] = []  # told each set_mode's run id (a seam's)
         self.get_logger().info(f"hybrid controller up, mode {initial}, Kf {gains.kf[2]}, KI {gains.ki[2]}, "
                                f"setpoints {evaluation}, " + ("in sync with the simulator's steps" if self.sync
                                                               else "answering at once"))
@@ -179,131 +159,24 @@ class HybridControllerNode(Node):
             self._effort_array.data = tau[self._effort_order].tolist()
             self.pub_effort_array.publish(self._effort_array)
 
-    def _keep_finite(self, reading: np.ndarray) -> np.ndarray:
+    def keep_finite(self, reading: np.ndarray) -> np.ndarray:
         """The reading, or the last finite one if it holds a NaN or inf (logged)."""
         if np.all(np.isfinite(reading)):
-            self._reading = reading
+            self.reading = reading
         else:
             self.get_logger().error("non-finite F/T reading ignored", throttle_duration_sec=1.0)
-        return self._reading
-
-    def _on_reading(self, stamp: int, reading: np.ndarray) -> None:
-        self._pairing.add_reading(stamp, self._keep_finite(reading))
-        self._answer_ready()
-
-    def _take_commands(self, run_id: int | None) -> None:
-        """Take the commands of run_id (None: of none) from its topic alone."""
-        if run_id == self._gate.run_id and (self._command_sub is not None or run_id is None or self._local):
-            return
-        self._gate = CommandGate(run_id)
-        if self._command_sub is not None:
-            self.destroy_subscription(self._command_sub)
-            self._command_sub = None
-        if run_id is not None and not self._local:
-            # Keep all: a run's setpoint is never pushed out of the history by another.
-            self._command_sub = self.create_subscription(
-                HybridCommand, command_topic(run_id), self._on_command,
-                QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE), raw=True)
-
-    def _check_command_publishers(self) -> None:
-        """Log the publishers on COMMAND_TOPIC other than the DMP server's when they come and
-        go, and whether their commands are taken (only with run id 0)."""
-        publishers = {f"{i.node_namespace.rstrip('/')}/{i.node_name}"
-                      for i in self.get_publishers_info_by_topic(COMMAND_TOPIC) if i.node_name != DMP_SERVER_NODE}
-        if publishers == self._foreign_publishers:
-            return
-        if publishers - self._foreign_publishers:
-            taken = ("taken: hybrid mode with run id 0" if self._gate.run_id == 0 else
-                     f"not taken: the controller takes {self._gate.describe()}, and does not subscribe to {COMMAND_TOPIC}")
-            self.get_logger().warning(f"publisher(s) on {COMMAND_TOPIC} besides the DMP server: "
-                                      f"{sorted(publishers)}; their commands are {taken}")
-        else:
-            self.get_logger().info(f"publisher(s) on {COMMAND_TOPIC} left: {sorted(self._foreign_publishers - publishers)}")
-        self._foreign_publishers = publishers
-
-    def _on_command(self, data: bytes) -> None:
-        if not self._gate.admit(data):
-            if said := self._gate.report():
-                self.get_logger().warning(said)
-            return
-        msg = decode(data, HybridCommand)
-        try:
-            cmd = command_from_msg(msg)
-        except ValueError as exc:
-            self._bad_commands += 1
-            if self._bad_commands == 1:
-                self.get_logger().error(f"bad HybridCommand ignored: {exc} (the first; the arm keeps the "
-                                        "last valid setpoint, or holds once it is command_timeout old)")
-            else:
-                self.get_logger().error(f"bad HybridCommand ignored: {exc} ({self._bad_commands} so far)",
-                                        throttle_duration_sec=1.0)
-            return
-        next_ns = stamp_ns(msg.next_stamp)
-        self.supervisor.set_command(cmd, stamp_ns(msg.header.stamp) * 1e-9, next_ns * 1e-9 if next_ns else None)
-        self._answer_ready()
+        return self.reading
 
     def set_setpoint(self, command: HybridCommandSet, t: float, next_time: float | None) -> None:
-        """In process (local): the setpoint stamped t (s), the next one due at next_time."""
+        """The setpoint stamped t (s), the next one due at next_time."""
         self.supervisor.set_command(command, t, next_time)
 
-    def _on_state(self, stamp: int, msg) -> None:
-        if not self.sync:
-            self._answer(msg, self._reading)
-            return
-        if self._pairing.waiting == 0:
-            self._waiting_since = time.monotonic()
-        self._pairing.add_state(stamp, msg)
-        self._answer_ready()
-
-    def _answer_ready(self) -> None:
-        """Answer, in order, each waiting state whose reading and (if due) setpoint are in."""
-        while (first := self._pairing.first_ready()) is not None:
-            stamp, msg, reading = first
-            if self.supervisor.setpoint_due(stamp * 1e-9):
-                return
-            self._pairing.pop_first()
-            self._answer(msg, self._reading if reading is None else reading)
-            self._waiting_since = time.monotonic() if self._pairing.waiting else None
-
-    def flush(self) -> None:
-        """The sync watchdog: a state waiting sync_timeout s (wall) for its reading or
-        setpoint is a fault: logged, the arm held, and the state answered."""
-        if self._waiting_since is None or time.monotonic() - self._waiting_since <= self.sync_timeout:
-            return
-        stamp, msg, reading = self._pairing.take_oldest(self._reading)
-        missing = ("its setpoint (is the DMP server running?)" if self.supervisor.setpoint_due(stamp * 1e-9)
-                   else "its F/T reading")
-        reason = f"watchdog fault: the state at t = {stamp * 1e-9:.3f} s waited {self.sync_timeout:.1f} s for {missing}"
-        self.get_logger().error(f"{reason}: holding the arm")
-        self.supervisor.fault(reason)
-        self._answer(msg, reading)
-        self._waiting_since = time.monotonic() if self._pairing.waiting else None
-        self._answer_ready()
-
-    def _joint_arrays(self, msg):
-        if self._index is None or len(self._index) != len(msg.name):
-            where = {n: i for i, n in enumerate(msg.name)}
-            if not all(n in where for n in self.robot.joints):
-                return None
-            self._index = [where[n] for n in self.robot.joints]
-        q = np.array(msg.position)[self._index]
-        dq = np.array(msg.velocity)[self._index] if len(msg.velocity) == len(msg.name) else np.zeros(len(q))
-        return q, dq
-
-    def _answer(self, msg, reading: np.ndarray) -> None:
-        """Answer the (decoded) joint state msg with torques."""
-        start = time.perf_counter()
-        arrays = self._joint_arrays(msg)
-        if arrays is None:
-            return
-        self._tick(stamp_ns(msg.header.stamp), *arrays, reading, start)
-
     def answer_state(self, t_ns: int, q: np.ndarray, dq: np.ndarray, reading: np.ndarray) -> TickResult:
-        """In process (local): the torques for the state stamped t_ns (ns) with joints q,
-        dq (nq,) in the robot's joint order and the raw F/T reading (6,), sensor axes."""
-        return self._tick(t_ns, q, dq, self._keep_finite(reading), time.perf_counter())
+        """The torques for the state stamped t_ns (ns) with joints q, dq (nq,) in the
+        robot's joint order and the raw F/T reading (6,), sensor axes."""
+        return self.tick(t_ns, q, dq, self.keep_finite(reading), time.perf_counter())
 
-    def _tick(self, t_ns: int, q: np.ndarray, dq: np.ndarray, reading: np.ndarray, start: float) -> TickResult:
+    def tick(self, t_ns: int, q: np.ndarray, dq: np.ndarray, reading: np.ndarray, start: float) -> TickResult:
         self._last_state_wall, self._last_q, self._stale_logged = time.monotonic(), q, False
         result = self.supervisor.tick_sensed(t_ns * 1e-9, q, dq, reading)
         stamp = stamp_from_ns(t_ns)
@@ -386,16 +259,23 @@ class HybridControllerNode(Node):
             response.success, response.message = False, f"set_mode refused: {exc}"
             return response
         response.success, response.message = True, f"mode {name}"
-        self._take_commands(int(request.run_id) if request.run_id or int(request.mode) == HYBRID else None)
         self.get_logger().info(response.message)
-        self._answer_ready()             # a state waiting for a setpoint may not need one now
+        run_id = int(request.run_id) if request.run_id or int(request.mode) == HYBRID else None
+        for listener in self.mode_listeners:
+            listener(run_id)
         return response
 
 
 def main(args: list[str] | None = None) -> None:
     init(args)
     node = HybridControllerNode()
-    spin_events(node, period=0.001, each=node.flush)
+    declare_scheduling(node)                 # composed, the process is the simulator's to schedule
+    values = {n: node.get_parameter(n).value for n in ("state_input", "wrench_topic", "sync_timeout")}
+    topics = ControllerTopics(node, values["state_input"], values["wrench_topic"], node.sync, values["sync_timeout"],
+                              node.initial_run_id)
+    if scheduled := apply_scheduling(node):
+        node.get_logger().info(f"process scheduling: {scheduled}")
+    spin_events(node, period=0.001, each=topics.check)
 
 
 if __name__ == "__main__":

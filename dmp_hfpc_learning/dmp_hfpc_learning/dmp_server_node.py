@@ -62,15 +62,16 @@ from dmp_hfpc_msgs.action import ExecuteTask as ExecuteTaskAction
 from dmp_hfpc_msgs.msg import ControllerState, ExecutionMetrics, HybridCommand, PhaseInfo
 from dmp_hfpc_msgs.srv import ExecuteTask, LearnTask, ListTasks, SetControlMode
 from dmp_hfpc_ros.command_gate import COMMAND_TOPIC, command_topic
-from dmp_hfpc_ros.conversions import (PHASE_TYPE_CODES, decode, fill_command, stamp_from_ns, stamp_from_seconds,
-                                      stamp_ns)
-from dmp_hfpc_ros.liveliness import LEASE, Watch, announcing
+from dmp_hfpc_ros.conversions import PHASE_TYPE_CODES, fill_command, stamp_from_ns, stamp_from_seconds
+from dmp_hfpc_ros.liveliness import LEASE, announcing
 from dmp_hfpc_ros.parameters import declare_parameters
-from dmp_hfpc_ros.pairing import STATE_INPUTS, StatePairing, subscribe_state_input
+from dmp_hfpc_ros.pairing import STATE_INPUTS
 from dmp_hfpc_ros.robot_parameter import declare_robot
 from dmp_hfpc_ros.service_guard import Answers
 from dmp_hfpc_ros.spinning import STOP_POLL, init, running, spin_events
 from dmp_hfpc_ros.workspace import follow_support_surface
+
+from dmp_hfpc_learning.topic_inputs import InProcessSeam, ServerTopics
 
 
 def learn_from_bag(bag_path: str, name: str, params: DMPParameters, wrench_topic: str,
@@ -114,7 +115,6 @@ def check_task(task, tau_scale: float, name: str, robot: RobotDescription | None
 
 PARENT_POLL = 0.2        # s between the worker's looks at whether its server still lives
 MATCH_TIMEOUT = 10.0     # s of wall time an execute waits for the controller's command subscription
-CONTROLLER_NODE = "hybrid_controller"   # whose subscription a run's setpoints need (a recorder's may come first)
 
 
 def new_run_id() -> int:
@@ -188,29 +188,20 @@ PARAMETERS = (
 class DmpServer(Node):
     """The 1 kHz half: ticks the active run and publishes its setpoints."""
 
-    def __init__(self, local: bool = False) -> None:
-        """local: composed with the simulator and the controller (dmp_hfpc_bringup.loop),
-        which hand it each state (`tick_state`, which returns the new setpoint for the
-        controller) and the controller's mode (`controller_mode`) in process
-        (dmp_hfpc.loop.tick.TickOrder)."""
+    def __init__(self) -> None:
+        """Each state comes by tick_state, which returns the new setpoint for the controller,
+        and the controller's mode by controller_mode: composed, from the simulator's loop
+        (dmp_hfpc.loop.tick.TickOrder); separate, from the topics ServerTopics subscribes
+        to (main), which also publishes each run's setpoints."""
         super().__init__("dmp_server")
         declare_parameters(self, PARAMETERS)
         self.cpus = os.sched_getaffinity(0)      # before a composed loop pins the process
         self.task_dir = Path(str(self.get_parameter("task_dir").value))
         self.log_dir = Path(str(self.get_parameter("log_dir").value))
         qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-        self._controller_watch: Watch | None = None       # composed: the controller lives and dies with us
         # With a liveliness lease: execute clients learn that this node left.
         self.pub = self.create_publisher(HybridCommand, COMMAND_TOPIC, announcing(qos))
-        if not local:
-            subscribe_state_input(self, str(self.get_parameter("state_input").value),
-                                  str(self.get_parameter("wrench_topic").value), qos, self._on_reading,
-                                  self._on_state)
-            # Its states, with the liveliness lease: a run learns that the controller left.
-            self._controller_watch = Watch(self._controller_left)
-            self.create_subscription(ControllerState, "/hybrid_controller/state", self._on_controller,
-                                     announcing(qos), raw=True, event_callbacks=self._controller_watch.event_callbacks)
-        self._local = local
+        self.seam = InProcessSeam()               # setpoint topics and the controller's watch (ServerTopics)
         self.mode_client = self.create_client(SetControlMode, "/hybrid_controller/set_mode")
         self.lock = threading.Lock()
         self.run: Run | None = None
@@ -219,13 +210,10 @@ class DmpServer(Node):
         self.robot = declare_robot(self)
         self.arm = Arm(self.robot)
         self.latest_time = 0.0                    # s, the newest state's stamp
-        self._latest_joints = None                # the newest state's JointState (topics) or q (nq,) (in process)
+        self._latest_q = None                     # the newest state's joints (nq,), None: lacking the arm's
         self.support = None                       # the support surface's corners (3,), (3,), base, m; None: unknown
         follow_support_surface(self, lambda lower, upper, _: setattr(self, "support", (lower, upper)))
-        self._pairing = StatePairing()
-        self._index = None
         self._msg = HybridCommand()
-        self._run_pub = None                      # the newest run's setpoint publisher (run_publisher)
 
     def param(self, name: str):
         return self.get_parameter(name).value
@@ -233,44 +221,11 @@ class DmpServer(Node):
     def extensions(self, mode: str, halting: list[str]) -> Extensions:
         return configured_extensions(mode, {n: self.param(n) for n in EXTENSION_NAMES}, halting)
 
-    def controller_gone(self) -> bool:
-        """The controller's liveliness lapsed and no controller came back: DDS still
-        lists its services for the participant's lease (~20 s), and a call to them
-        would wait out its timeout."""
-        return self._controller_watch is not None and self._controller_watch.lost
-
-    def run_publisher(self, run_id: int):
-        """The publisher of run_id's setpoints, on the run's own topic (command_topic), the
-        only one the controller takes them from; None in process (local).  The
-        previous run's is destroyed here, long after its last tick."""
-        if self._run_pub is not None:
-            self.destroy_publisher(self._run_pub)
-            self._run_pub = None
-        if not self._local:
-            self._run_pub = self.create_publisher(HybridCommand, command_topic(run_id), QoSProfile(
-                depth=100, reliability=ReliabilityPolicy.RELIABLE))
-        return self._run_pub
-
-    def setpoints_matched(self, pub, timeout: float = MATCH_TIMEOUT) -> bool:
-        """Wait (up to timeout s of wall time) until the controller's command subscription
-        has matched the run's setpoint publisher pub: a setpoint published before that is
-        lost, and in lockstep the controller then waits for it until its watchdog fires.
-        In process (pub None) there is nothing to match."""
-        if pub is None:
-            return True
-        end = time.monotonic() + timeout
-        while not (pub.get_subscription_count() and any(
-                info.node_name == CONTROLLER_NODE for info in self.get_subscriptions_info_by_topic(pub.topic_name))):
-            if time.monotonic() > end:
-                return False
-            time.sleep(0.01)
-        return True
-
     def set_mode(self, mode: int, start_time: float = 0.0, wait: float = 5.0, run_id: int = 0) -> tuple[bool, str]:
         """Ask the controller for a mode (from start_time, s of sim time), taking from now
         the commands of run_id (0 in a mode other than hybrid: none); safe to call from
         the services thread."""
-        if self.controller_gone():
+        if self.seam.controller_gone():
             return False, f"the hybrid controller left the graph (no liveliness for {LEASE:.1f} s)"
         if not self.mode_client.wait_for_service(timeout_sec=wait):
             return False, "the hybrid controller's set_mode service is not available"
@@ -283,19 +238,6 @@ class DmpServer(Node):
         return bool(result.success), result.message
 
     # -- 1 kHz path -------------------------------------------------------------------------------
-
-    def _on_reading(self, stamp: int, reading: np.ndarray) -> None:
-        self._pairing.add_reading(stamp, reading)
-        self._tick_ready()
-
-    def _on_controller(self, data: bytes) -> None:
-        msg = decode(data, ControllerState)
-        run = self.run
-        # Under load the queue can hold states from before this run (an earlier run in
-        # hybrid mode, then a reset's gravity compensation), which would abort it.
-        if run is not None and (run.first_tick is None or stamp_ns(msg.state_stamp) * 1e-9 < run.first_tick):
-            return
-        self.controller_mode(msg.mode, msg.safety_reason)
 
     def controller_mode(self, mode: int, safety_reason: str) -> None:
         """The controller's mode (ControllerState.MODE_*): a safety stop, or leaving
@@ -311,52 +253,30 @@ class DmpServer(Node):
             self._finish(run, "aborted", f"aborted: the controller left hybrid mode for "
                                          f"{MODE_NAMES.get(mode, mode)} during the run (set_mode)")
 
-    def _controller_left(self) -> None:
+    def controller_left(self) -> None:
         run = self.run
         if run is not None and not run.task_run.finished:
             self._finish(run, "aborted", f"aborted: the hybrid controller left the graph (no liveliness for "
                                          f"{LEASE:.1f} s: its process died?)")
 
-    def _on_state(self, stamp: int, msg) -> None:
-        self._pairing.add_state(stamp, msg)
-        self._tick_ready()
-
-    def _tick_ready(self) -> None:
-        while (first := self._pairing.first_ready()) is not None:
-            self._pairing.pop_first()
-            stamp, msg, reading = first
-            self.latest_time = stamp * 1e-9
-            self._latest_joints = msg
-            run = self.run
-            if reading is not None and run is not None and not run.task_run.finished and self.latest_time >= run.start:
-                if self._index is None or len(self._index) != len(msg.name):
-                    try:
-                        self._index = [list(msg.name).index(n) for n in self.robot.joints]
-                    except ValueError:
-                        self._finish(run, "error", "joint states lack the right-arm joints")
-                        return
-                self._tick(run, stamp, np.array(msg.position)[self._index], reading)
-
-    def tick_state(self, t_ns: int, q: np.ndarray, reading: np.ndarray) -> Handoff | None:
-        """In process (local): the state stamped t_ns (ns), joints q (nq,) in the robot's joint
-        order, raw F/T reading (6,), sensor axes; the run's new setpoint for the controller."""
+    def tick_state(self, t_ns: int, q: np.ndarray | None, reading: np.ndarray | None) -> Handoff | None:
+        """The state stamped t_ns (ns): joints q (nq,) in the robot's joint order (None: the
+        state lacks the arm's joints), the raw F/T reading (6,), sensor axes (None: none
+        yet); the run's new setpoint for the controller, or None."""
         self.latest_time = t_ns * 1e-9
-        self._latest_joints = q
+        self._latest_q = q
         run = self.run
-        if run is not None and not run.task_run.finished and self.latest_time >= run.start:
-            return self._tick(run, t_ns, q, reading)
-        return None
+        if run is None or run.task_run.finished or self.latest_time < run.start:
+            return None
+        if q is None:
+            self._finish(run, "error", f"joint states lack the arm's joints {list(self.robot.joints)}")
+            return None
+        return None if reading is None else self._tick(run, t_ns, q, reading)
 
     def latest_q(self) -> np.ndarray | None:
         """The newest state's joints (nq,) rad in the robot's order, or None before one (or
         when it lacks the robot's joints)."""
-        joints = self._latest_joints
-        if joints is None or isinstance(joints, np.ndarray):
-            return None if joints is None else joints.copy()
-        names = list(joints.name)
-        if not all(n in names for n in self.robot.joints):
-            return None
-        return np.array([joints.position[names.index(n)] for n in self.robot.joints], float)
+        return None if self._latest_q is None else self._latest_q.copy()
 
     def _tick(self, run: Run, stamp: int, q: np.ndarray, reading: np.ndarray) -> Handoff | None:
         """One tick of the run for the state stamped `stamp` (ns); its new setpoint (the
@@ -588,7 +508,7 @@ class DmpServices(Node):
             run_id = new_run_id()                   # the controller takes only this run's commands
             s._msg.run_id = run_id
             # It ticks once the controller takes its commands.
-            run = Run(task_run, threading.Event(), math.inf, pub=s.run_publisher(run_id))
+            run = Run(task_run, threading.Event(), math.inf, pub=s.seam.run_publisher(run_id))
             s.run = run
         limit = task_run.limit
         try:
@@ -596,7 +516,7 @@ class DmpServices(Node):
             # topic), its subscription matched, then its ticks, then hybrid mode: the
             # first hybrid tick waits for a setpoint, which the run has sent by then.
             ok, message = s.set_mode(ControllerState.MODE_HOLD, run_id=run_id)
-            if ok and not s.setpoints_matched(run.pub):
+            if ok and not s.seam.setpoints_matched(run.pub, MATCH_TIMEOUT):
                 response.success, response.message = False, (
                     f"execute refused: the hybrid controller did not subscribe to {command_topic(run_id)} (waited "
                     f"{MATCH_TIMEOUT:.0f} s)")
@@ -616,7 +536,7 @@ class DmpServices(Node):
                     s._finish(run, "timeout", "no joint states arrived: is the simulator running?")
                 elif feedback is not None and (progress := task_run.progress()) is not None:
                     feedback(progress)
-            if running() and not s.controller_gone():   # at shutdown it may be gone already
+            if running() and not s.seam.controller_gone():   # at shutdown it may be gone already
                 s.set_mode(ControllerState.MODE_HOLD)      # run id 0 in hold: commands of none taken
             response.success = task_run.status == "done"
             response.message = task_run.message
@@ -693,6 +613,7 @@ def start_services(server: DmpServer):
 def main(args: list[str] | None = None) -> None:
     init(args)
     server = DmpServer()
+    ServerTopics(server, str(server.param("state_input")), str(server.param("wrench_topic")))
     spin_events(server, on_exit=start_services(server))
 
 

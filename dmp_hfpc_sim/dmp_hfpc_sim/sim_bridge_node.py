@@ -36,7 +36,7 @@ Modes (parameter `mode`):
   subscription keeps only that one); a command that arrived more than
   `command_timeout` s (wall) ago, or answers a state more than `command_timeout`
   s (sim) old, trips the watchdog into the safe hold.
-Composed with the controller (a `local_answer`, dmp_hfpc_bringup.loop), each
+Composed with the controller (an InProcessAnswers, dmp_hfpc_bringup.loop), each
 state is answered by a call in process and the effort topic is not taken:
 lockstep then steps at once, realtime at the next tick of wall time.
 """
@@ -63,6 +63,7 @@ from std_srvs.srv import Trigger
 from dmp_hfpc.sim.demonstrator import DemoScript
 from dmp_hfpc.sim.sensor_noise import SensorNoise
 from dmp_hfpc.loop.pacing import AnswerWatchdog, StepTimes, StepTiming, TickClock
+from dmp_hfpc.loop.stepping import Answers, SimLoop, TopicAnswers, Waits
 from dmp_hfpc.loop.session import START_POSES, SimSession
 from dmp_hfpc.control.supervisor import GRAVITY_COMPENSATION, HYBRID, MODE_NAMES
 from dmp_hfpc.parameters import ParameterSpec
@@ -81,9 +82,7 @@ from dmp_hfpc_ros.service_guard import guarded
 from dmp_hfpc_ros.spinning import STOP_POLL, GcPauses, init, running
 
 MODES = ("lockstep", "realtime")
-# Composed (a local controller answers in process), lockstep: the executor is spun
-# once every this many steps, for services and timers (a spin costs ~100 us here).
-LOCAL_SPIN_EVERY = 10
+COMMAND_TOPIC = "/hybrid_controller/effort_command"
 PUBLISH_DEPTH = 1000        # messages of history per published topic (1 s at 1 kHz)
 _SCENE, _NOISE = SceneConfig(), SensorNoise()
 # The node's parameters (config/sim.yaml), declared once; the defaults are the core's.
@@ -127,12 +126,11 @@ class DemonstrationGoal:
 
 
 class SimBridge(Node):
-    def __init__(self, local_answer=None) -> None:
-        """local_answer: composed with the controller (dmp_hfpc_bringup.loop), a callable
-        (step stamp ns, SimState) -> (torques (nq,), the controller's mode) that answers
-        each state in process; the effort topic is then not taken."""
+    def __init__(self, answers: Answers | None = None) -> None:
+        """answers: who answers each state (dmp_hfpc.loop.stepping): by default the
+        controller's commands on the effort topic (TopicAnswers, subscribed here); composed
+        (dmp_hfpc_bringup.loop), an InProcessAnswers calling the tick order."""
         super().__init__("sim_bridge")
-        self.local_answer = local_answer
         declare_parameters(self, PARAMETERS)
         declare_scheduling(self)
         self.mode = self._param("mode")
@@ -167,12 +165,9 @@ class SimBridge(Node):
         # With a liveliness lease: a demonstration's client learns that the simulator left.
         self.pub_workspace = self.create_publisher(Workspace, "/sim/workspace", announcing(QoSProfile(
             depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)))
-        self.command_topic = "/hybrid_controller/effort_command"
-        # Lockstep takes every command in order; realtime only the newest: a backlog of
-        # old ones would drive the arm with torques for where it was.
-        if local_answer is None:
-            command_qos = qos if self.mode == "lockstep" else QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
-            self.create_subscription(JointEffortCommand, self.command_topic, self._on_command, command_qos, raw=True)
+        self._index = {name: i for i, name in enumerate(self.robot.joints)}
+        self.watchdog = AnswerWatchdog(self.lockstep_timeout, STOP_POLL)     # lockstep's wait, both modes' faults
+        self.answers = answers if answers is not None else self._subscribe_commands(qos)
         self.create_service(ResetScene, "/sim/reset_scene", guarded(self, self._on_reset))
         self.create_service(RunDemonstration, "/sim/run_demonstration", guarded(self, self._on_demo))
         self.create_service(Trigger, "/ft_sensor/tare", guarded(self, self._on_tare))
@@ -183,11 +178,6 @@ class SimBridge(Node):
         # [goal handle, Future of (how it ended, when), start s, duration s, last feedback (wall s)]
         self._demo_goal: DemonstrationGoal | None = None
 
-        self._command = None            # the newest JointEffortCommand, decoded
-        self._command_wall = 0.0
-        self._controller_mode: int | None = None    # of the newest answer (supervisor's codes)
-        self._index = {name: i for i, name in enumerate(self.robot.joints)}
-        self.watchdog = AnswerWatchdog(self.lockstep_timeout, STOP_POLL)     # lockstep's wait, both modes' faults
         self._epoch = 0             # bumped by every service that replaces the world's state
         self._msgs = self._preallocate()
         if scheduled := apply_scheduling(self):
@@ -223,13 +213,27 @@ class SimBridge(Node):
 
     # -- commands ---------------------------------------------------------------------------------
 
-    def _on_command(self, data: bytes) -> None:
-        self._command = decode(data, JointEffortCommand)
-        self._command_wall = time.monotonic()
-        self._controller_mode = int(self._command.mode)
+    def _subscribe_commands(self, qos: QoSProfile) -> TopicAnswers:
+        """The separate topology's seam: the controller's commands on COMMAND_TOPIC.  Lockstep
+        takes every command in order; realtime only the newest (a backlog of old ones would
+        drive the arm with torques for where it was)."""
+        answers = TopicAnswers(self.mode == "realtime", self.command_timeout, self.watchdog,
+                               lambda: self.count_publishers(COMMAND_TOPIC), self._log, COMMAND_TOPIC)
+        n = len(self.robot.joints)
 
-    def _torques(self, msg) -> np.ndarray | None:
-        return None if msg is None else efforts_in_order(msg.name, msg.effort, self._index, len(self.robot.joints))
+        def on_command(data: bytes) -> None:
+            msg = decode(data, JointEffortCommand)
+            answers.receive(stamp_ns(msg.state_stamp), efforts_in_order(msg.name, msg.effort, self._index, n),
+                            int(msg.mode), time.monotonic())
+        command_qos = qos if self.mode == "lockstep" else QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+        self.create_subscription(JointEffortCommand, COMMAND_TOPIC, on_command, command_qos, raw=True)
+        return answers
+
+    def _log(self, level: str, text: str) -> None:
+        getattr(self.get_logger(), level)(text)
+
+    def _controller_answering(self) -> bool:
+        return self.answers.answering(time.monotonic(), self.session.world.time)
 
     # -- the loop ---------------------------------------------------------------------------------
 
@@ -277,73 +281,21 @@ class SimBridge(Node):
         return stamp_ns(stamp)
 
     def run(self, executor, collector: GcPauses) -> None:
-        """The simulation loop, on the calling thread; callbacks (commands, services)
-        run inside executor.spin_once between steps, so no locking is needed.  The
-        garbage collector runs between steps: in realtime mode while waiting for the
-        tick (dmp_hfpc.loop.pacing.TickClock), else after the step."""
-        def spin(timeout: float) -> None:
-            executor.spin_once(timeout_sec=timeout)
+        """The simulation loop (dmp_hfpc.loop.stepping.SimLoop), on the calling thread;
+        callbacks (commands, services) run inside executor.spin_once between steps, so no
+        locking is needed.  The garbage collector runs between steps: in realtime mode
+        while waiting for the tick, else after the step."""
+        waits = Waits(self.mode == "realtime", TickClock(self.dt), lambda timeout: executor.spin_once(timeout_sec=timeout), collector, running)
+        SimLoop(self.session, self.answers, waits, publish=self._publish,
+                safe_hold=lambda: self.session.safe_hold(self.damping), epoch=lambda: self._epoch,
+                after_step=self._after_step,
+                times=StepTimes(self.timing_window, self.dt, sim_start=self.session.world.time),
+                on_timing=self._report_timing, on_rtf=lambda rtf: self.pub_rtf.publish(Float64(data=rtf)),
+                collect_each_step=self.mode == "lockstep").run()
 
-        ticks = TickClock(self.dt)
-        times = StepTimes(self.timing_window, self.dt, sim_start=self.session.world.time)
-        graph_checked = 0.0
-        controlled = False
-        while running():
-            now = time.monotonic()
-            if self.local_answer is None and now - graph_checked > 0.2:   # a graph query is too slow for every step
-                was, controlled = controlled, self.count_publishers(self.command_topic) > 0
-                graph_checked = now
-                if not controlled:
-                    self._command = None            # a controller that comes (back) is awaited afresh
-                if controlled != was:
-                    self.get_logger().info(f"{self.command_topic} has " + (
-                        ("a publisher: stepping in lockstep with it" if self.mode == "lockstep" else
-                         "a publisher: stepping at real time with its newest command") if controlled else
-                        "no publisher: holding the arm at real time"))
-            state = self.session.state()
-            step_ns = self._publish(state)
-            epoch = self._epoch
-            tau = None
-            if self.local_answer is not None:
-                # Composed: the controller answers this state now, in process; lockstep
-                # then steps at once, realtime at the next tick of wall time.
-                tau, self._controller_mode = self.local_answer(step_ns, state)
-                if self.mode == "realtime":
-                    ticks.wait(spin, collector)
-                elif self._steps % LOCAL_SPIN_EVERY == 0:
-                    spin(0.0)
-            # Lockstep waits once the controller has answered a state: until then its
-            # subscription may not have matched, and the state would never reach it.
-            elif self.mode == "lockstep" and controlled and self._command is not None:
-                self.watchdog.wait(lambda: self._answers(step_ns), spin, running)
-                if not running():
-                    break
-                tau = self._torques(self._command) if self._answers(step_ns) else None
-                if tau is None and self.watchdog.fault():
-                    self.get_logger().error(
-                        f"watchdog fault: no valid command answered the state at t = {step_ns * 1e-9:.3f} s "
-                        f"within {self.lockstep_timeout} s (is the controller running?): safe hold "
-                        f"({self.watchdog.faults} faults so far)")
-            else:
-                # realtime, or lockstep with nobody controlling: 1 kHz of wall time.
-                ticks.wait(spin, collector)
-                if self.mode == "realtime" and self._command is not None:
-                    if self._controller_answering():
-                        tau = self._torques(self._command)
-                    else:
-                        self.watchdog.fault()           # counted; realtime logs no fault per step
-            if self._epoch != epoch:
-                continue            # a service reset the world while we waited: publish the new state first
-            self.session.step(tau if tau is not None else self.session.safe_hold(self.damping))
-            if self._demo_goal is not None:
-                self._watch_demonstration()
-            if self.mode == "lockstep":
-                collector.collect()
-            now = time.monotonic()
-            if timing := times.step(now):
-                self._report_timing(timing)
-            if (rtf := times.real_time_factor(now, self.session.world.time)) is not None:
-                self.pub_rtf.publish(Float64(data=rtf))
+    def _after_step(self) -> None:
+        if self._demo_goal is not None:
+            self._watch_demonstration()
 
     def _report_timing(self, timing: StepTiming) -> None:
         """Publish [p50, p99, max] of the step period (s, wall) and the late steps per 10,000."""
@@ -352,9 +304,6 @@ class SimBridge(Node):
         if self.mode == "realtime":
             self.get_logger().info(f"step period p50 {stats[0] * 1e6:.0f} us, p99 {stats[1] * 1e6:.0f} us, "
                                    f"max {stats[2] * 1e6:.0f} us, {timing.late_per_10k:.0f} missed per 10k steps")
-
-    def _answers(self, step_ns: int) -> bool:
-        return self._command is not None and stamp_ns(self._command.state_stamp) == step_ns
 
     # -- services ---------------------------------------------------------------------------------
 
@@ -368,7 +317,7 @@ class SimBridge(Node):
                 changes["surface"] = request.surface
             if request.table_height:
                 changes["table_height"] = float(request.table_height)
-            if self._controller_answering() and self._controller_mode == HYBRID:
+            if self._controller_answering() and self.answers.mode == HYBRID:
                 raise ValueError("the controller is in hybrid mode: an execute's run (or another setpoint stream) "
                                  "drives the arm, and a reset would teleport the arm under its setpoints; let the "
                                  "run end, or set the mode to hold, first")
@@ -388,19 +337,6 @@ class SimBridge(Node):
                             + (f"joints {list(np.round(joints, 3))}" if joints is not None else f"start pose {pose}"))
         self.get_logger().info(response.message)
         return response
-
-    def _controller_answering(self) -> bool:
-        """Whether the arm is driven by a controller's commands (not the safe hold): in
-        realtime, whether the newest command came at most command_timeout s (wall) ago
-        and answers a state at most command_timeout s (sim) old."""
-        if self.local_answer is not None:
-            return True
-        if self._command is None:
-            return False
-        if self.mode == "lockstep":
-            return True
-        state_age = self.session.world.time - stamp_ns(self._command.state_stamp) * 1e-9
-        return time.monotonic() - self._command_wall <= self.command_timeout and state_age <= self.command_timeout
 
     def _on_demo(self, request: RunDemonstration.Request, response: RunDemonstration.Response):
         try:
@@ -424,8 +360,8 @@ class SimBridge(Node):
             raise ValueError("no controller is answering the arm's states yet, so the safe hold "
                              "holds the arm; start the hybrid controller in gravity compensation "
                              "and call again once its commands arrive")
-        if self._controller_mode != GRAVITY_COMPENSATION:
-            raise ValueError(f"the controller is in {MODE_NAMES.get(self._controller_mode, self._controller_mode)} "
+        if self.answers.mode != GRAVITY_COMPENSATION:
+            raise ValueError(f"the controller is in {MODE_NAMES.get(self.answers.mode, self.answers.mode)} "
                              "mode, which would resist the demonstrator's hand (and in hybrid mode an execute's "
                              "run drives the arm); set the mode to gravity_compensation first")
         length = float(self.session.start_demonstration(task, duration))

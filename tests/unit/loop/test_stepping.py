@@ -1,0 +1,164 @@
+"""The simulator's step loop and its two kinds of answers (loop/stepping.py), on a fake
+session and a fake clock: no MuJoCo, no ROS."""
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from dmp_hfpc.loop.pacing import AnswerWatchdog, StepTimes, TickClock
+from dmp_hfpc.loop.stepping import SPIN_EVERY, InProcessAnswers, SimLoop, TopicAnswers, Waits
+
+DT = 1e-3
+HOLD = np.full(2, -1.0)              # the safe hold's torques: told apart from any answer
+
+
+class FakeClock:
+    def __init__(self) -> None:
+        self.now = 50.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+class FakeSession:
+    """Steps sim time by DT and keeps the torques of each step."""
+
+    def __init__(self) -> None:
+        self.world = SimpleNamespace(time=0.0)
+        self.taus: list[np.ndarray] = []
+
+    def state(self):
+        return SimpleNamespace(time=self.world.time)
+
+    def step(self, tau) -> None:
+        self.taus.append(np.array(tau))
+        self.world.time = round(self.world.time + DT, 9)
+
+
+class NoCollector:
+    def due(self) -> bool:
+        return False
+
+    def collect(self) -> None:
+        pass
+
+
+def _ns(t: float) -> int:
+    return round(t * 1e9)
+
+
+def _loop(answers, steps: int, realtime: bool = False, on_spin=None, epoch=lambda: 0, clock=None):
+    """A SimLoop over a FakeSession for `steps` steps; on_spin(left, session, clock) runs in
+    each spin (the host's callbacks: commands, services).  (session, spins, clock)."""
+    clock, session, spins = clock or FakeClock(), FakeSession(), []
+
+    def spin(left: float) -> None:
+        spins.append(left)
+        clock.now += left
+        if on_spin is not None:
+            on_spin(left, session, clock)
+    waits = Waits(realtime, TickClock(DT, clock=clock), spin, NoCollector(), lambda: len(session.taus) < steps)
+    SimLoop(session, answers, waits, publish=lambda s: _ns(s.time), safe_hold=lambda: HOLD, epoch=epoch,
+            after_step=lambda: None, times=StepTimes(100, DT, clock=clock), on_timing=lambda t: None,
+            on_rtf=lambda r: None, collect_each_step=not realtime).run()
+    return session, spins, clock
+
+
+def test_in_process_answers_step_each_state_with_its_answer_and_spin_every_few_steps():
+    answered = []
+
+    def answer(t_ns, state):
+        answered.append(t_ns)
+        return np.array([t_ns * 1e-9, 1.0]), 3
+    answers = InProcessAnswers(answer)
+    session, spins, _ = _loop(answers, 25)
+    assert answered == [_ns(k * DT) for k in range(25)]                 # each state once, in order
+    assert [tau[0] for tau in session.taus] == pytest.approx([k * DT for k in range(25)])
+    assert spins == [0.0] * len(range(0, 25, SPIN_EVERY)) and answers.mode == 3
+
+
+def test_in_process_answers_in_realtime_wait_for_each_tick():
+    session, spins, clock = _loop(InProcessAnswers(lambda t, s: (np.zeros(2), 0)), 10, realtime=True)
+    assert len(session.taus) == 10 and clock.now == pytest.approx(50.0 + 10 * DT)
+
+
+def test_a_reset_while_waiting_publishes_the_new_state_before_any_step():
+    epoch = [0]
+
+    def answer(t_ns, state):
+        if t_ns == _ns(2 * DT) and epoch[0] == 0:
+            epoch[0] += 1              # a service replaced the world while this state was answered
+        return np.ones(2), 0
+    session, _, _ = _loop(InProcessAnswers(answer), 4, epoch=lambda: epoch[0])
+    assert len(session.taus) == 4 and session.world.time == pytest.approx(4 * DT)
+
+
+def test_topic_answers_in_lockstep_step_with_the_command_that_answers_each_state():
+    clock = FakeClock()
+    answers = TopicAnswers(False, 0.02, AnswerWatchdog(5.0, 0.1, clock=clock), lambda: 1,
+                           lambda level, text: None, "/effort")
+
+    def controller(left, session, c):    # answers the newest state within the spin
+        answers.receive(_ns(session.world.time), np.array([session.world.time, 2.0]), 4, c.now)
+    answers.receive(_ns(0.0), np.array([0.0, 2.0]), 4, clock.now)        # the first answer came
+    session, _, _ = _loop(answers, 20, on_spin=controller)
+    assert [tau[0] for tau in session.taus] == pytest.approx([k * DT for k in range(20)])
+    assert answers.mode == 4 and answers.watchdog.faults == 0
+
+
+def test_topic_answers_in_lockstep_hold_safely_and_log_once_when_the_controller_stops_answering():
+    logs, box = [], {}
+    watchdog = AnswerWatchdog(0.3, 0.1, clock=lambda: box["clock"].now)
+    answers = TopicAnswers(False, 0.02, watchdog, lambda: 1, lambda level, text: logs.append((level, text)), "/effort")
+
+    def controller(left, session, clock):      # answers the states before 5 ms, then goes quiet
+        if session.world.time < 5 * DT - 1e-12:
+            answers.receive(_ns(session.world.time), np.zeros(2), 4, clock.now)
+    answers.receive(_ns(0.0), np.zeros(2), 4, 0.0)
+    box["clock"] = FakeClock()
+    session, _, _ = _loop(answers, 8, on_spin=controller, clock=box["clock"])
+    held = [np.array_equal(tau, HOLD) for tau in session.taus]
+    assert held == [False] * 5 + [True] * 3            # answered, then the safe hold
+    assert watchdog.faults == 3
+    errors = [text for level, text in logs if level == "error"]
+    assert len(errors) == 1 and "t = 0.005 s" in errors[0] and "safe hold" in errors[0]   # once per LOG_PERIOD
+
+
+def test_topic_answers_in_realtime_take_the_newest_command_only_while_it_is_fresh():
+    clock = FakeClock()
+    answers = TopicAnswers(True, 0.02, AnswerWatchdog(5.0, 0.1, clock=clock), lambda: 1, lambda *a: None, "/effort")
+    state = SimpleNamespace(time=1.0)
+    waits = Waits(True, TickClock(DT, clock=clock), lambda left: setattr(clock, "now", clock.now + left),
+                  NoCollector(), lambda: True)
+    answers.poll(clock.now)
+    assert answers.answer(_ns(1.0), state, waits) is None                  # nothing came yet
+    answers.receive(_ns(0.999), np.array([7.0, 7.0]), 4, clock.now)
+    assert answers.answer(_ns(1.0), state, waits) == pytest.approx([7.0, 7.0])
+    clock.now += 0.05                                                         # the controller went quiet
+    assert answers.answer(_ns(1.0), state, waits) is None and answers.watchdog.faults == 1
+    assert not answers.answering(clock.now, 1.0)
+    answers.receive(_ns(0.95), np.ones(2), 4, clock.now)                     # fresh, but for a state 50 ms old
+    assert answers.answer(_ns(1.0), state, waits) is None and answers.watchdog.faults == 2
+
+
+def test_topic_answers_hold_at_real_time_while_nobody_publishes_and_say_when_that_changes():
+    clock, logs, count = FakeClock(), [], [0]
+    answers = TopicAnswers(False, 0.02, AnswerWatchdog(5.0, 0.1, clock=clock), lambda: count[0],
+                           lambda level, text: logs.append(text), "/effort")
+    state = SimpleNamespace(time=0.0)
+    waits = Waits(False, TickClock(DT, clock=clock), lambda left: setattr(clock, "now", clock.now + left),
+                  NoCollector(), lambda: True)
+    answers.poll(clock.now)
+    start = clock.now
+    assert answers.answer(0, state, waits) is None and clock.now == pytest.approx(start + DT)   # a tick's wait
+    assert logs == [] and not answers.answering(clock.now, 0.0)
+    count[0] = 1
+    answers.poll(clock.now + 1.0)
+    assert logs == ["/effort has a publisher: stepping in lockstep with it"]
+    count[0] = 0
+    answers.receive(0, np.zeros(2), 4, clock.now)
+    answers.poll(clock.now + 2.0)
+    assert logs[-1] == "/effort has no publisher: holding the arm at real time"
+    assert not answers.answering(clock.now, 0.0)          # a controller that comes back is awaited afresh
