@@ -20,7 +20,7 @@ from dmp_hfpc.learning.contact import BREAKING_CONTACT, IN_CONTACT, MAKING_CONTA
 from dmp_hfpc.control.law import HybridCommandSet
 from dmp_hfpc.execution.metrics import command_from_values
 from dmp_hfpc.execution.executor import Setpoint
-from dmp_hfpc_msgs.msg import HybridCommand
+from dmp_hfpc_msgs.msg import ExecutionMetrics, HybridCommand, PhaseInfo
 
 # The core's phase types as HybridCommand.phase_type (PhaseInfo.type uses the same numbers).
 PHASE_TYPE_CODES = {MAKING_CONTACT: HybridCommand.PHASE_MAKING_CONTACT, IN_CONTACT: HybridCommand.PHASE_IN_CONTACT,
@@ -145,3 +145,25 @@ def efforts_in_order(names, efforts, index: dict[str, int], n: int) -> np.ndarra
             return None
         tau[i] = effort
     return tau
+
+
+def phase_infos(task) -> list[PhaseInfo]:
+    """A learned task's phases (dmp_hfpc.learning.task.Task) as LearnTask's PhaseInfos."""
+    out = []
+    for p in task.phases:
+        info = PhaseInfo(name=p.name, type=PHASE_TYPE_CODES[p.type], start_time=p.start_time, end_time=p.end_time,
+                         samples=p.samples)
+        for key in ("position_rmse", "orientation_rmse", "frame_rmse", "force_rmse"):
+            setattr(info, key, float(p.fit_rmse.get(key, 0.0)))
+        out.append(info)
+    return out
+
+
+def metrics_msg(m: dict, status: str) -> ExecutionMetrics:
+    """A run's metrics (dmp_hfpc.execution.metrics.metrics) as a message; NaN (not measured) as -1."""
+    return ExecutionMetrics(
+        position_error_rms=m["pose_error_rms"], position_error_max=m["pose_error_max"],
+        orientation_error_rms=m["orientation_error_rms"], orientation_error_max=m["orientation_error_max"],
+        force_error_rms=np.nan_to_num(m["force_error_rms"], nan=-1.0), peak_impact_force=m["peak_impact_force"],
+        steady_state_force_error=np.nan_to_num(m["steady_state_force_error"], nan=-1.0),
+        contact_losses=m["contact_losses"], safety_stop=status == "safety_stop", duration=m["duration"])

@@ -16,7 +16,7 @@ scene's support surface, at start-up and after each reset_scene, for the control
 workspace box.
 Subscribes /hybrid_controller/effort_command (dmp_hfpc_msgs/JointEffortCommand).
 Action: /sim/demonstrate (dmp_hfpc_msgs/action/RunDemonstration), the primary way to
-  demonstrate: it ends when the demonstration does, with feedback every FEEDBACK_PERIOD s
+  demonstrate (dmp_hfpc_sim.demonstrate_action): it ends when the demonstration does, with feedback every FEEDBACK_PERIOD s
   of wall time, and a cancel lets go of the arm.  One at a time; while it runs the
   run_demonstration service is refused, and a reset_scene ends it (aborted).
 Services: /sim/reset_scene (ResetScene), /sim/run_demonstration (RunDemonstration: starts
@@ -43,18 +43,13 @@ lockstep then steps at once, realtime at the next tick of wall time.
 from __future__ import annotations
 
 import time
-import traceback
-from dataclasses import dataclass
 
 import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseStamped, WrenchStamped
-from rclpy.action import ActionServer, CancelResponse
-from rclpy.action.server import ServerGoalHandle
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
@@ -69,7 +64,6 @@ from dmp_hfpc.control.supervisor import GRAVITY_COMPENSATION, HYBRID, MODE_NAMES
 from dmp_hfpc.parameters import ParameterSpec
 from dmp_hfpc.robot.ft_sensor import LOWPASS_CUTOFF
 from dmp_hfpc.sim.world import SCENES, SURFACES, TIMESTEP, SceneConfig
-from dmp_hfpc_msgs.action import RunDemonstration as RunDemonstrationAction
 from dmp_hfpc_msgs.msg import ArmState, JointEffortCommand, Workspace
 from dmp_hfpc_msgs.srv import ResetScene, RunDemonstration
 from dmp_hfpc_ros.robot_parameter import declare_robot
@@ -80,6 +74,8 @@ from dmp_hfpc_ros.pairing import ARM_STATE_TOPIC
 from dmp_hfpc_ros.scheduling import apply_scheduling, declare_scheduling
 from dmp_hfpc_ros.service_guard import guarded
 from dmp_hfpc_ros.spinning import STOP_POLL, GcPauses, init, running
+
+from dmp_hfpc_sim.demonstrate_action import DemonstrateAction
 
 MODES = ("lockstep", "realtime")
 COMMAND_TOPIC = "/hybrid_controller/effort_command"
@@ -111,20 +107,6 @@ PARAMETERS = (
                   1, 100_000),
     ParameterSpec("timing_window", 10_000, "steps per /sim/timing report", 100, 10_000_000),
 )
-FEEDBACK_PERIOD = 0.1       # s of wall time between a demonstration goal's feedback messages
-
-
-@dataclass
-class DemonstrationGoal:
-    """A running /sim/demonstrate goal."""
-
-    handle: ServerGoalHandle
-    ended: Future                       # set to (how it ended, s of sim time) by _watch_demonstration
-    start: float                        # s, sim
-    duration: float                     # s of sim time
-    last_feedback: float = 0.0          # s, monotonic
-
-
 class SimBridge(Node):
     def __init__(self, answers: Answers | None = None) -> None:
         """answers: who answers each state (dmp_hfpc.loop.stepping): by default the
@@ -171,12 +153,7 @@ class SimBridge(Node):
         self.create_service(ResetScene, "/sim/reset_scene", guarded(self, self._on_reset))
         self.create_service(RunDemonstration, "/sim/run_demonstration", guarded(self, self._on_demo))
         self.create_service(Trigger, "/ft_sensor/tare", guarded(self, self._on_tare))
-        # Its execute callback is a coroutine: it waits for the loop (_watch_demonstration)
-        # without holding the one thread that steps the world.
-        self.demonstrate = ActionServer(self, RunDemonstrationAction, "/sim/demonstrate", self._on_demonstrate,
-                                        cancel_callback=lambda _: CancelResponse.ACCEPT)
-        # [goal handle, Future of (how it ended, when), start s, duration s, last feedback (wall s)]
-        self._demo_goal: DemonstrationGoal | None = None
+        self.demonstrate = DemonstrateAction(self, self._start_demonstration)
 
         self._epoch = 0             # bumped by every service that replaces the world's state
         self._msgs = self._preallocate()
@@ -294,8 +271,7 @@ class SimBridge(Node):
                 collect_each_step=self.mode == "lockstep").run()
 
     def _after_step(self) -> None:
-        if self._demo_goal is not None:
-            self._watch_demonstration()
+        self.demonstrate.watch(self.session, self.dt)
 
     def _report_timing(self, timing: StepTiming) -> None:
         """Publish [p50, p99, max] of the step period (s, wall) and the late steps per 10,000."""
@@ -340,7 +316,7 @@ class SimBridge(Node):
 
     def _on_demo(self, request: RunDemonstration.Request, response: RunDemonstration.Response):
         try:
-            if self._demo_goal is not None:
+            if self.demonstrate.goal is not None:
                 raise ValueError("a demonstration goal (/sim/demonstrate) is running: cancel it or let it end")
             response.duration, start = self._start_demonstration(request.task, float(request.duration))
             response.start = stamp_from_seconds(start)
@@ -367,73 +343,6 @@ class SimBridge(Node):
         length = float(self.session.start_demonstration(task, duration))
         self._replaced()
         return length, self.session.world.time
-
-    async def _on_demonstrate(self, goal_handle):
-        """The demonstrate action, its unforeseen errors answered (as guarded() does for
-        the services): raised out of an action's coroutine, they would end the loop."""
-        try:
-            return await self._demonstrate(goal_handle)
-        except Exception as exc:  # noqa: BLE001 - the point is to catch everything
-            self.get_logger().error(f"demonstrate failed:\n{traceback.format_exc()}")
-            if goal_handle.is_active:
-                goal_handle.abort()
-            return RunDemonstrationAction.Result(
-                success=False, message=f"internal error in demonstrate: {type(exc).__name__}: {exc}")
-
-    async def _demonstrate(self, goal_handle):
-        """Start, then wait (a coroutine, resumed by the loop's _watch_demonstration) for
-        the demonstration's end, a cancel or a reset."""
-        result = RunDemonstrationAction.Result()
-        request = goal_handle.request
-        try:
-            if self._demo_goal is not None:
-                raise ValueError("another demonstration goal is running: cancel it or let it end")
-            result.duration, start = self._start_demonstration(request.task, float(request.duration))
-        except ValueError as exc:
-            result.success, result.message = False, f"demonstrate refused: {exc}"
-            goal_handle.abort()
-            return result
-        result.start = stamp_from_seconds(start)
-        ended = Future()
-        self._demo_goal = DemonstrationGoal(goal_handle, ended, start, result.duration)
-        try:
-            how, at = await ended
-        finally:
-            self._demo_goal = None
-        result.end = stamp_from_seconds(at)
-        held = f"{at - start:.2f} s of the {result.duration:.2f} s"
-        if how == "cancelled":
-            result.message = f"cancelled: the demonstrator let go of the arm after {held}"
-            goal_handle.canceled()
-        elif how == "done":
-            result.success = True
-            result.message = f"demonstrated {request.task!r}: {result.duration:.2f} s of sim time"
-            goal_handle.succeed()
-        else:
-            result.message = f"aborted: the demonstration ended after {held} ({how})"
-            goal_handle.abort()
-        self.get_logger().info(f"demonstrate {request.task!r}: {result.message}")
-        return result
-
-    def _watch_demonstration(self) -> None:
-        """After each step while a demonstration goal runs: end it (done, cancelled, or
-        replaced by a reset) or send its feedback."""
-        goal = self._demo_goal
-        if goal.ended.done():
-            return
-        now = self.session.world.time
-        elapsed = self.session.demonstration_elapsed()
-        if goal.handle.is_cancel_requested:
-            self.session.stop_demonstration()
-            goal.ended.set_result(("cancelled", now))
-        elif elapsed is None:
-            # The session lets go once the script's time is over; before it, a reset did.
-            finished = now - goal.start >= goal.duration - 1.5 * self.dt
-            goal.ended.set_result(("done" if finished else "the scene was reset (reset_scene)", now))
-        elif time.monotonic() - goal.last_feedback >= FEEDBACK_PERIOD:
-            goal.last_feedback = time.monotonic()
-            goal.handle.publish_feedback(RunDemonstrationAction.Feedback(
-                stamp=stamp_from_seconds(now), elapsed=elapsed, duration=goal.duration))
 
     def _replaced(self) -> None:
         """The state was replaced mid-step: move the clock on one step so that no command

@@ -583,7 +583,7 @@ def test_the_execute_action_gives_feedback_refuses_a_second_goal_and_cancel_hold
         # The server sees the cancel at its next feedback poll (FEEDBACK_PERIOD s of wall
         # time, less of sim time: the graph runs below real time), the controller then
         # extrapolates the last setpoint for command_timeout, and the hold brakes (50 ms).
-        from dmp_hfpc_learning.dmp_server_node import FEEDBACK_PERIOD
+        from dmp_hfpc.execution.hosted import FEEDBACK_PERIOD
         command_timeout = node_parameters("controller.yaml", "hybrid_controller")["command_timeout"]
         stop = speed * (FEEDBACK_PERIOD + command_timeout + 0.05) + 0.002
         assert np.linalg.norm(p - p[0], axis=1).max() < stop, (speed, stop)

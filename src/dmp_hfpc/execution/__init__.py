@@ -1,4 +1,4 @@
-"""Execution: a learned task's phases stepped as setpoints (executor), the run, its metrics and the plausibility check of its rollout."""
+"""Execution: a learned task's phases stepped as setpoints (executor), the run, its metrics, the plausibility check of its rollout, and a run hosted by a server (the execute sequence)."""
 from dmp_hfpc.execution.executor import (SELECTION_DONE, GOAL_REACHED, FREE_GOAL_REACHED, HALTING_MODES,
     SELECTION_MODES, FRAME_MODES, AXES, WORLD_FRAME, Extensions, FORCE_MODES, force_mode,
     EXTENSION_PARAMETERS, EXTENSION_NAMES, configured_extensions, Setpoint, TAU_SCALE_RANGE, tau_scale_for, TaskExecutor)
@@ -8,6 +8,7 @@ from dmp_hfpc.execution.plausibility import (DT, ImplausibleTask, Reach, arm_rea
     check_plausible)
 from dmp_hfpc.execution.run import (SETPOINT_RATE, SETTLE_TIME, TIMEOUT_FACTOR, FINISHED, to_ns,
     COMMAND_WIDTH, RunLog, replay, write_log, RunProgress, TaskRun)
+from dmp_hfpc.execution.hosted import FEEDBACK_PERIOD, CANCELLED, HostedRun, ModeSwitch, drive
 
 __all__ = [
     'SELECTION_DONE', 'GOAL_REACHED', 'FREE_GOAL_REACHED', 'HALTING_MODES', 'SELECTION_MODES',
@@ -17,5 +18,5 @@ __all__ = [
     'command_from_setpoint', 'LOG_COLUMNS', 'ExecutionRecorder', 'position_errors', 'metrics', 'DT',
     'ImplausibleTask', 'Reach', 'arm_reach', 'phase_violation', 'check_plausible', 'SETPOINT_RATE',
     'SETTLE_TIME', 'TIMEOUT_FACTOR', 'FINISHED', 'to_ns', 'COMMAND_WIDTH', 'RunLog', 'replay',
-    'write_log', 'RunProgress', 'TaskRun',
+    'write_log', 'RunProgress', 'TaskRun', 'FEEDBACK_PERIOD', 'CANCELLED', 'HostedRun', 'ModeSwitch', 'drive',
 ]
