@@ -195,7 +195,7 @@ class SimBridge(Node):
         takes every command in order; realtime only the newest (a backlog of old ones would
         drive the arm with torques for where it was)."""
         answers = TopicAnswers(self.mode == "realtime", self.command_timeout, self.watchdog,
-                               lambda: self.count_publishers(COMMAND_TOPIC), self._log, COMMAND_TOPIC)
+                               lambda: self.count_publishers(COMMAND_TOPIC), self.get_logger(), COMMAND_TOPIC)
         n = len(self.robot.joints)
 
         def on_command(data: bytes) -> None:
@@ -205,9 +205,6 @@ class SimBridge(Node):
         command_qos = qos if self.mode == "lockstep" else QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
         self.create_subscription(JointEffortCommand, COMMAND_TOPIC, on_command, command_qos, raw=True)
         return answers
-
-    def _log(self, level: str, text: str) -> None:
-        getattr(self.get_logger(), level)(text)
 
     def _controller_answering(self) -> bool:
         return self.answers.answering(time.monotonic(), self.session.world.time)

@@ -78,13 +78,18 @@ class InProcessAnswers:
         return True
 
 
+class Logger(Protocol):
+    def info(self, text: str) -> object: ...
+    def error(self, text: str) -> object: ...
+
+
 class TopicAnswers:
     """Separate: the controller's commands, handed in by the host's subscription
     (`receive`).  publishers() counts the topic's publishers (looked at every
-    DISCOVERY_PERIOD s); log(level, text) is the host's logger."""
+    DISCOVERY_PERIOD s); log is the host's logger."""
 
     def __init__(self, realtime: bool, command_timeout: float, watchdog: AnswerWatchdog,
-                 publishers: Callable[[], int], log: Callable[[str, str], None], topic: str,
+                 publishers: Callable[[], int], log: Logger, topic: str,
                  discovery_period: float = DISCOVERY_PERIOD) -> None:
         self.realtime = realtime
         self.command_timeout = command_timeout       # s, wall and sim (realtime): an older command trips the hold
@@ -112,7 +117,7 @@ class TopicAnswers:
         if not self.controlled:
             self._stamp_ns = None                    # a controller that comes (back) is awaited afresh
         if self.controlled != was:
-            self._log("info", f"{self.topic} has " + (
+            self._log.info(f"{self.topic} has " + (
                 ("a publisher: stepping at real time with its newest command" if self.realtime else
                  "a publisher: stepping in lockstep with it") if self.controlled else
                 "no publisher: holding the arm at real time"))
@@ -129,7 +134,7 @@ class TopicAnswers:
                 return None
             tau = self._tau if self._answers(step_ns) else None
             if tau is None and self.watchdog.fault():
-                self._log("error", f"watchdog fault: no valid command answered the state at t = {step_ns * 1e-9:.3f} s "
+                self._log.error(f"watchdog fault: no valid command answered the state at t = {step_ns * 1e-9:.3f} s "
                                    f"within {self.watchdog.timeout} s (is the controller running?): safe hold "
                                    f"({self.watchdog.faults} faults so far)")
             return tau

@@ -45,6 +45,19 @@ class NoCollector:
         pass
 
 
+class Log:
+    """A host's logger: (level, text) of each line."""
+
+    def __init__(self) -> None:
+        self.lines: list[tuple[str, str]] = []
+
+    def info(self, text: str) -> None:
+        self.lines.append(("info", text))
+
+    def error(self, text: str) -> None:
+        self.lines.append(("error", text))
+
+
 def _ns(t: float) -> int:
     return round(t * 1e9)
 
@@ -97,8 +110,7 @@ def test_a_reset_while_waiting_publishes_the_new_state_before_any_step():
 
 def test_topic_answers_in_lockstep_step_with_the_command_that_answers_each_state():
     clock = FakeClock()
-    answers = TopicAnswers(False, 0.02, AnswerWatchdog(5.0, 0.1, clock=clock), lambda: 1,
-                           lambda level, text: None, "/effort")
+    answers = TopicAnswers(False, 0.02, AnswerWatchdog(5.0, 0.1, clock=clock), lambda: 1, Log(), "/effort")
 
     def controller(left, session, c):    # answers the newest state within the spin
         answers.receive(_ns(session.world.time), np.array([session.world.time, 2.0]), 4, c.now)
@@ -109,9 +121,9 @@ def test_topic_answers_in_lockstep_step_with_the_command_that_answers_each_state
 
 
 def test_topic_answers_in_lockstep_hold_safely_and_log_once_when_the_controller_stops_answering():
-    logs, box = [], {}
+    log, box = Log(), {}
     watchdog = AnswerWatchdog(0.3, 0.1, clock=lambda: box["clock"].now)
-    answers = TopicAnswers(False, 0.02, watchdog, lambda: 1, lambda level, text: logs.append((level, text)), "/effort")
+    answers = TopicAnswers(False, 0.02, watchdog, lambda: 1, log, "/effort")
 
     def controller(left, session, clock):      # answers the states before 5 ms, then goes quiet
         if session.world.time < 5 * DT - 1e-12:
@@ -122,13 +134,13 @@ def test_topic_answers_in_lockstep_hold_safely_and_log_once_when_the_controller_
     held = [np.array_equal(tau, HOLD) for tau in session.taus]
     assert held == [False] * 5 + [True] * 3            # answered, then the safe hold
     assert watchdog.faults == 3
-    errors = [text for level, text in logs if level == "error"]
+    errors = [text for level, text in log.lines if level == "error"]
     assert len(errors) == 1 and "t = 0.005 s" in errors[0] and "safe hold" in errors[0]   # once per LOG_PERIOD
 
 
 def test_topic_answers_in_realtime_take_the_newest_command_only_while_it_is_fresh():
     clock = FakeClock()
-    answers = TopicAnswers(True, 0.02, AnswerWatchdog(5.0, 0.1, clock=clock), lambda: 1, lambda *a: None, "/effort")
+    answers = TopicAnswers(True, 0.02, AnswerWatchdog(5.0, 0.1, clock=clock), lambda: 1, Log(), "/effort")
     state = SimpleNamespace(time=1.0)
     waits = Waits(True, TickClock(DT, clock=clock), lambda left: setattr(clock, "now", clock.now + left),
                   NoCollector(), lambda: True)
@@ -144,9 +156,9 @@ def test_topic_answers_in_realtime_take_the_newest_command_only_while_it_is_fres
 
 
 def test_topic_answers_hold_at_real_time_while_nobody_publishes_and_say_when_that_changes():
-    clock, logs, count = FakeClock(), [], [0]
-    answers = TopicAnswers(False, 0.02, AnswerWatchdog(5.0, 0.1, clock=clock), lambda: count[0],
-                           lambda level, text: logs.append(text), "/effort")
+    clock, log, count = FakeClock(), Log(), [0]
+    answers = TopicAnswers(False, 0.02, AnswerWatchdog(5.0, 0.1, clock=clock), lambda: count[0], log, "/effort")
+    logs = log.lines
     state = SimpleNamespace(time=0.0)
     waits = Waits(False, TickClock(DT, clock=clock), lambda left: setattr(clock, "now", clock.now + left),
                   NoCollector(), lambda: True)
@@ -156,9 +168,9 @@ def test_topic_answers_hold_at_real_time_while_nobody_publishes_and_say_when_tha
     assert logs == [] and not answers.answering(clock.now, 0.0)
     count[0] = 1
     answers.poll(clock.now + 1.0)
-    assert logs == ["/effort has a publisher: stepping in lockstep with it"]
+    assert logs == [("info", "/effort has a publisher: stepping in lockstep with it")]
     count[0] = 0
     answers.receive(0, np.zeros(2), 4, clock.now)
     answers.poll(clock.now + 2.0)
-    assert logs[-1] == "/effort has no publisher: holding the arm at real time"
+    assert logs[-1] == ("info", "/effort has no publisher: holding the arm at real time")
     assert not answers.answering(clock.now, 0.0)          # a controller that comes back is awaited afresh
