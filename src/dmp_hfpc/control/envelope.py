@@ -69,44 +69,40 @@ limit (SAFETY_STOP: the stop above), and the DMP server ends the run with it.
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from dmp_hfpc.parameters import parameter, schema
+from dmp_hfpc.parameters import check_fields, parameter, schema
 
 
 @dataclass(frozen=True)
 class MotionEnvelope:
     max_position_error: float = parameter(0.05,
-                                          "m: the position-controlled setpoint's largest distance from the tool", 0.0)
-    max_setpoint_step: float = parameter(0.005, "m: the setpoint's largest move per tick (5 m/s at 1 kHz)", 0.0)
-    max_tool_speed: float = parameter(0.5, "m/s: the tool's largest linear speed", 0.0)
-    max_tool_angular_speed: float = parameter(2.0, "rad/s: the tool's largest angular speed", 0.0)
+                                          "m: the position-controlled setpoint's largest distance from the tool", 0.0, open_low=True)
+    max_setpoint_step: float = parameter(0.005, "m: the setpoint's largest move per tick (5 m/s at 1 kHz)", 0.0, open_low=True)
+    max_tool_speed: float = parameter(0.5, "m/s: the tool's largest linear speed", 0.0, open_low=True)
+    max_tool_angular_speed: float = parameter(2.0, "rad/s: the tool's largest angular speed", 0.0, open_low=True)
     max_joint_speed_ratio: float = parameter(1.0,
-                                             "each joint's largest speed, as a fraction of its velocity limit", 0.0)
-    stop_damping: float = parameter(400.0, "N m s/rad: the safety stop's joint damping", 0.0)
-    stop_stiffness: float = parameter(100.0, "N m/rad: the safety stop's joint stiffness, once at rest", 0.0)
-    stop_rest_speed: float = parameter(0.01, "rad/s: below it the stopped arm counts as at rest", 0.0)
+                                             "each joint's largest speed, as a fraction of its velocity limit", 0.0, open_low=True)
+    stop_damping: float = parameter(400.0, "N m s/rad: the safety stop's joint damping", 0.0, open_low=True)
+    stop_stiffness: float = parameter(100.0, "N m/rad: the safety stop's joint stiffness, once at rest", 0.0, open_low=True)
+    stop_rest_speed: float = parameter(0.01, "rad/s: below it the stopped arm counts as at rest", 0.0, open_low=True)
     max_force_overtravel: float = parameter(0.02,
-                                            "m: how far the tool may pass the setpoint along the desired force", 0.0)
-    workspace_margin: float = parameter(0.05, "m: the workspace box beyond the support surface's edges (x, y)", 0.0)
-    workspace_depth: float = parameter(0.02, "m: the workspace box below the support surface", 0.0)
-    workspace_height: float = parameter(0.6, "m: the workspace box above the support surface", 0.0)
-    max_setpoint_angular_step: float = parameter(0.01, "rad: a new setpoint's largest orientation jump", 0.0)
-    max_setpoint_speed: float = parameter(0.6, "m/s: the setpoint's largest feedforward speed", 0.0)
-    max_setpoint_acceleration: float = parameter(20.0, "m/s^2: the setpoint's largest feedforward acceleration", 0.0)
-    max_setpoint_angular_speed: float = parameter(2.0, "rad/s: the setpoint's largest feedforward angular speed", 0.0)
+                                            "m: how far the tool may pass the setpoint along the desired force", 0.0, open_low=True)
+    workspace_margin: float = parameter(0.05, "m: the workspace box beyond the support surface's edges (x, y)", 0.0, open_low=True)
+    workspace_depth: float = parameter(0.02, "m: the workspace box below the support surface", 0.0, open_low=True)
+    workspace_height: float = parameter(0.6, "m: the workspace box above the support surface", 0.0, open_low=True)
+    max_setpoint_angular_step: float = parameter(0.01, "rad: a new setpoint's largest orientation jump", 0.0, open_low=True)
+    max_setpoint_speed: float = parameter(0.6, "m/s: the setpoint's largest feedforward speed", 0.0, open_low=True)
+    max_setpoint_acceleration: float = parameter(20.0, "m/s^2: the setpoint's largest feedforward acceleration", 0.0, open_low=True)
+    max_setpoint_angular_speed: float = parameter(2.0, "rad/s: the setpoint's largest feedforward angular speed", 0.0, open_low=True)
     max_setpoint_angular_acceleration: float = parameter(50.0,
-                                                         "rad/s^2: the setpoint's largest feedforward angular acceleration", 0.0)
+                                                         "rad/s^2: the setpoint's largest feedforward angular acceleration", 0.0, open_low=True)
 
     def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            value = getattr(self, f.name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ValueError(f"{f.name} must be a finite positive number, got {value!r}")
+        check_fields(self)           # every limit a finite positive number
 
     @classmethod
     def from_parameters(cls, params: dict) -> "MotionEnvelope":

@@ -30,7 +30,6 @@ URDF effort limits.
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections import deque
 from dataclasses import dataclass, field
@@ -60,7 +59,7 @@ class HybridGains:
                                           sizes=(1, 6), factory=np.array)
     ki: np.ndarray = parameter([70.0] * 6, "1/s: force integral gain KI, eq. 4", 0.0, sizes=(1, 6),
                                factory=np.array)
-    integral_window: float = parameter(1.0, "s: Delta t of eq. 4's integral (positive)", 0.0)
+    integral_window: float = parameter(1.0, "s: Delta t of eq. 4's integral", 0.0, open_low=True)
     ies_beta: float = parameter(1.0, "integral error scaling beta; 1 = IES off, the paper uses 0.001", 0.0, 1.0)
     null_kp: float = parameter(5.0, "N m/rad: null-space posture stiffness", 0.0)
     null_kd: float = parameter(1.0, "N m s/rad: null-space damping", 0.0)
@@ -73,26 +72,17 @@ class HybridGains:
 
         Vector gains take 6 values (x, y, z, rx, ry, rz) or one for all six;
         missing names keep their defaults; anything else is a ValueError."""
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(params) - known
-        if unknown:
-            raise ValueError(f"unknown gain(s) {sorted(unknown)}; known: {sorted(known)}")
+        specs = {spec.name: spec for spec in schema(cls)}
+        if unknown := set(params) - set(specs):
+            raise ValueError(f"unknown gain(s) {sorted(unknown)}; known: {sorted(specs)}")
         values = {}
         for name, value in params.items():
-            if name in ("kp", "kd", "kf", "ki", "force_damping"):
-                arr = np.broadcast_to(np.asarray(value, dtype=float).reshape(-1), (6,)).copy() \
-                    if np.size(value) in (1, 6) else None
-                if arr is None:
-                    raise ValueError(f"{name} needs 1 or 6 values, got {np.size(value)}")
+            spec = specs[name]
+            if spec.sizes:                       # a vector gain: 1 value for all six, or 6
+                flat = np.asarray(value, dtype=float).reshape(-1)
+                values[name] = np.broadcast_to(spec.check(flat.tolist()), (6,)).astype(float)
             else:
-                arr = float(value)
-            if not np.all(np.isfinite(arr)) or np.any(np.asarray(arr) < 0):
-                raise ValueError(f"{name} must be finite and non-negative, got {value}")
-            values[name] = arr
-        if values.get("ies_beta", 1.0) > 1.0:
-            raise ValueError(f"ies_beta must be in [0, 1], got {values['ies_beta']}")
-        if values.get("integral_window", 1.0) <= 0.0:
-            raise ValueError("integral_window must be positive")
+                values[name] = float(spec.check(float(value)))
         return cls(**values)
 
 

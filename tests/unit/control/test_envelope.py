@@ -30,10 +30,12 @@ def _moved(pose: pin.SE3, offset) -> pin.SE3:
 
 
 def test_limits_are_validated_and_named():
-    with pytest.raises(ValueError, match="max_tool_speed must be a finite positive"):
+    with pytest.raises(ValueError, match=r"max_tool_speed = nan is outside its range \(0, inf\]"):
         MotionEnvelope(max_tool_speed=float("nan"))
-    with pytest.raises(ValueError, match="max_position_error must be a finite positive"):
+    with pytest.raises(ValueError, match=r"max_position_error = -1.0 is outside its range \(0, inf\]"):
         MotionEnvelope.from_parameters({"max_position_error": -1.0})
+    with pytest.raises(ValueError, match=r"stop_damping = 0.0 is outside"):           # zero: no limit at all
+        MotionEnvelope(stop_damping=0.0)
     with pytest.raises(ValueError, match="unknown envelope limit"):
         MotionEnvelope.from_parameters({"max_jerk": 1.0})
     assert MotionEnvelope.from_parameters({"max_setpoint_step": 0.002}).max_setpoint_step == 0.002

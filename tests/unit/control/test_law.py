@@ -153,17 +153,6 @@ def test_gains_from_the_shipped_config_carry_the_papers_values():
     assert HybridGains.from_parameters({"kf": 0.5}).kf.tolist() == [0.5] * 6
 
 
-@pytest.mark.parametrize("params, match", [
-    ({"kp": [1.0, 2.0]}, "1 or 6 values"),
-    ({"ki": [float("nan")] * 6}, "finite"),
-    ({"ies_beta": 2.0}, r"\[0, 1\]"),
-    ({"gain_of_mystery": 1.0}, "unknown gain"),
-])
-def test_bad_gains_are_rejected(params, match):
-    with pytest.raises(ValueError, match=match):
-        HybridGains.from_parameters(params)
-
-
 def _reference_torque(arm, gains, q, dq, cmds, wrenches, posture):
     """Eq. 1-4 plus the force-axis damper, written out from the module docstring for the
     last of a sequence of ticks: the integral of eq. 4 sums, over the window, each
@@ -265,9 +254,14 @@ def test_gains_from_parameters_broadcast_and_validate():
     assert g.integral_window == 0.5 and g.ies_beta == 1.0 and g.force_limit == 30.0
     assert HybridGains.from_parameters({"kf": [[0.1] * 6]}).kf.tolist() == [0.1] * 6      # nested, flattened
     assert HybridGains.from_parameters({"null_kp": 0.0}).null_kp == 0.0                   # zero is allowed
-    for params, match in (({"kd": -1.0}, "non-negative"), ({"force_limit": -1.0}, "non-negative"),
-                          ({"integral_window": 0.0}, "integral_window must be positive"),
-                          ({"kf": [1.0] * 3}, "kf needs 1 or 6 values, got 3")):
+    for params, match in (({"kd": -1.0}, r"parameter kd = \[-1.0\] is outside its range \[0, inf\], 1 or 6 values"),
+                          ({"force_limit": -1.0}, r"force_limit = -1.0 is outside its range \[0, inf\]"),
+                          ({"kp": float("inf")}, r"kp = \[inf\] is outside"),
+                          ({"ki": [float("nan")] * 6}, r"ki = \[nan, .*\] is outside"),
+                          ({"gain_of_mystery": 1.0}, "unknown gain"),
+                          ({"ies_beta": 1.5}, r"ies_beta = 1.5 is outside its range \[0, 1\]"),
+                          ({"integral_window": 0.0}, r"integral_window = 0.0 is outside its range \(0, inf\]"),
+                          ({"kf": [1.0] * 3}, r"kf = \[1.0, 1.0, 1.0\] is outside its range \[0, inf\], 1 or 6 values")):
         with pytest.raises(ValueError, match=match):
             HybridGains.from_parameters(params)
 
