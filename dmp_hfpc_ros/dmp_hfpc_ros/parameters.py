@@ -28,7 +28,7 @@ def descriptor(p: ParameterSpec) -> ParameterDescriptor:
         lo = _INT64[0] if p.low == -math.inf else int(math.ceil(p.low))
         hi = _INT64[1] if p.high == math.inf else int(math.floor(p.high))
         d.integer_range = [IntegerRange(from_value=lo, to_value=hi, step=1)]
-    if p.choices or p.sizes or (isinstance(default, (list, tuple)) and bounded):
+    if p.choices or p.sizes or p.open_low or (isinstance(default, (list, tuple)) and bounded):
         d.additional_constraints = p.range_text()
     return d
 

@@ -11,6 +11,9 @@ from pathlib import Path
 import pytest
 
 HELPERS = Path(__file__).resolve().parents[1] / "support" / "helpers"
+# s a node may take to stop on SIGINT/SIGTERM: ros2 launch's sigterm_timeout, after
+# which launch escalates (to SIGTERM, then SIGKILL), so a slower node is killed mid-cleanup.
+STOP_BOUND = 5.0
 
 
 class NodeProcess:

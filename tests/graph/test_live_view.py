@@ -21,6 +21,7 @@ from dmp_hfpc.viz.live_view import CONSTRAINT_FRAME, DESCRIPTION_TOPIC, FORCES_T
 from dmp_hfpc.robot.arm import ARM_JOINTS, Arm
 
 from tests.support.foxglove_client import FoxgloveClient, decode
+from .conftest import STOP_BOUND
 from .test_pipeline import ROOT
 
 pytestmark = pytest.mark.graph
@@ -266,12 +267,12 @@ def test_robot_description_is_latched_and_sigterm_stops_the_view_with_a_readable
     root = ET.fromstring(got[0])
     assert root.tag == "robot" and root.get("name") == "baxter"
     assert all(root.find(f"joint[@name='{j}']") is not None for j in ARM_JOINTS)
-    # SIGTERM stops it within 2 s, cleanly, as every node (tests/graph/test_shutdown.py), and
+    # SIGTERM stops it within STOP_BOUND, cleanly, as every node (tests/graph/test_shutdown.py), and
     # the recording is closed.  Not among test_shutdown's loaded graph: five processes
     # stopping at once on 2 cores put the DMP server's own stop over its 2 s.
     sent = time.monotonic()
     assert view.stop(signal.SIGTERM) == 0
-    assert time.monotonic() - sent <= 2.0
+    assert time.monotonic() - sent <= STOP_BOUND
     assert "Traceback" not in view.output()
     with recording.open("rb") as f:
         summary = make_reader(f).get_summary()

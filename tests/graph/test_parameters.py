@@ -14,7 +14,7 @@ WALL_LIMIT = 120            # s: a node's imports and start on a loaded CI core
 CASES = [  # script, parameter, value as given, what the message shows of the value, the range
     ("sim", "table_height", "2.5", "2.5", "[0.3, 1.2]"),
     ("sim", "bias", "[0.1, 0.2]", "[0.1, 0.2]", "6 values"),
-    ("controller", "max_tool_speed", "-0.5", "-0.5", "[0, inf]"),
+    ("controller", "max_tool_speed", "-0.5", "-0.5", "(0, inf]"),
     ("controller", "initial_mode", "flying", "'flying'", "one of gravity_compensation, hold, hybrid"),
     ("dmp_server", "setpoint_rate", "5000.0", "5000.0", "[1, 1000]"),
     ("recorder", "queue_depth", "0", "0", "[1, 1e+06]"),

@@ -1,5 +1,5 @@
 """The nodes' lives: SIGINT or SIGTERM stops every process of the graph (one per node,
-or the composed loop and the recorder) within 2 s,
+or the composed loop and the recorder) within ros2 launch's sigterm_timeout (STOP_BOUND),
 cleanly (exit code 0, no traceback in any log, the open recording a readable bag),
 and an idle DMP server stays idle on a loaded machine."""
 from __future__ import annotations
@@ -14,7 +14,7 @@ from rosbags.highlevel import AnyReader
 
 from benchmarks.bench_graph import cpu_seconds
 
-from .conftest import NodeProcess, call
+from .conftest import STOP_BOUND, NodeProcess, call
 
 pytestmark = pytest.mark.graph
 
@@ -24,7 +24,7 @@ PROCESSES = {"separate": ("sim", "controller", "dmp_server", "recorder"), "compo
 
 @pytest.mark.parametrize("topology", list(PROCESSES))
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
-def test_every_node_stops_within_2_s_without_a_traceback(tmp_path, rclpy_node, sig, topology):
+def test_every_node_stops_promptly_without_a_traceback(tmp_path, rclpy_node, sig, topology):
     from dmp_hfpc_msgs.msg import ControllerState
     from dmp_hfpc_msgs.srv import StartRecording
     nodes = _start(tmp_path, PROCESSES[topology])
@@ -50,7 +50,7 @@ def test_every_node_stops_within_2_s_without_a_traceback(tmp_path, rclpy_node, s
             node.stop(signal.SIGKILL)
     for name, node in nodes.items():
         log = node.output()
-        assert took[name] <= 2.0, f"{name} took {took[name]:.2f} s to stop:\n{log}"
+        assert took[name] <= STOP_BOUND, f"{name} took {took[name]:.2f} s to stop:\n{log}"
         assert node.proc.returncode == 0, f"{name} exited with {node.proc.returncode}:\n{log}"
         assert "Traceback" not in log and "RCLError" not in log, f"{name}:\n{log}"
         assert "garbage collector" in log, f"{name} did not report its collector pauses:\n{log}"
@@ -91,7 +91,7 @@ def test_an_idle_dmp_server_stays_idle_under_load(start_node, rclpy_node, tmp_pa
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_a_signal_mid_run_aborts_it_saves_its_log_and_leaves_no_traceback(tmp_path, rclpy_node, sig):
     """The server stopped 1 s into a slide: the execute answers success false, "aborted:
-    shutdown", with its metrics and the log of what ran saved; the server exits within 2 s."""
+    shutdown", with its metrics and the log of what ran saved; the server exits within STOP_BOUND."""
     import rclpy
     from dmp_hfpc.sim.demonstrator import DemoScript
     from dmp_hfpc.viz.report import load_log
@@ -143,7 +143,7 @@ def test_a_signal_mid_run_aborts_it_saves_its_log_and_leaves_no_traceback(tmp_pa
     assert r.metrics.duration > 0.5
     ran = load_log(tmp_path / r.log_path)
     assert ran["times"][-1] - ran["times"][0] == pytest.approx(r.metrics.duration, abs=2e-3)
-    assert took <= 2.0 and server.proc.returncode == 0, (took, server.proc.returncode, log)
+    assert took <= STOP_BOUND and server.proc.returncode == 0, (took, server.proc.returncode, log)
     assert "Traceback" not in log and "RCLError" not in log, log
 
 
