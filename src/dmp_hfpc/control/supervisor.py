@@ -235,6 +235,8 @@ class ControlSupervisor:
             # Latched at the next state, not the last one seen: after a simulator reset
             # the last one may be a pose the arm has just left.
             self.state.hold = None
+        elif mode == HYBRID and self.mode == GRAVITY_COMPENSATION and self.state.q is not None:
+            self.controller.posture = self.state.q.copy()   # no hold latched one: the joints at the switch
         self.mode = mode
         self.safety_reason = ""
         self.state.last_setpoint = None
