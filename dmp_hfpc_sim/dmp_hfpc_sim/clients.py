@@ -41,13 +41,16 @@ def run_demonstration(argv: list[str] | None = None) -> None:
                                                  "progress bar; Ctrl-C cancels it (the hand lets go of the arm).")
     parser.add_argument("task", help='"slide", "bowl", "straight_down" or "angled"')
     parser.add_argument("--duration", type=float, default=0.0, help="s of sim time; 0 = the script's")
+    parser.add_argument("--reset", default="", metavar="START_POSE",
+                        help="reset the scene to this start pose first, tare over the simulator's reset_hold "
+                             "s, and start then: the same demonstration every time in lockstep")
     parser.add_argument("--action", default="/sim/demonstrate")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--wait", type=float, default=10.0)
     parser.add_argument("--timeout", type=float, default=600.0, help="s of wall time for the demonstration")
     argv = sys.argv if argv is None else argv
     args = parser.parse_args(remove_ros_args(argv)[1:])
-    goal = RunDemonstrationAction.Goal(task=args.task, duration=args.duration)
+    goal = RunDemonstrationAction.Goal(task=args.task, duration=args.duration, reset_start_pose=args.reset)
     bar: list = []
 
     def progress(feedback) -> None:

@@ -33,10 +33,10 @@ class DemonstrationGoal:
 
 
 class DemonstrateAction:
-    """The action on `node`; start(task, duration) starts a demonstration (ValueError
-    naming why not) and returns its duration and start (s, sim)."""
+    """The action on `node`; start(task, duration, reset start pose) starts a
+    demonstration (ValueError naming why not) and returns its duration and start (s, sim)."""
 
-    def __init__(self, node, start: Callable[[str, float], tuple[float, float]]) -> None:
+    def __init__(self, node, start: Callable[[str, float, str], tuple[float, float]]) -> None:
         self.log = node.get_logger()
         self._start = start
         self.goal: DemonstrationGoal | None = None
@@ -66,7 +66,7 @@ class DemonstrateAction:
         try:
             if self.goal is not None:
                 raise ValueError("another demonstration goal is running: cancel it or let it end")
-            result.duration, start = self._start(request.task, float(request.duration))
+            result.duration, start = self._start(request.task, float(request.duration), request.reset_start_pose)
         except ValueError as exc:
             result.success, result.message = False, f"demonstrate refused: {exc}"
             goal_handle.abort()
@@ -107,8 +107,9 @@ class DemonstrateAction:
         elif elapsed is None:
             # The session lets go once the script's time is over; before it, a reset did.
             finished = now - goal.start >= goal.duration - 1.5 * dt
-            goal.ended.set_result(("done" if finished else "the scene was reset (reset_scene)", now))
+            goal.ended.set_result(("done" if finished else session.schedule_failure
+                                   or "the scene was reset (reset_scene)", now))
         elif time.monotonic() - goal.last_feedback >= FEEDBACK_PERIOD:
             goal.last_feedback = time.monotonic()
             goal.handle.publish_feedback(RunDemonstrationAction.Feedback(
-                stamp=stamp_from_seconds(now), elapsed=elapsed, duration=goal.duration))
+                stamp=stamp_from_seconds(now), elapsed=max(elapsed, 0.0), duration=goal.duration))

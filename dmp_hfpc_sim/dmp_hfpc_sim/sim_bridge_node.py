@@ -59,7 +59,7 @@ from dmp_hfpc.sim.demonstrator import DemoScript
 from dmp_hfpc.sim.sensor_noise import SensorNoise
 from dmp_hfpc.loop.pacing import AnswerWatchdog, StepTimes, StepTiming, TickClock
 from dmp_hfpc.loop.stepping import Answers, SimLoop, TopicAnswers, Waits
-from dmp_hfpc.loop.session import START_POSES, SimSession
+from dmp_hfpc.loop.session import START_POSES, TARE_SAMPLES, SimSession
 from dmp_hfpc.control.supervisor import GRAVITY_COMPENSATION, HYBRID, MODE_NAMES
 from dmp_hfpc.parameters import ParameterSpec
 from dmp_hfpc.robot.ft_sensor import LOWPASS_CUTOFF
@@ -106,6 +106,8 @@ PARAMETERS = (
     ParameterSpec("monitor_decimation", 10, "steps per monitoring message (filtered wrench, tool pose, contact)",
                   1, 100_000),
     ParameterSpec("timing_window", 10_000, "steps per /sim/timing report", 100, 10_000_000),
+    ParameterSpec("reset_hold", 1.0, "s of sim time a demonstration with reset_start_pose keeps the arm at rest "
+                  "(and tares over) before it starts", TARE_SAMPLES * TIMESTEP, 60.0),
 )
 class SimBridge(Node):
     def __init__(self, answers: Answers | None = None) -> None:
@@ -315,7 +317,8 @@ class SimBridge(Node):
         try:
             if self.demonstrate.goal is not None:
                 raise ValueError("a demonstration goal (/sim/demonstrate) is running: cancel it or let it end")
-            response.duration, start = self._start_demonstration(request.task, float(request.duration))
+            response.duration, start = self._start_demonstration(request.task, float(request.duration),
+                                                                 request.reset_start_pose)
             response.start = stamp_from_seconds(start)
         except ValueError as exc:
             response.success, response.message = False, f"run_demonstration refused: {exc}"
@@ -325,9 +328,13 @@ class SimBridge(Node):
                             "the arm must be in gravity compensation")
         return response
 
-    def _start_demonstration(self, task: str, duration: float) -> tuple[float, float]:
-        """Start the demonstrator (ValueError naming why not); its duration and start (s, sim)."""
+    def _start_demonstration(self, task: str, duration: float, reset_pose: str = "") -> tuple[float, float]:
+        """Start the demonstrator (ValueError naming why not); its duration and start (s,
+        sim).  With reset_pose: reset the scene to it, and start reset_hold s after the
+        reset's first state, after a tare over that hold."""
         DemoScript(task)                 # an unknown task is refused first
+        if reset_pose:
+            self.session.start_configuration(reset_pose)      # an unknown pose is refused before anything moves
         if not self._controller_answering():
             # The safe hold would resist the hand, which the sensor then reads as a push.
             raise ValueError("no controller is answering the arm's states yet, so the safe hold "
@@ -337,9 +344,15 @@ class SimBridge(Node):
             raise ValueError(f"the controller is in {MODE_NAMES.get(self.answers.mode, self.answers.mode)} "
                              "mode, which would resist the demonstrator's hand (and in hybrid mode an execute's "
                              "run drives the arm); set the mode to gravity_compensation first")
-        length = float(self.session.start_demonstration(task, duration))
+        if not reset_pose:
+            length = float(self.session.start_demonstration(task, duration))
+            self._replaced()
+            return length, self.session.world.time
+        self.session.reset(start_pose=reset_pose)
         self._replaced()
-        return length, self.session.world.time
+        self._publish_workspace()
+        at = self.session.world.time + float(self._param("reset_hold"))
+        return float(self.session.schedule_demonstration(task, duration, at)), at
 
     def _replaced(self) -> None:
         """The state was replaced mid-step: move the clock on one step so that no command

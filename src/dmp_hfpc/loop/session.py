@@ -114,6 +114,13 @@ class SimState:
     contact_force: np.ndarray | None
 
 
+@dataclass(frozen=True)
+class ScheduledDemonstration:
+    task: str
+    duration: float       # s of sim time; 0: the script's
+    at: float             # s of sim time it starts at
+
+
 class SimSession:
     """The simulator behind the bridge node: world, sensor pipeline (noise, bias,
     tare, 1.5 Hz low-pass), named start poses, the demonstrator, and the safe hold."""
@@ -132,6 +139,8 @@ class SimSession:
         self._recent: deque[np.ndarray] = deque(maxlen=TARE_SAMPLES)
         self.demonstrator: Demonstrator | None = None
         self._demo_start = 0.0
+        self.scheduled: ScheduledDemonstration | None = None
+        self.schedule_failure: str | None = None      # why the scheduled demonstration did not start
         self.efforts = np.zeros(len(self.world.robot.joints))
 
     @property
@@ -172,12 +181,12 @@ class SimSession:
             q = self.start_configuration(start_pose)
         self.world.reset(q)
         self.noise.reseed()
-        self.demonstrator = None
+        self.demonstrator, self.scheduled, self.schedule_failure = None, None, None
         self.lowpass.reset()
         self._recent.clear()
 
-    def start_demonstration(self, task: str, duration: float = 0.0) -> float:
-        """Reset to the script's start pose and let its virtual hand push from now on."""
+    def _demonstrator(self, task: str, duration: float) -> Demonstrator:
+        """The task's demonstrator, stretched to duration s (0: the script's); ValueError naming why not."""
         script = DemoScript(task)
         if duration < 0 or not np.isfinite(duration):
             raise ValueError(f"duration must be 0 (the script's) or positive, got {duration}")
@@ -185,7 +194,11 @@ class SimSession:
             raise ValueError("the bowl demonstration needs the bowl scene (reset_scene --scene bowl)")
         if duration > 0:
             script = script.stretched(duration / make_demonstrator(script, self.world).duration)
-        demo = make_demonstrator(script, self.world)
+        return make_demonstrator(script, self.world)
+
+    def start_demonstration(self, task: str, duration: float = 0.0) -> float:
+        """Reset to the script's start pose and let its virtual hand push from now on."""
+        demo = self._demonstrator(task, duration)
         self.world.reset(start_configuration(self.arm, demo.start_position))
         self.lowpass.reset()
         self.demonstrator, self._demo_start = demo, self.world.time
@@ -195,13 +208,32 @@ class SimSession:
     def demonstrating(self) -> bool:
         return self.demonstrator is not None
 
+    def schedule_demonstration(self, task: str, duration: float, at: float) -> float:
+        """Start the task's demonstration at sim time `at`, after a tare over the readings
+        since (the arm at rest until then); its duration.  ValueError as start_demonstration's."""
+        length = self._demonstrator(task, duration).duration
+        self.scheduled, self.schedule_failure = ScheduledDemonstration(task, duration, at), None
+        return length
+
     def demonstration_elapsed(self) -> float | None:
-        """s of sim time since the demonstrator took the arm; None when none pushes."""
+        """s of sim time since the demonstrator took the arm (negative before a scheduled
+        start); None when none pushes or is due."""
+        if self.scheduled is not None:
+            return self.world.time - self.scheduled.at
         return None if self.demonstrator is None else self.world.time - self._demo_start
 
     def stop_demonstration(self) -> None:
         """Let go of the arm: the demonstrator's hand stops pushing from the next step."""
-        self.demonstrator = None
+        self.demonstrator, self.scheduled = None, None
+
+    def _start_scheduled(self) -> None:
+        """The scheduled demonstration's start, after its tare (a failure is kept, said by the host)."""
+        due, self.scheduled = self.scheduled, None
+        try:
+            self.tare()
+            self.start_demonstration(due.task, due.duration)
+        except ValueError as exc:
+            self.schedule_failure = f"the scheduled start failed: {exc}"
 
     def tare(self) -> np.ndarray:
         """Zero the sensor's bias from the recent readings; the tool must be free."""
@@ -209,8 +241,8 @@ class SimSession:
             raise ValueError("the tool is in contact: lift it before taring")
         if len(self._recent) < TARE_SAMPLES // 4:
             raise ValueError("not enough readings yet to tare; step the simulation first")
-        mean = np.mean(self._recent, axis=0)
-        self.offset = mean - self.world.free_space_reading()
+        mean = np.mean(self._recent, axis=0)         # the readings less the offset so far
+        self.offset = self.offset + (mean - self.world.free_space_reading())
         self.lowpass.reset()
         return self.offset.copy()
 
@@ -235,6 +267,10 @@ class SimSession:
                 self.arm.update(q, dq)
                 wrench = self.demonstrator.wrench(t, p, v, w.sensor_rotation(), self.arm.tool_twist()[3:])
         self.efforts = w.step(tau, wrench)        # a new array each step: states may keep it
+        # After the step: the next state is the demonstration's first, and no command
+        # computed for an earlier one can answer it.
+        if self.scheduled is not None and w.time >= self.scheduled.at - 0.5 / self.rate:
+            self._start_scheduled()
 
     def state(self, monitor: bool = True) -> SimState:
         """The current sample.  monitor=False leaves out what only a monitor reads (the

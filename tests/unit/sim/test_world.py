@@ -280,3 +280,48 @@ def test_a_demonstration_tells_its_time_and_lets_go_when_stopped():
     assert not s.demonstrating and s.demonstration_elapsed() is None
     s.step(s.arm.holding_torque(s.world.joint_positions()))
     np.testing.assert_array_equal(s.world.data.xfrc_applied[wrist], 0.0)
+
+
+def _rest(s, seconds: float) -> None:
+    """Step the session with gravity compensation, reading each state as a host does: the
+    arm at rest, or pushed by a demonstrator."""
+    for _ in range(round(seconds / 1e-3)):
+        st = s.state()
+        s.arm.update(st.positions, st.velocities)
+        s.step(s.arm.holding_torque(st.positions))
+
+
+def test_a_scheduled_demonstration_tares_over_the_hold_and_is_the_same_after_every_reset():
+    """schedule_demonstration after a reset: the hand takes the arm at the given time, and
+    the motion is the same from every reset, however long the session ran before; each
+    tare (over the hold's readings) finds the bias, the second with the first applied."""
+    from dmp_hfpc.loop.session import SimSession
+    from dmp_hfpc.sim.sensor_noise import SensorNoise
+    s = SimSession(noise=SensorNoise(bias=np.array([2.0, -1.0, 3.0, 0.0, 0.0, 0.0]), seed=3))
+    runs = []
+    for before in (0.3, 1.7):
+        _rest(s, before)                                  # a different history each time
+        s.reset(start_pose="slide")
+        at = s.world.time + 0.5
+        duration = s.schedule_demonstration("slide", 0.0, at)
+        assert s.demonstration_elapsed() == pytest.approx(-0.5) and not s.demonstrating
+        _rest(s, 0.5)
+        assert s.demonstrating and s.demonstration_elapsed() == pytest.approx(0.0, abs=1e-9)
+        np.testing.assert_allclose(s.offset[:3], [2.0, -1.0, 3.0], atol=0.05)    # the bias, tared
+        _rest(s, 0.2)
+        runs.append((duration, s.offset.copy(), s.state().wrench.copy(), s.world.joint_positions().copy()))
+    (d1, o1, w1, q1), (d2, o2, w2, q2) = runs
+    assert d1 == d2 and 1.0 < d1
+    np.testing.assert_array_equal(q1, q2)
+    np.testing.assert_allclose(o2, o1, rtol=0, atol=1e-12)          # round-off of one mean
+    np.testing.assert_allclose(w2, w1, rtol=0, atol=1e-12)
+
+
+def test_a_scheduled_demonstration_that_cannot_tare_says_why_and_never_starts():
+    from dmp_hfpc.loop.session import SimSession
+    s = SimSession()
+    s.reset(start_pose="slide")
+    s.schedule_demonstration("slide", 0.0, s.world.time + 0.01)     # too few readings to tare by then
+    _rest(s, 0.05)
+    assert not s.demonstrating and s.demonstration_elapsed() is None
+    assert "the scheduled start failed: not enough readings yet to tare" in s.schedule_failure
