@@ -13,7 +13,6 @@ from pathlib import Path
 
 import rclpy
 from rclpy.node import Node
-from std_srvs.srv import Trigger
 
 from dmp_hfpc.viz.report import load_log, metrics_table, plot_runs
 from dmp_hfpc_msgs.msg import ControllerState
@@ -70,14 +69,16 @@ def main() -> int:
     rclpy.init()
     d = Driver()
     try:
+        # Every step from a reset of its own (reset_start_pose): in lockstep the demo prints
+        # the same table each time it runs.
         d.call(ResetScene, "/sim/reset_scene", ResetScene.Request(surface="sandpaper", start_pose="slide"))
         d.call(SetControlMode, "/hybrid_controller/set_mode",
                SetControlMode.Request(mode=ControllerState.MODE_GRAVITY_COMPENSATION))
-        d.wait_sim(d.sim_time + 0.5)
-        d.call(Trigger, "/ft_sensor/tare", Trigger.Request())
         bag = out / "bags" / TASK
         d.call(StartRecording, "/recorder/start", StartRecording.Request(bag_path=str(bag)))
-        demo = d.call(RunDemonstration, "/sim/run_demonstration", RunDemonstration.Request(task="slide"))
+        # The scene reset to the slide's start, the sensor tared over the hold, then the demonstration.
+        demo = d.call(RunDemonstration, "/sim/run_demonstration",
+                      RunDemonstration.Request(task="slide", reset_start_pose="slide"))
         d.wait_sim(demo.start.sec + demo.start.nanosec * 1e-9 + demo.duration + 0.3)
         d.call(StopRecording, "/recorder/stop", StopRecording.Request())
         # From the demonstration's start: what the bag holds before it is the arm at rest
@@ -86,14 +87,11 @@ def main() -> int:
                                                                  start_time=demo.start.sec + demo.start.nanosec * 1e-9))
         results = {}
         for frame in ("learned", "world"):
-            # Each run starts where the demonstration did, as in the paper's protocol.  The
-            # controller goes limp for the teleport and then holds the new pose.
-            d.call(SetControlMode, "/hybrid_controller/set_mode",
-                   SetControlMode.Request(mode=ControllerState.MODE_GRAVITY_COMPENSATION))
-            d.call(ResetScene, "/sim/reset_scene", ResetScene.Request(start_pose="slide"))
-            d.call(SetControlMode, "/hybrid_controller/set_mode", SetControlMode.Request(mode=ControllerState.MODE_HOLD))
+            # Each run starts where the demonstration did, as in the paper's protocol: the
+            # server resets the scene to it, the arm rests, and the run starts.
             r = d.call(ExecuteTask, "/dmp_server/execute",
-                       ExecuteTask.Request(task_name=TASK, frame_mode=frame, force_mode="ours"), timeout=600.0)
+                       ExecuteTask.Request(task_name=TASK, frame_mode=frame, force_mode="ours", reset_start_pose="slide"),
+                       timeout=600.0)
             results[frame] = r
     except RuntimeError as exc:
         print(f"[demo] FAILED: {exc}", file=sys.stderr, flush=True)

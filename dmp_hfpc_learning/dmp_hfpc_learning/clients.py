@@ -112,6 +112,9 @@ def execute(argv: list[str] | None = None) -> None:
     parser.add_argument("--goal-offset", type=float, nargs=3, default=[0.0, 0.0, 0.0], metavar=("X", "Y", "Z"))
     parser.add_argument("--start-time", type=float, default=0.0,
                         help="s of sim time to start at (e.g. reset_scene's stamp plus a margin); 0 = at once")
+    parser.add_argument("--reset", default="", metavar="START_POSE",
+                        help="reset the simulator's scene to this start pose first and start the server's "
+                             "reset_hold s after it: the same run every time in lockstep")
     parser.add_argument("--action", default="/dmp_server/execute_task")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(timeout=600.0)
@@ -120,7 +123,8 @@ def execute(argv: list[str] | None = None) -> None:
     goal = ExecuteTaskAction.Goal(task_name=args.task, tau=args.tau, frame_mode=args.frame,
                                   force_mode=args.force_mode, halting_dimensions=args.halting,
                                   goal_offset=Vector3(x=args.goal_offset[0], y=args.goal_offset[1],
-                                                      z=args.goal_offset[2]), start_time=args.start_time)
+                                                      z=args.goal_offset[2]), start_time=args.start_time,
+                                  reset_start_pose=args.reset)
     # A run needs the server and the controller: either leaving ends the wait, named.
     watch = {"/hybrid_controller/command": (HybridCommand, "the DMP server (dmp_server)"),
              "/hybrid_controller/state": (ControllerState, "the hybrid controller (hybrid_controller)")}

@@ -50,9 +50,9 @@ from dmp_hfpc.execution.hosted import CANCELLED, HostedRun, drive
 from dmp_hfpc.execution.run import SETPOINT_RATE, Handoff, TIMEOUT_FACTOR, RunProgress, TaskRun, write_log
 from dmp_hfpc_msgs.action import ExecuteTask as ExecuteTaskAction
 from dmp_hfpc_msgs.msg import HybridCommand
-from dmp_hfpc_msgs.srv import ExecuteTask, LearnTask, ListTasks, SetControlMode
+from dmp_hfpc_msgs.srv import ExecuteTask, LearnTask, ListTasks, ResetScene, SetControlMode
 from dmp_hfpc_ros.command_gate import COMMAND_TOPIC
-from dmp_hfpc_ros.conversions import fill_command, metrics_msg, phase_infos, stamp_from_ns, stamp_from_seconds
+from dmp_hfpc_ros.conversions import fill_command, metrics_msg, phase_infos, stamp_from_ns, stamp_from_seconds, stamp_ns
 from dmp_hfpc_ros.liveliness import LEASE, announcing
 from dmp_hfpc_ros.parameters import declare_parameters
 from dmp_hfpc_ros.pairing import STATE_INPUTS
@@ -83,6 +83,7 @@ PARAMETERS = (
     ParameterSpec("timeout_factor", TIMEOUT_FACTOR, "a run stops after this many times the task's duration (plus 1 s)",
                   1e-3, 1000.0),
     ParameterSpec("setpoint_rate", SETPOINT_RATE, "Hz of sim time: setpoints per second of a run", 1.0, 1000.0),
+    ParameterSpec("reset_hold", 1.0, "s of sim time from a reset_start_pose's reset to the run's start", 0.01, 60.0),
     *EXTENSION_PARAMETERS,
     *DMP_PARAMETERS,
 )
@@ -105,6 +106,7 @@ class DmpServer(Node):
         self.pub = self.create_publisher(HybridCommand, COMMAND_TOPIC, announcing(qos))
         self.seam = InProcessSeam()               # setpoint topics and the controller's watch (ServerTopics)
         self.mode_client = self.create_client(SetControlMode, "/hybrid_controller/set_mode")
+        self.reset_client = self.create_client(ResetScene, "/sim/reset_scene")    # a simulator's, for reset_start_pose
         self.lock = threading.Lock()
         self.run: HostedRun | None = None
         # The runs' arm model, built once: parsing the URDF holds the GIL ~13 ms, a stall
@@ -138,6 +140,19 @@ class DmpServer(Node):
             return False, "the hybrid controller did not answer set_mode"
         result = future.result()
         return bool(result.success), result.message
+
+    def reset_scene(self, start_pose: str, wait: float = 5.0) -> tuple[bool, str, float]:
+        """The simulator's reset_scene to start_pose: (ok, message, the sim time of the new
+        scene's first state); safe to call from the services thread."""
+        if not self.reset_client.wait_for_service(timeout_sec=wait):
+            return False, "reset_start_pose needs a simulator: /sim/reset_scene is not available", 0.0
+        done = threading.Event()
+        future = self.reset_client.call_async(ResetScene.Request(start_pose=start_pose))
+        future.add_done_callback(lambda _: done.set())
+        if not done.wait(wait):
+            return False, "the simulator did not answer reset_scene", 0.0
+        result = future.result()
+        return bool(result.success), result.message, stamp_ns(result.stamp) * 1e-9
 
     # -- 1 kHz path -------------------------------------------------------------------------------
 
@@ -333,11 +348,16 @@ class DmpServices(Node):
                 tau_scale = tau_scale_for(task, float(request.tau))
                 offset = np.array([request.goal_offset.x, request.goal_offset.y, request.goal_offset.z])
                 # The run's rollout, from where the arm is, with its offset, before anything moves.
-                self.check_run(path, task, tau_scale, request.task_name, s.latest_q(), offset)
+                q = None if request.reset_start_pose else s.latest_q()      # a reset: from the demonstrated start
+                self.check_run(path, task, tau_scale, request.task_name, q, offset)
                 ext = s.extensions(request.force_mode, list(request.halting_dimensions))
                 task_run = TaskRun(task, ext, request.frame_mode or "learned", tau_scale, offset,
                                    float(s.param("setpoint_rate")), float(s.param("timeout_factor")), arm=s.arm)
                 start = float(request.start_time)
+                reset_pose = str(request.reset_start_pose)
+                if reset_pose and start > 0:
+                    raise ValueError(f"start_time {start:.3f} s and reset_start_pose {reset_pose!r} exclude each "
+                                     "other: with a reset the run starts reset_hold s after it")
                 if start > 0 and start <= s.latest_time:
                     raise ValueError(f"start_time {start:.3f} s has passed (the simulator is at "
                                      f"{s.latest_time:.3f} s)")
@@ -349,8 +369,9 @@ class DmpServices(Node):
             run = HostedRun(task_run, pub=s.seam.run_publisher(run_id))   # it ticks once the controller takes it
             s.run = run
         try:
-            if (refused := drive(run, run_id, start, s, cancelled=cancelled, feedback=feedback,
-                                 stopping=lambda: not running())) is not None:
+            reset = (lambda: s.reset_scene(reset_pose)) if reset_pose else None
+            if (refused := drive(run, run_id, start, s, reset=reset, reset_hold=float(s.param("reset_hold")),
+                                 cancelled=cancelled, feedback=feedback, stopping=lambda: not running())) is not None:
                 response.success, response.message = False, f"execute refused: {refused}"
                 return REFUSED
             response.success = task_run.status == "done"

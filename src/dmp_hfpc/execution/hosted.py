@@ -7,7 +7,11 @@ controller leaves hybrid mode once in it, or by `finish` (a cancel, a timeout, t
 controller gone).  `drive` is the sequence an execute request runs: the controller
 takes the run's id (the arm held), its setpoint subscription is matched, hybrid mode
 from the start time, then the wait for the end with feedback and cancel, then hold.
-The controller is a `ModeSwitch` the host passes in (the DMP server: a service client).
+With a scene reset first, the arm rests in gravity compensation instead of the hold
+(a mode that depends on nothing but the state, so that in lockstep every run from the
+reset is the same) and the run starts `reset_hold` s after the reset's first state.
+The controller is a `ModeSwitch` the host passes in (the DMP server: a service client),
+the reset a callable (the DMP server: the simulator's reset_scene).
 """
 from __future__ import annotations
 
@@ -19,7 +23,7 @@ from typing import Callable, Protocol
 
 import numpy as np
 
-from dmp_hfpc.control.supervisor import HOLD, HYBRID, MODE_NAMES, SAFETY_STOP
+from dmp_hfpc.control.supervisor import GRAVITY_COMPENSATION, HOLD, HYBRID, MODE_NAMES, SAFETY_STOP
 from dmp_hfpc.execution.executor import Setpoint
 from dmp_hfpc.execution.run import Handoff, RunProgress, TaskRun
 
@@ -87,18 +91,24 @@ class ModeSwitch(Protocol):
 
 
 def drive(run: HostedRun, run_id: int, start: float, controller: ModeSwitch, *,
+          reset: Callable[[], tuple[bool, str, float]] | None = None, reset_hold: float = 1.0,
           cancelled: Callable[[], bool] | None = None, feedback: Callable[[RunProgress], None] | None = None,
           stopping: Callable[[], bool] = lambda: False, period: float = FEEDBACK_PERIOD,
           clock: Callable[[], float] = time.monotonic) -> str | None:
     """Run `run` to its end: None, or why it was refused before it started.
-    start: s of sim time (0: at once); cancelled() and feedback(progress) every period s
-    of wall time; stopping(): the host shuts down (the controller is not asked to hold)."""
+    start: s of sim time (0: at once); reset() resets the scene first and returns (ok,
+    message, the sim time of its first state), and the run then starts reset_hold s
+    after that; cancelled() and feedback(progress) every period s of wall time;
+    stopping(): the host shuts down (the controller is not asked to hold)."""
     # The run's id first (the arm held; the controller subscribes to the run's topic),
     # its subscription matched, then hybrid mode: the first hybrid tick waits for a
     # setpoint, which the run has sent by then.
-    ok, message = controller.set_mode(HOLD, run_id=run_id)
+    ok, message = controller.set_mode(GRAVITY_COMPENSATION if reset else HOLD, run_id=run_id)
     if ok and (unmatched := controller.match_setpoints(run)) is not None:
         return unmatched
+    if ok and reset is not None:
+        ok, message, first = reset()
+        start = first + reset_hold
     if ok:
         run.start = max(start, 0.0)
         ok, message = controller.set_mode(HYBRID, run.start, run_id=run_id)

@@ -99,3 +99,25 @@ def test_the_controllers_safety_stop_or_leaving_hybrid_mode_ends_the_run():
     stopped.controller_mode(SAFETY_STOP, "contact force 41.7 N")
     assert stopped.task_run.status == "safety_stop" and stopped.done.is_set()
     assert "contact force 41.7 N" in stopped.task_run.message
+
+
+def test_with_a_reset_the_arm_rests_in_gravity_compensation_and_the_run_starts_the_hold_after_it():
+    run = HostedRun(FakeTaskRun())
+    ticker = threading.Thread(target=lambda: [run.tick(10.0 + 0.1 * k, None, None) for k in range(3)])
+    controller = FakeController(on_hybrid=ticker.start)
+    resets = []
+
+    def reset():
+        resets.append(list(controller.calls))
+        return True, "reset", 10.0
+    assert drive(run, 7, 0.0, controller, reset=reset, reset_hold=1.5, period=0.01) is None
+    assert resets == [[(GRAVITY_COMPENSATION, 0.0, 7)]]          # the run's id taken, the arm limp, then the reset
+    assert controller.calls == [(GRAVITY_COMPENSATION, 0.0, 7), (HYBRID, 11.5, 7), (HOLD, 0.0, 0)]
+    assert run.start == 11.5
+
+
+def test_a_refused_reset_is_the_runs_refusal():
+    controller = FakeController()
+    assert drive(HostedRun(FakeTaskRun()), 7, 0.0, controller, reset=lambda: (False, "reset_scene refused: x", 0.0),
+                 period=0.01) == "reset_scene refused: x"
+    assert HYBRID not in [mode for mode, _, _ in controller.calls]
