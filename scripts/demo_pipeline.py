@@ -79,12 +79,14 @@ def main() -> int:
         # The scene reset to the slide's start, the sensor tared over the hold, then the demonstration.
         demo = d.call(RunDemonstration, "/sim/run_demonstration",
                       RunDemonstration.Request(task="slide", reset_start_pose="slide"))
-        d.wait_sim(demo.start.sec + demo.start.nanosec * 1e-9 + demo.duration + 0.3)
+        start = demo.start.sec + demo.start.nanosec * 1e-9
+        end = start + demo.duration + 0.3
+        d.wait_sim(end)
         d.call(StopRecording, "/recorder/stop", StopRecording.Request())
-        # From the demonstration's start: what the bag holds before it is the arm at rest
-        # while the recorder started, as long in sim time as that took.
+        # The demonstration's window: what the bag holds before it is the arm at rest while
+        # the recorder started, and after it however long the stop took.
         d.call(LearnTask, "/dmp_server/learn", LearnTask.Request(bag_path=str(bag), task_name=TASK, overwrite=True,
-                                                                 start_time=demo.start.sec + demo.start.nanosec * 1e-9))
+                                                                 start_time=start, end_time=end))
         results = {}
         for frame in ("learned", "world"):
             # Each run starts where the demonstration did, as in the paper's protocol: the

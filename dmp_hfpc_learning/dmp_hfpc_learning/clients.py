@@ -63,6 +63,8 @@ def learn(argv: list[str] | None = None) -> None:
     parser.add_argument("--task", required=True)
     parser.add_argument("--start-time", type=float, default=0.0,
                         help="s of the bag's stamps to learn from (run_demonstration's start); 0 = the bag's start")
+    parser.add_argument("--end-time", type=float, default=0.0,
+                        help="s of the bag's stamps to learn up to (the demonstration's end); 0 = the bag's end")
     parser.add_argument("--overwrite", action="store_true", help="replace a learned task of that name")
     parser.add_argument("--allow-ending-in-contact", action="store_true",
                         help="learn a demonstration that ends in contact (no breaking-contact phase)")
@@ -71,6 +73,7 @@ def learn(argv: list[str] | None = None) -> None:
     args = parser.parse_args(remove_ros_args(argv)[1:])
     sys.exit(run_client(LearnTask, args.service, LearnTask.Request(bag_path=args.bag, task_name=args.task,
                                                                    start_time=args.start_time,
+                                                                   end_time=args.end_time,
                                                                    overwrite=args.overwrite,
                                                                    allow_ending_in_contact=args.allow_ending_in_contact),
                         timeout=args.timeout, wait=args.wait, args=argv))

@@ -261,7 +261,7 @@ class DmpServices(Node):
             params = DMPParameters(alpha_z=float(s.param("alpha_z")), n_basis=int(s.param("n_basis")))
             task = self.worker.run(learn_from_bag, request.bag_path, request.task_name, params,
                                       str(s.param("wrench_topic")), float(request.start_time), s.robot,
-                                      bool(request.allow_ending_in_contact))
+                                      bool(request.allow_ending_in_contact), float(request.end_time))
             save_task(task, path)
         except (ValueError, OSError) as exc:       # BagError and TaskFormatError are ValueErrors
             response.success, response.message = False, f"learn failed: {exc}"

@@ -29,12 +29,13 @@ WORKER_START_TIMEOUT = 30.0    # s
 
 def learn_from_bag(bag_path: str, name: str, params: DMPParameters, wrench_topic: str,
                    start_time: float = 0.0, robot: RobotDescription | None = None,
-                   allow_ending_in_contact: bool = False):
-    """Segment the bag's demonstration (from start_time, s of its stamps) on the described
-    arm, learn the task (dmp_hfpc.learning.task.Task; allow_ending_in_contact: learn_task's) and
-    check its rollout (ImplausibleTask); in the worker."""
-    demo = load_bag(bag_path, wrench_topic=wrench_topic, arm=Arm(robot), start_time=start_time)
-    task = learn_task(name, demo, params, metadata={"source": bag_path, "start_time": start_time},
+                   allow_ending_in_contact: bool = False, end_time: float = 0.0):
+    """Segment the bag's demonstration (from start_time to end_time, s of its stamps; 0:
+    its end) on the described arm, learn the task (dmp_hfpc.learning.task.Task;
+    allow_ending_in_contact: learn_task's) and check its rollout (ImplausibleTask); in the worker."""
+    demo = load_bag(bag_path, wrench_topic=wrench_topic, arm=Arm(robot), start_time=start_time, end_time=end_time)
+    task = learn_task(name, demo, params, metadata={"source": bag_path, "start_time": start_time,
+                                                    "end_time": end_time},
                       allow_ending_in_contact=allow_ending_in_contact)
     check_plausible(task, reach=arm_reach(robot))
     return task

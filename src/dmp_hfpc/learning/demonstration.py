@@ -95,10 +95,11 @@ def _check_continuous(bag, stamps: np.ndarray, start_ns: int | None) -> None:
 
 
 def load_bag(bag, joint_topic: str = "/joint_states", wrench_topic: str = "/ft_sensor/wrench",
-             arm: Arm | None = None, start_time: float = 0.0) -> Demonstration:
+             arm: Arm | None = None, start_time: float = 0.0, end_time: float = 0.0) -> Demonstration:
     """A Demonstration from a recorded bag: joint states and raw F/T readings paired
     by header stamp, from the first stamp at or after start_time (s of the stamps'
-    clock; 0: the bag's start), which is then t = 0.  What a bag holds before the
+    clock; 0: the bag's start), which is then t = 0, to the last at or before end_time
+    (0: the bag's end; a recording stopped by hand ends wherever the stop came).  What a bag holds before the
     demonstration (the arm at rest while the recorder started) would otherwise lengthen
     the first phase by however long that took.  BagError for unreadable bags,
     ValueError for missing topics, joints or NaN, a start_time that is negative, not
@@ -106,6 +107,8 @@ def load_bag(bag, joint_topic: str = "/joint_states", wrench_topic: str = "/ft_s
     the problem)."""
     if not (math.isfinite(start_time) and start_time >= 0.0):
         raise ValueError(f"start_time must be finite and non-negative, got {start_time}")
+    if not (math.isfinite(end_time) and (end_time == 0.0 or end_time > start_time)):
+        raise ValueError(f"end_time must be 0 (the bag's end) or after start_time {start_time}, got {end_time}")
     start_ns = round(start_time * 1e9)
     arm = arm or Arm()
     arm_joints = arm.robot.joints
@@ -129,7 +132,8 @@ def load_bag(bag, joint_topic: str = "/joint_states", wrench_topic: str = "/ft_s
     stamps = sorted(set(joints) & set(wrenches))
     if stamps and start_ns > stamps[-1]:
         raise ValueError(f"bag {bag} ends at t = {stamps[-1] * 1e-9:.3f} s, before start_time {start_time:.3f} s")
-    stamps = [s for s in stamps if s >= start_ns]
+    end_ns = round(end_time * 1e9) if end_time > 0 else math.inf
+    stamps = [s for s in stamps if start_ns <= s <= end_ns]
     if len(stamps) < 10:
         raise ValueError(f"bag {bag}: only {len(stamps)} samples have both a joint state and a wrench "
                          "with the same stamp")

@@ -39,6 +39,15 @@ def test_a_whole_bag_loads_from_its_start_time(tmp_path):
     assert len(load_bag(bag, start_time=0.1 - 0.5 * MAX_GAP_PERIODS * 1e-3).times) == 500   # within the bound
 
 
+def test_a_bag_loads_up_to_its_end_time_and_a_bad_one_is_refused(tmp_path):
+    bag = _bag(tmp_path / "window", range(100, 600))
+    demo = load_bag(bag, start_time=0.2, end_time=0.45)
+    assert demo.times[0] == 0.0 and demo.times[-1] == pytest.approx(0.25, abs=1e-12) and len(demo.times) == 251
+    for end in (0.15, float("nan")):
+        with pytest.raises(ValueError, match="end_time must be 0 .* or after start_time 0.2"):
+            load_bag(bag, start_time=0.2, end_time=end)
+
+
 def test_a_bag_that_begins_after_the_demonstration_is_refused(tmp_path):
     """The recorder was not receiving when the demonstration began: learning from the
     rest would move every phase boundary by the part lost (0.39 s, once, in realtime)."""
