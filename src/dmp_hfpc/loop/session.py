@@ -28,7 +28,7 @@ from dmp_hfpc.control.supervisor import COMMAND_TIMEOUT, HOLD, HYBRID, SAFETY_ST
 from dmp_hfpc.execution.executor import FORCE_MODES, Extensions
 from dmp_hfpc.execution.run import SETPOINT_RATE, TIMEOUT_FACTOR, Handoff, TaskRun, to_ns
 from dmp_hfpc.robot.description import RobotDescription
-from dmp_hfpc.sim.world import SceneConfig, World
+from dmp_hfpc.sim.world import TIMESTEP, SceneConfig, World
 from dmp_hfpc.loop.tick import TickOrder
 
 DT = 1e-3
@@ -138,7 +138,7 @@ class SimSession:
         self.offset = np.zeros(6)          # tare: subtracted from every reading
         self._recent: deque[np.ndarray] = deque(maxlen=TARE_SAMPLES)
         self.demonstrator: Demonstrator | None = None
-        self._demo_start = 0.0
+        self._demo_steps = 0           # steps since the demonstrator took the arm: its clock, exact at any sim time
         self.scheduled: ScheduledDemonstration | None = None
         self.schedule_failure: str | None = None      # why the scheduled demonstration did not start
         self.efforts = np.zeros(len(self.world.robot.joints))
@@ -201,7 +201,7 @@ class SimSession:
         demo = self._demonstrator(task, duration)
         self.world.reset(start_configuration(self.arm, demo.start_position))
         self.lowpass.reset()
-        self.demonstrator, self._demo_start = demo, self.world.time
+        self.demonstrator, self._demo_steps = demo, 0
         return demo.duration
 
     @property
@@ -220,7 +220,7 @@ class SimSession:
         start); None when none pushes or is due."""
         if self.scheduled is not None:
             return self.world.time - self.scheduled.at
-        return None if self.demonstrator is None else self.world.time - self._demo_start
+        return None if self.demonstrator is None else self._demo_steps * TIMESTEP
 
     def stop_demonstration(self) -> None:
         """Let go of the arm: the demonstrator's hand stops pushing from the next step."""
@@ -258,7 +258,8 @@ class SimSession:
         w = self.world
         wrench = None
         if self.demonstrator is not None:
-            t = w.time - self._demo_start
+            t = self._demo_steps * TIMESTEP
+            self._demo_steps += 1
             if t > self.demonstrator.duration:
                 self.demonstrator = None
             else:

@@ -325,3 +325,23 @@ def test_a_scheduled_demonstration_that_cannot_tare_says_why_and_never_starts():
     _rest(s, 0.05)
     assert not s.demonstrating and s.demonstration_elapsed() is None
     assert "the scheduled start failed: not enough readings yet to tare" in s.schedule_failure
+
+
+def test_a_demonstration_from_a_reset_is_bit_identical_at_any_sim_time():
+    """The demonstrator's clock counts steps: the same push at sim time 0.017 s or 2.311 s
+    (a float difference of sim times would differ in its last bits, and so every joint)."""
+    from dmp_hfpc.loop.session import SimSession
+
+    def joints_and_readings(rest: float) -> np.ndarray:
+        s = SimSession()
+        _rest(s, rest)
+        s.reset(start_pose="slide")
+        s.schedule_demonstration("slide", 0.0, s.world.time + 0.3)
+        out = []
+        for _ in range(3000):
+            st = s.state()
+            out.append(np.r_[st.positions, st.wrench])
+            s.arm.update(st.positions, st.velocities)
+            s.step(s.arm.holding_torque(st.positions))
+        return np.array(out)
+    np.testing.assert_array_equal(joints_and_readings(0.017), joints_and_readings(2.311))
