@@ -3,26 +3,31 @@ the 1 kHz loop's three composed in one (scripts/loop.sh), compute exactly what t
 in-process loop computes, whatever the CPU's load.
 
 A task is learned in process (a slide on sandpaper) and executed three times by the
-graph, each time from the same reset, starting at the same sim time after it
-(ExecuteTask.start_time): twice on a quiet machine and once with two CPU hogs.
-The three execution logs must be identical, and equal the in-process run of the same
-task from the same reset."""
+graph with `ros2 run dmp_hfpc_learning execute --reset slide` (the server resets the
+scene and starts the run reset_hold s after it): twice on a quiet machine and once
+with two CPU hogs.  The three execution logs must be identical, and equal the
+in-process run of the same task from the same reset."""
 from __future__ import annotations
 
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
 
-from .conftest import NodeProcess, call
+from .conftest import NodeProcess
 
 pytestmark = pytest.mark.graph
 
 ROOT = __import__("pathlib").Path(__file__).resolve().parents[2]
 ONE_RUN = 400                 # s of wall: a 6.5 s task at 0.2x real time under load, and CI's slower cores
-HOLD = 4.0                    # s of sim time from the reset to the run's start (the request must arrive before)
+
+def _server_default(name: str):
+    from dmp_hfpc_learning.dmp_server_node import PARAMETERS
+    return next(p.default for p in PARAMETERS if p.name == name)
+
+
+HOLD = _server_default("reset_hold")  # s of sim time from the reset to the run's start
 # A bias-free sensor, so that no tare (which averages what it read before) enters.
 SIM = ["-p", "surface:=sandpaper", "-p", "start_pose:=slide", "-p", "bias:=[0.0, 0.0, 0.0, 0.0, 0.0, 0.0]"]
 
@@ -66,25 +71,13 @@ def _start_joints():
 
 
 def _graph_run(work, node) -> dict:
-    """Reset (away, then to the slide's start: the held controller latches the new pose
-    at the jump), execute from HOLD s after the reset; returns the execution log."""
+    """`execute --reset slide` from the command line; returns the execution log."""
+    import re
     from dmp_hfpc.viz.report import load_log
-    from dmp_hfpc_msgs.srv import ExecuteTask, ResetScene, SetControlMode
-    end = time.monotonic() + 60.0
-    while not (held := call(node, SetControlMode, "/hybrid_controller/set_mode", SetControlMode.Request(mode=1),
-                            wait=60)).success:
-        assert time.monotonic() < end and "no joint state" in held.message, held.message
-        time.sleep(0.2)                  # the controller has not seen a state yet
-    assert call(node, ResetScene, "/sim/reset_scene", ResetScene.Request(start_pose="straight_down"), wait=60).success
-    time.sleep(0.2)
-    reset = call(node, ResetScene, "/sim/reset_scene",
-                 ResetScene.Request(initial_joint_positions=_start_joints().tolist()))
-    assert reset.success, reset.message
-    start = reset.stamp.sec + reset.stamp.nanosec * 1e-9 + HOLD
-    r = call(node, ExecuteTask, "/dmp_server/execute", ExecuteTask.Request(task_name="slide", start_time=start),
-             wait=60, timeout=ONE_RUN)
-    assert r.success, r.message
-    return load_log(work / r.log_path)
+    out = subprocess.run(["ros2", "run", "dmp_hfpc_learning", "execute", "--task", "slide", "--reset", "slide",
+                          "--no-progress", "--wait", "60"], capture_output=True, text=True, timeout=ONE_RUN, cwd=work)
+    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
+    return load_log(work / re.search(r"^log_path: (.+)$", out.stdout, re.M).group(1))
 
 
 @pytest.fixture(scope="module")
