@@ -234,9 +234,9 @@ def test_learning_from_the_demonstrations_start_leaves_out_the_bag_before_it(dem
     bag, _, demo = demo_bag
     start = demo.start.sec + demo.start.nanosec * 1e-9
     whole, trimmed = load_bag(bag), load_bag(bag, start_time=start)
-    # The lead is 0 when the bag missed the demonstration's start (the xfail above).
+    # The bag holds the arm at rest before the demonstration: a lead of that long.
     lead = whole.times[-1] - trimmed.times[-1]
-    assert lead >= 0 and trimmed.times[0] == 0.0
+    assert lead > 0 and trimmed.times[0] == 0.0
     np.testing.assert_array_equal(trimmed.positions, whole.positions[len(whole.times) - len(trimmed.times):])
     r = call(node, LearnTask, "/dmp_server/learn",
              LearnTask.Request(bag_path=str(bag), task_name=TASK + "_from_start", start_time=start), timeout=120)

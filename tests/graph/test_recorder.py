@@ -59,6 +59,24 @@ def test_records_every_message_at_1khz(start_node, rclpy_node, tmp_path):
     assert recorder.alive()
 
 
+def _received(rclpy_node, n: int, wall_limit: float = 60.0) -> None:
+    """Spin until this node has taken n more messages of the wrench stream (reliable, as
+    the recorder takes it): that much has been published to the recorder too."""
+    import rclpy
+    from geometry_msgs.msg import WrenchStamped
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    got = [0]
+    sub = rclpy_node.create_subscription(WrenchStamped, "/ft_sensor/wrench", lambda _: got.__setitem__(0, got[0] + 1),
+                                         QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+    try:
+        deadline = time.monotonic() + wall_limit
+        while got[0] < n:
+            assert time.monotonic() < deadline, f"only {got[0]} of {n} messages in {wall_limit:.0f} s"
+            rclpy.spin_once(rclpy_node, timeout_sec=0.05)
+    finally:
+        rclpy_node.destroy_subscription(sub)
+
+
 def _advertised(rclpy_node, topics, wall_limit=30.0):
     deadline = time.monotonic() + wall_limit
     while not set(topics) <= {name for name, _ in rclpy_node.get_topic_names_and_types()}:
@@ -79,7 +97,7 @@ def test_start_answers_once_the_stream_reaches_the_bag(start_node, rclpy_node, t
     started = call(rclpy_node, StartRecording, "/rec_ready/start", StartRecording.Request(bag_path=str(bag), topics=TOPICS))
     answered_ns = time.time_ns()               # the recorder logs by the system clock here
     assert started.success and "no message yet" not in started.message, started.message
-    time.sleep(0.5)
+    _received(rclpy_node, 500)
     assert call(rclpy_node, StopRecording, "/rec_ready/stop", StopRecording.Request()).success
     with AnyReader([bag]) as reader:
         logged = {t: [(stamp, reader.deserialize(raw, c.msgtype)) for c, stamp, raw in reader.messages()
@@ -123,7 +141,7 @@ def test_sigkill_mid_recording_loses_under_0_2_s_and_reindex_rebuilds_the_bag(st
     recovered messages reach to within 0.2 s of the kill (the writer flushes every 0.1 s)."""
     import subprocess
     recorder, bag = _recording_a_stream(start_node, rclpy_node, tmp_path, "rec_kill", "killed9")
-    time.sleep(1.0)
+    _received(rclpy_node, 1500)
     killed_ns = time.time_ns()                 # the recorder logs by the system clock here
     recorder.stop(signal.SIGKILL)
     assert not (bag / "metadata.yaml").exists()
