@@ -50,6 +50,22 @@ def decode(data: bytes, msg_type: type):
     return _typestore().deserialize_cdr(data, f"{package}/msg/{msg_type.__name__}")
 
 
+def warm_decoders() -> None:
+    """Build the typestore and each raw-decoded type's deserializer now (rosbags builds
+    them at first use: some 10,000 objects, which the first collection after start-up
+    would scan, 2 ms inside the 1 kHz loop)."""
+    from rclpy.serialization import serialize_message
+    from geometry_msgs.msg import WrenchStamped
+    from sensor_msgs.msg import JointState
+    from dmp_hfpc_msgs.msg import ArmState, ControllerState, JointEffortCommand
+    from rosbags.serde import SerdeError
+    for msg_type in (ArmState, JointState, WrenchStamped, HybridCommand, ControllerState, JointEffortCommand):
+        try:
+            decode(serialize_message(msg_type()), msg_type)
+        except SerdeError:      # rclpy pads an empty message's end, which rosbags checks after decoding it
+            pass
+
+
 def stamp_from_seconds(t: float) -> Time:
     return stamp_from_ns(int(round(t * 1e9)))
 

@@ -21,7 +21,9 @@ every collection; the nodes log the figures when they stop.
 from __future__ import annotations
 
 import gc
+import linecache
 import signal
+import sys
 import threading
 import time
 
@@ -50,16 +52,28 @@ def running() -> bool:
     return not _stop.is_set() and rclpy.ok()
 
 
+def warm_start_up() -> None:
+    """What a node would otherwise build lazily in its loop, built before the freeze: the
+    message decoders, and the source lines rclpy's logger reads (linecache) to name the
+    call site of each first log line, for every loaded module of ours and of rclpy."""
+    from dmp_hfpc_ros.conversions import warm_decoders
+    warm_decoders()
+    for name, module in list(sys.modules.items()):
+        if name.split(".")[0].startswith(("dmp_hfpc", "rclpy")) and (path := getattr(module, "__file__", None)):
+            linecache.getlines(path)
+
+
 class GcPauses:
     """Freezes what start-up allocated (gc.freeze), leaves the collections to `collect`
     and times each one."""
 
     def __init__(self) -> None:
+        warm_start_up()
         gc.collect()
         gc.freeze()
         gc.disable()
-        self.pauses: list[tuple[int, float]] = []         # (generation, s)
-        self._start = 0.0
+        self.pauses: list[tuple[int, float, float, int]] = []  # (generation, s of wall, s of CPU, objects freed)
+        self._start = (0.0, 0.0)
         gc.callbacks.append(self._on_gc)
 
     @staticmethod
@@ -80,17 +94,25 @@ class GcPauses:
 
     def _on_gc(self, phase: str, info: dict) -> None:
         if phase == "start":
-            self._start = time.perf_counter()
+            self._start = (time.perf_counter(), time.thread_time())
         else:
-            self.pauses.append((info["generation"], time.perf_counter() - self._start))
+            wall, cpu = self._start
+            self.pauses.append((info["generation"], time.perf_counter() - wall, time.thread_time() - cpu,
+                                info["collected"]))
 
     def summary(self) -> str:
+        """The pauses in wall time, and the collector's own CPU time: a wall pause longer
+        than its CPU time is the process preempted while it collected."""
         if not self.pauses:
             return "garbage collector: no collection in the loop"
-        p = np.array([s for _, s in self.pauses]) * 1e6
-        full = sum(1 for g, _ in self.pauses if g == 2)
+        p = np.array([w for _, w, _, _ in self.pauses]) * 1e6
+        cpu = np.array([c for _, _, c, _ in self.pauses]) * 1e6
+        full = sum(1 for g, _, _, _ in self.pauses if g == 2)
+        longest = self.pauses[int(np.argmax(p))]
         return (f"garbage collector in the loop: {len(p)} collections ({full} full), pause p50 "
-                f"{np.percentile(p, 50):.0f} us, p99 {np.percentile(p, 99):.0f} us, max {p.max():.0f} us")
+                f"{np.percentile(p, 50):.0f} us, p99 {np.percentile(p, 99):.0f} us, max {p.max():.0f} us "
+                f"(its CPU time: p50 {np.percentile(cpu, 50):.0f} us, max {cpu.max():.0f} us; the longest: "
+                f"generation {longest[0]}, {longest[3]} objects freed)")
 
 
 def spin_events(node, period: float = 0.1, each=None, executor: EventsExecutor | None = None,
