@@ -40,7 +40,8 @@ from dmp_hfpc.loop.stepping import InProcessAnswers
 from dmp_hfpc.loop.tick import TickOrder
 
 from dmp_hfpc_control.hybrid_controller_node import HybridControllerNode
-from dmp_hfpc_learning.dmp_server_node import DmpServer, start_services
+from dmp_hfpc_learning.dmp_server_node import DmpServer
+from dmp_hfpc_learning.services import start_services
 from dmp_hfpc_ros.spinning import init
 from dmp_hfpc_sim.sim_bridge_node import SimBridge, serve
 

@@ -7,7 +7,6 @@ from __future__ import annotations
 import re
 import shutil
 import signal
-import subprocess
 import time
 
 import numpy as np
