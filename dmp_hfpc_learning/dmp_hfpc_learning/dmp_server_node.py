@@ -171,7 +171,7 @@ class DmpServer(Node):
         self.latest_time = t_ns * 1e-9
         self._latest_q = q
         run = self.run
-        if run is None or not run.active or self.latest_time < run.start:
+        if run is None or not run.due(self.latest_time):
             return None
         if q is None:
             run.finish("error", f"joint states lack the arm's joints {list(self.robot.joints)}")

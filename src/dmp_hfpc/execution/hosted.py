@@ -47,6 +47,16 @@ class HostedRun:
     def active(self) -> bool:
         return not self.task_run.finished
 
+    def due(self, t: float) -> bool:
+        """Whether the state at t (s, sim) is one of the run's: from its start while it runs."""
+        return self.active and t >= self.start
+
+    def tick_state(self, t_ns: int, q: np.ndarray, reading: np.ndarray) -> Handoff | None:
+        """The tick order's run side (loop.tick.RunSide): the tick for the state stamped
+        t_ns (ns) if it is due, else None."""
+        t = t_ns * 1e-9
+        return self.tick(t, q, reading) if self.due(t) else None
+
     def finish(self, status: str, message: str) -> None:
         self.task_run.stop(status, message)
         self.done.set()

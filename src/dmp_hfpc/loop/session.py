@@ -8,7 +8,6 @@ samples a recorder would store (joint states, F/T readings) and the ground truth
 """
 from __future__ import annotations
 
-import math
 from collections import deque
 from dataclasses import dataclass
 
@@ -24,9 +23,10 @@ from dmp_hfpc.robot.ft_sensor import LOWPASS_CUTOFF, LowPass
 from dmp_hfpc.sim.sensor_noise import SensorNoise
 from dmp_hfpc.robot.arm import Arm
 from dmp_hfpc.learning.task import Task
-from dmp_hfpc.control.supervisor import COMMAND_TIMEOUT, HOLD, HYBRID, SAFETY_STOP, ControlSupervisor, TickResult
+from dmp_hfpc.control.supervisor import COMMAND_TIMEOUT, HOLD, HYBRID, ControlSupervisor, TickResult
 from dmp_hfpc.execution.executor import FORCE_MODES, Extensions
-from dmp_hfpc.execution.run import SETPOINT_RATE, TIMEOUT_FACTOR, Handoff, TaskRun, to_ns
+from dmp_hfpc.execution.hosted import HostedRun
+from dmp_hfpc.execution.run import SETPOINT_RATE, TIMEOUT_FACTOR, TaskRun, to_ns
 from dmp_hfpc.robot.description import RobotDescription
 from dmp_hfpc.sim.world import TIMESTEP, SceneConfig, World
 from dmp_hfpc.loop.tick import TickOrder
@@ -296,23 +296,6 @@ class RunOutcome:
     message: str
 
 
-class _InProcessRun:
-    """execute_task's run side of the tick order: the TaskRun, ticked from `switch` (s) on."""
-
-    def __init__(self, run: TaskRun) -> None:
-        self.run, self.switch = run, math.inf
-
-    def tick_state(self, t_ns: int, q: np.ndarray, reading: np.ndarray) -> Handoff | None:
-        t = t_ns * 1e-9
-        if t >= self.switch and self.run.tick(t, q, reading) is not None:
-            return self.run.command, t, self.run.next_time
-        return None
-
-    def controller_mode(self, mode: int, safety_reason: str) -> None:
-        if mode == SAFETY_STOP:
-            self.run.stop("safety_stop", f"controller safety stop: {safety_reason}")
-
-
 class _InProcessController:
     """execute_task's controller side: the supervisor, as the controller node hosts it."""
 
@@ -362,7 +345,7 @@ def execute_task(session: SimSession, task: Task, extensions: Extensions | None 
                                    evaluation=evaluation, envelope=envelope)
     supervisor.set_support_surface(*session.cfg.support_surface)
 
-    runs = _InProcessRun(run)
+    runs = HostedRun(run)            # the run side, as the DMP server hosts it
     order = TickOrder(runs, _InProcessController(supervisor))
 
     def tick() -> None:
@@ -374,8 +357,8 @@ def execute_task(session: SimSession, task: Task, extensions: Extensions | None 
         for _ in range(TARE_SAMPLES + 50):
             tick()
         session.tare()
-    runs.switch = to_ns(session.world.time + hold_time) * 1e-9
-    supervisor.set_mode(HYBRID, at=runs.switch)
+    runs.start = to_ns(session.world.time + hold_time) * 1e-9
+    supervisor.set_mode(HYBRID, at=runs.start)
     while not run.finished:
         tick()
     return RunOutcome(run.recorder, run.status, run.message)

@@ -121,3 +121,11 @@ def test_a_refused_reset_is_the_runs_refusal():
     assert drive(HostedRun(FakeTaskRun()), 7, 0.0, controller, reset=lambda: (False, "reset_scene refused: x", 0.0),
                  period=0.01) == "reset_scene refused: x"
     assert HYBRID not in [mode for mode, _, _ in controller.calls]
+
+
+def test_the_tick_orders_run_side_ticks_from_the_start_while_the_run_is_active():
+    run = HostedRun(FakeTaskRun(ticks_to_end=2), start=1.0)
+    assert run.tick_state(999_999_999, None, None) is None and run.first_tick is None     # before the start
+    assert run.tick_state(1_000_000_000, None, None) == ("cmd", 1.0, 0.1)
+    assert run.tick_state(1_001_000_000, None, None) == ("cmd", pytest.approx(1.001, abs=1e-12), 0.1) and not run.active
+    assert run.tick_state(1_002_000_000, None, None) is None                               # it finished
